@@ -1,0 +1,43 @@
+# Two commands on a fresh machine: `make reproduce` and `make test`.
+# Both create .venv from requirements.lock when it is missing.
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+KERNEL := critique
+
+.PHONY: test reproduce bench lab lock lint clean-venv
+
+$(STAMP): requirements.lock pyproject.toml
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -r requirements.lock
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
+	$(BIN)/python -m ipykernel install --sys-prefix --name $(KERNEL) --display-name "Python (critique)" >/dev/null
+	@touch $(STAMP)
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+
+test: $(STAMP) lint
+	MPLBACKEND=Agg $(BIN)/python -m pytest
+
+reproduce: $(STAMP)
+	MPLBACKEND=Agg $(BIN)/python -m critique.reproduce
+
+bench: $(STAMP)
+	MPLBACKEND=Agg $(BIN)/python benchmarks/run.py
+
+lab: $(STAMP)
+	$(BIN)/jupyter lab notebooks/
+
+# Re-resolve the ranges in pyproject.toml into exact pins (needs the package registry).
+lock:
+	rm -rf .lockenv && $(PYTHON) -m venv .lockenv
+	.lockenv/bin/python -m pip install --quiet 'setuptools>=68' wheel -e '.[dev]'
+	{ echo "# Exact pins of the whole environment (Python 3.11, Linux x86_64)."; \
+	  echo "# Installed by \`make\` into .venv; refresh with \`make lock\` (see environment.md)."; \
+	  .lockenv/bin/python -m pip freeze --all --exclude-editable | grep -v -e '^critique' -e '^pip=='; } > requirements.lock.tmp
+	mv requirements.lock.tmp requirements.lock && rm -rf .lockenv
+
+clean-venv:
+	rm -rf $(VENV)

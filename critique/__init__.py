@@ -1,0 +1,31 @@
+"""critique: reinforcement learning via practice and critique advice.
+
+A reference implementation of Judah, Roy, Fern and Dietterich, "Reinforcement
+Learning via Practice and Critique Advice" (AAAI 2010). The public API:
+
+* ``critique.policy`` and ``LogLinearPolicy``: the log-linear policy.
+* ``UserModel``: the user model ``(eps+, eps-, delta)`` of Section 4.
+* ``CritiqueSet``, ``TrajectorySet``: the data sets ``C`` and ``T``.
+* ``critique.objectives``: ``expected_all_loss``, ``naive_loss``,
+  ``trajectory_utility``, ``combined_objective``.
+* ``critique.optimize``: ``fit`` (L-BFGS-B) and ``fit_ccp`` (convex-concave check).
+"""
+
+from critique.data import CritiqueSet, TrajectorySet
+from critique.optimize import FitResult, fit, fit_ccp
+from critique.policy import LogLinearPolicy
+from critique.usermodel import PAPER_USER_MODEL, UserModel
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "PAPER_USER_MODEL",
+    "CritiqueSet",
+    "FitResult",
+    "LogLinearPolicy",
+    "TrajectorySet",
+    "UserModel",
+    "__version__",
+    "fit",
+    "fit_ccp",
+]

@@ -1,0 +1,351 @@
+"""The two data sets of the paper: critiques ``C`` and practice trajectories ``T``.
+
+Both are frozen dataclasses of read-only numpy arrays, validated when built.
+
+``CritiqueSet`` (``M`` critiqued states, ``A`` actions, ``d`` features):
+
+=========== ============ =====================================================
+field       shape, dtype meaning
+=========== ============ =====================================================
+features    (M, A, d) f8 ``f(s_i, a)`` for every action of every state
+mask        (M, A) bool  legal actions
+plus        (M, A) bool  ``c+_i``: actions labelled good
+minus       (M, A) bool  ``c-_i``: actions labelled bad
+=========== ============ =====================================================
+
+``TrajectorySet`` (``N`` decisions in ``J`` trajectories, ragged):
+
+============== ============ ==================================================
+field          shape, dtype meaning
+============== ============ ==================================================
+features       (N, A, d) f8 features of every decision, trajectories back to back
+mask           (N, A) bool  legal actions
+actions        (N,) i8      the action taken
+behaviour_logp (N,) f8      ``log pi_theta_j(a|s)`` under the policy that acted
+offsets        (J+1,) i8    trajectory ``j`` is decisions ``offsets[j]:offsets[j+1]``
+returns        (J,) f8      total reward ``R_j`` of each trajectory
+============== ============ ==================================================
+
+File format (``save``/``load``): an uncompressed numpy ``.npz`` archive holding
+the fields above under their names plus ``__schema__``, a JSON string
+``{"kind": "CritiqueSet" | "TrajectorySet", "schema_version": 1}``. Files are
+written to a temporary file in the target folder and renamed over the target,
+so a failed save leaves what was on disk untouched.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import zipfile
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+from typing import Any, ClassVar, Self
+
+import numpy as np
+
+__all__ = ["SCHEMA_VERSION", "CritiqueSet", "TrajectorySet"]
+
+SCHEMA_VERSION = 1
+
+
+def _bool_field(name: str, value: Any) -> np.ndarray:
+    arr = np.asarray(value)
+    if arr.dtype != np.bool_:
+        if arr.size and not (np.issubdtype(arr.dtype, np.integer) and np.isin(arr, (0, 1)).all()):
+            raise ValueError(f"field {name!r} must be boolean (or 0/1); got dtype {arr.dtype}")
+        arr = arr.astype(np.bool_)
+    return arr
+
+
+def _float_field(name: str, value: Any) -> np.ndarray:
+    arr = np.asarray(value)
+    if not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
+        raise ValueError(f"field {name!r} must be numeric; got dtype {arr.dtype}")
+    return arr.astype(np.float64, copy=False)
+
+
+def _freeze(obj: Any, **arrays: np.ndarray) -> None:
+    for name, arr in arrays.items():
+        arr = np.ascontiguousarray(arr)
+        if arr.flags.writeable:  # never freeze (or share) an array the caller can still write
+            arr = arr.copy()
+            arr.setflags(write=False)
+        object.__setattr__(obj, name, arr)
+
+
+def _check_features(kind: str, row: str, X: np.ndarray, mask: np.ndarray) -> None:
+    if X.ndim != 3:
+        raise ValueError(f"{kind}: field 'features' must have shape ({row[0].upper()}, A, d); "
+                         f"got {X.shape}")
+    if mask.shape != X.shape[:2]:
+        raise ValueError(f"{kind}: field 'mask' has shape {mask.shape}; expected {X.shape[:2]}")
+    bad = ~np.isfinite(X)
+    if bad.any():
+        i, a, k = (int(v) for v in np.argwhere(bad)[0])
+        raise ValueError(f"{kind}: field 'features' is not finite at {row} {i}, action {a}, "
+                         f"feature {k} (value {X[i, a, k]})")
+    empty = ~mask.any(axis=1)
+    if empty.any():
+        raise ValueError(f"{kind}: {row} {int(np.argmax(empty))} has no legal action")
+
+
+class _Saveable:
+    """Atomic ``save``/``load`` shared by both data sets."""
+
+    _fields: ClassVar[tuple[str, ...]]
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write this set to ``path`` (``.npz``) atomically; returns the path."""
+        path = Path(path)
+        schema = json.dumps({"kind": type(self).__name__, "schema_version": SCHEMA_VERSION})
+        arrays = {name: getattr(self, name) for name in self._fields}
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                np.savez(fh, __schema__=np.array(schema), **arrays)
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> Self:
+        """Read a set written by ``save``.
+
+        Raises:
+            ValueError: if the file is truncated or corrupted, holds another
+                kind of set, another schema version, or invalid arrays.
+        """
+        path = Path(path)
+        try:
+            with np.load(path, allow_pickle=False) as npz:
+                meta = json.loads(str(npz["__schema__"]))
+                arrays = {name: npz[name] for name in npz.files if name != "__schema__"}
+        except FileNotFoundError:
+            raise
+        except (zipfile.BadZipFile, EOFError, OSError, KeyError, ValueError) as exc:
+            raise ValueError(f"{path}: not a readable {cls.__name__} file ({exc})") from exc
+        if meta.get("kind") != cls.__name__:
+            raise ValueError(f"{path}: holds a {meta.get('kind')!r}, not a {cls.__name__}")
+        if meta.get("schema_version") != SCHEMA_VERSION:
+            raise ValueError(f"{path}: schema version {meta.get('schema_version')!r}; this "
+                             f"version of critique reads version {SCHEMA_VERSION}")
+        missing = set(cls._fields) - set(arrays)
+        if missing:
+            raise ValueError(f"{path}: missing field(s) {sorted(missing)}")
+        try:
+            return cls(**{name: arrays[name] for name in cls._fields})
+        except ValueError as exc:
+            raise ValueError(f"{path}: {exc}") from exc
+
+    def __eq__(self, other: object) -> bool:
+        if type(other) is not type(self):
+            return NotImplemented
+        return all(np.array_equal(getattr(self, n), getattr(other, n)) for n in self._fields)
+
+    __hash__ = None  # type: ignore[assignment]
+
+
+@dataclass(frozen=True, eq=False)
+class CritiqueSet(_Saveable):
+    """Critique data ``C = {(s_i, c+_i, c-_i)}`` (see the module docstring for shapes).
+
+    Raises:
+        ValueError: on mismatched shapes, non-finite features, a state with no
+            legal action, a label on a masked action, or an action in both
+            ``plus`` and ``minus``; the message names the state and action.
+    """
+
+    features: np.ndarray
+    mask: np.ndarray
+    plus: np.ndarray
+    minus: np.ndarray
+
+    _fields: ClassVar[tuple[str, ...]] = ("features", "mask", "plus", "minus")
+
+    def __post_init__(self) -> None:
+        X = _float_field("features", self.features)
+        mask, plus, minus = (_bool_field(n, getattr(self, n)) for n in ("mask", "plus", "minus"))
+        _check_features("CritiqueSet", "state", X, mask)
+        for name, arr in (("plus", plus), ("minus", minus)):
+            if arr.shape != mask.shape:
+                raise ValueError(f"CritiqueSet: field {name!r} has shape {arr.shape}; "
+                                 f"expected {mask.shape}")
+            bad = arr & ~mask
+            if bad.any():
+                i, a = (int(v) for v in np.argwhere(bad)[0])
+                raise ValueError(f"CritiqueSet: state {i}, action {a}: labelled in {name!r} "
+                                 "but the action is masked (illegal)")
+        both = plus & minus
+        if both.any():
+            i, a = (int(v) for v in np.argwhere(both)[0])
+            raise ValueError(f"CritiqueSet: state {i}, action {a} is in both 'plus' and 'minus'")
+        _freeze(self, features=X, mask=mask, plus=plus, minus=minus)
+
+    @classmethod
+    def empty(cls, n_actions: int, n_features: int) -> CritiqueSet:
+        """A set with no states, ``A = n_actions`` and ``d = n_features``."""
+        z = np.zeros((0, n_actions), dtype=bool)
+        return cls(np.zeros((0, n_actions, n_features)), z, z, z)
+
+    def __len__(self) -> int:
+        return self.features.shape[0]
+
+    @property
+    def n_labels(self) -> int:
+        """Total number of good and bad labels."""
+        return int(self.plus.sum() + self.minus.sum())
+
+    def subset(self, idx: Any) -> CritiqueSet:
+        """The states selected by ``idx`` (indices, a slice or a boolean mask), in that order."""
+        return CritiqueSet(*(getattr(self, n)[idx] for n in self._fields))
+
+    def prefix(self, k: int) -> CritiqueSet:
+        """The first ``k`` states."""
+        return self.subset(slice(0, k))
+
+    @staticmethod
+    def concat(sets: list[CritiqueSet]) -> CritiqueSet:
+        """States of all ``sets`` back to back (at least one set, equal ``A`` and ``d``)."""
+        if not sets:
+            raise ValueError("concat needs at least one CritiqueSet")
+        return CritiqueSet(*(np.concatenate([getattr(s, n) for s in sets])
+                             for n in CritiqueSet._fields))
+
+
+@dataclass(frozen=True, eq=False)
+class TrajectorySet(_Saveable):
+    """Practice trajectories ``T = {T_j}``, ragged (see the module docstring for shapes).
+
+    Raises:
+        ValueError: on mismatched shapes, non-finite values, bad offsets, a
+            decision with no legal action, or a masked action taken; the
+            message names the decision or the field.
+    """
+
+    features: np.ndarray
+    mask: np.ndarray
+    actions: np.ndarray
+    behaviour_logp: np.ndarray
+    offsets: np.ndarray
+    returns: np.ndarray
+
+    _fields: ClassVar[tuple[str, ...]] = (
+        "features", "mask", "actions", "behaviour_logp", "offsets", "returns")
+
+    def __post_init__(self) -> None:
+        X = _float_field("features", self.features)
+        mask = _bool_field("mask", self.mask)
+        _check_features("TrajectorySet", "decision", X, mask)
+        N = X.shape[0]
+        actions, offsets = np.asarray(self.actions), np.asarray(self.offsets)
+        for name, arr in (("actions", actions), ("offsets", offsets)):
+            if arr.size and not np.issubdtype(arr.dtype, np.integer):
+                raise ValueError(f"TrajectorySet: field {name!r} must be integer; "
+                                 f"got dtype {arr.dtype}")
+        actions, offsets = actions.astype(np.int64), offsets.astype(np.int64)
+        logp = _float_field("behaviour_logp", self.behaviour_logp)
+        returns = _float_field("returns", self.returns)
+        for name, arr, shape in (("actions", actions, (N,)), ("behaviour_logp", logp, (N,))):
+            if arr.shape != shape:
+                raise ValueError(f"TrajectorySet: field {name!r} has shape {arr.shape}; "
+                                 f"expected {shape}")
+        if offsets.ndim != 1 or offsets.size < 1 or offsets[0] != 0 or offsets[-1] != N:
+            raise ValueError(f"TrajectorySet: field 'offsets' must be 1-d, start at 0 and end "
+                             f"at N = {N}; got {offsets[:3]}...{offsets[-3:]}")
+        if (np.diff(offsets) < 0).any():
+            j = int(np.argmax(np.diff(offsets) < 0))
+            raise ValueError(f"TrajectorySet: field 'offsets' decreases at trajectory {j}")
+        if returns.shape != (offsets.size - 1,):
+            raise ValueError(f"TrajectorySet: field 'returns' has shape {returns.shape}; "
+                             f"expected ({offsets.size - 1},) from 'offsets'")
+        for name, arr in (("behaviour_logp", logp), ("returns", returns)):
+            if not np.isfinite(arr).all():
+                i = int(np.argmax(~np.isfinite(arr)))
+                raise ValueError(f"TrajectorySet: field {name!r} is not finite at row {i}")
+        if (logp > 1e-9).any():
+            i = int(np.argmax(logp > 1e-9))
+            raise ValueError(f"TrajectorySet: decision {i}: behaviour_logp {logp[i]} > 0")
+        out = (actions < 0) | (actions >= mask.shape[1])
+        if out.any():
+            i = int(np.argmax(out))
+            raise ValueError(f"TrajectorySet: decision {i}: action {actions[i]} out of range")
+        illegal = ~mask[np.arange(N), actions]
+        if illegal.any():
+            i = int(np.argmax(illegal))
+            raise ValueError(f"TrajectorySet: decision {i}: action {actions[i]} is masked")
+        _freeze(self, features=X, mask=mask, actions=actions, behaviour_logp=logp,
+                offsets=offsets, returns=returns)
+
+    @classmethod
+    def empty(cls, n_actions: int, n_features: int) -> TrajectorySet:
+        """A set with no trajectories."""
+        return cls(np.zeros((0, n_actions, n_features)), np.zeros((0, n_actions), bool),
+                   np.zeros(0, np.int64), np.zeros(0), np.zeros(1, np.int64), np.zeros(0))
+
+    def __len__(self) -> int:
+        return self.returns.shape[0]
+
+    @property
+    def n_decisions(self) -> int:
+        """Total number of decisions ``N``."""
+        return self.features.shape[0]
+
+    @property
+    def lengths(self) -> np.ndarray:
+        """``(J,)`` number of decisions of each trajectory."""
+        return np.diff(self.offsets)
+
+    @cached_property
+    def trajectory_index(self) -> np.ndarray:
+        """``(N,)`` the trajectory each decision belongs to."""
+        return np.repeat(np.arange(len(self)), self.lengths)
+
+    @cached_property
+    def behaviour_logp_total(self) -> np.ndarray:
+        """``(J,)`` ``log p_theta_j(T_j)``: the behaviour log-probability of each trajectory."""
+        return np.bincount(self.trajectory_index, self.behaviour_logp, minlength=len(self))
+
+    def subset(self, idx: Any) -> TrajectorySet:
+        """The trajectories selected by ``idx`` (indices, a slice or a boolean mask)."""
+        sel = np.arange(len(self))[idx]
+        return TrajectorySet.concat([self._one(j) for j in np.atleast_1d(sel)], like=self)
+
+    def prefix(self, k: int) -> TrajectorySet:
+        """The first ``k`` trajectories."""
+        k = min(max(int(k), 0), len(self))
+        n = int(self.offsets[k])
+        return TrajectorySet(self.features[:n], self.mask[:n], self.actions[:n],
+                             self.behaviour_logp[:n], self.offsets[: k + 1], self.returns[:k])
+
+    def _one(self, j: int) -> TrajectorySet:
+        lo, hi = self.offsets[j], self.offsets[j + 1]
+        return TrajectorySet(self.features[lo:hi], self.mask[lo:hi], self.actions[lo:hi],
+                             self.behaviour_logp[lo:hi], np.array([0, hi - lo]),
+                             self.returns[j: j + 1])
+
+    @staticmethod
+    def concat(sets: list[TrajectorySet], like: TrajectorySet | None = None) -> TrajectorySet:
+        """Trajectories of all ``sets`` back to back.
+
+        Args:
+            sets: the sets, all with equal ``A`` and ``d``.
+            like: gives ``A`` and ``d`` when ``sets`` is empty.
+        """
+        if not sets:
+            if like is None:
+                raise ValueError("concat needs at least one TrajectorySet (or like=)")
+            return TrajectorySet.empty(like.features.shape[1], like.features.shape[2])
+        starts = np.cumsum([0] + [s.n_decisions for s in sets[:-1]])
+        shifted = [s.offsets[1:] + st for s, st in zip(sets, starts, strict=True)]
+        offsets = np.concatenate([[0], *shifted])
+        cat = {n: np.concatenate([getattr(s, n) for s in sets])
+               for n in ("features", "mask", "actions", "behaviour_logp", "returns")}
+        return TrajectorySet(offsets=offsets, **cat)
+

@@ -1,0 +1,248 @@
+"""The objectives of the paper, each returning ``(value, grad)`` for a parameter vector.
+
+* ``expected_all_loss``: ``L(theta, C) = -sum_i log E[pi_theta(O(s_i)|s_i)]`` under a
+  ``UserModel`` (Theorem 1), computed as
+  ``-sum_i [logsumexp_a(z_ia + log q_ia) - logsumexp_a(z_ia)]``.
+* ``naive_loss``: the baseline that takes ``c+`` as ``O(s)``: ``-sum_i log pi(c+_i)``
+  over states with a good label; with ``negatives=True`` it adds
+  ``-sum_i log(1 - pi(c-_i))`` over states with a bad label.
+* ``trajectory_utility``: ``U(theta, T) = sum_j wbar_j R_j``, the self-normalised
+  importance-sampling estimate with ``w_j = p_theta(T_j) / p_theta_j(T_j)``; the
+  weights are normalised in log space, so a trajectory of 10,000 decisions is fine.
+* ``combined_objective``: ``J_lambda = lambda U - (1 - lambda) L`` (Equation 1).
+
+Regularisation: every function takes ``l2 >= 0`` (default 0, off). A loss gets
+``+ l2/2 ||theta||^2``; a utility or ``J`` gets ``- l2/2 ||theta||^2``, so that it
+always pulls towards ``theta = 0`` (the uniform policy).
+
+The gradients use ``d log pi(a|s) / d theta = f(s, a) - E_pi[f(s, .)]``: each
+objective builds an ``(N, A)`` matrix of coefficients ``G`` on the logits and
+returns ``G.ravel() @ X.reshape(N*A, d)``, so one evaluation reads the features twice
+(once for the logits, once for the gradient).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from critique.data import CritiqueSet, TrajectorySet
+from critique.policy import log_softmax, masked_logits
+from critique.usermodel import PAPER_USER_MODEL, UserModel
+
+__all__ = [
+    "combined_objective",
+    "expected_all_loss",
+    "importance_weights",
+    "naive_loss",
+    "trajectory_utility",
+]
+
+def _theta(theta: np.ndarray, d: int) -> np.ndarray:
+    theta = np.asarray(theta, dtype=np.float64)
+    if theta.shape != (d,):
+        raise ValueError(f"theta must have shape ({d},) to match the features; got {theta.shape}")
+    if not np.isfinite(theta).all():
+        raise ValueError("theta must be finite")
+    return theta
+
+
+def _l2(l2: float) -> float:
+    if not (np.isfinite(l2) and l2 >= 0):
+        raise ValueError(f"l2 must be a finite number >= 0; got {l2}")
+    return float(l2)
+
+
+def _flat(X: np.ndarray) -> np.ndarray:
+    N, A, d = X.shape
+    return X.reshape(N * A, d)
+
+
+def _log_weighted_mass(
+    z: np.ndarray, logw: np.ndarray, what: str, states: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """``log sum_a pi(a) w_a`` per row and its derivative with respect to the logits.
+
+    Args:
+        z: ``(M, A)`` logits, ``-inf`` on masked actions.
+        logw: ``(M, A)`` log-weights, ``-inf`` allowed.
+        what: the message for a row with zero weighted mass.
+        states: the state number of each row, for that message (default ``0..M-1``).
+
+    Returns:
+        ``logmass (M,)`` and ``G (M, A) = pi_w - pi`` where ``pi_w ∝ pi * w``.
+    """
+    lp = log_softmax(z)
+    t = lp + logw
+    tmax = t.max(axis=1)
+    dead = ~np.isfinite(tmax)
+    if dead.any():
+        i = int(np.argmax(dead))
+        raise ValueError(f"state {i if states is None else int(states[i])}: {what}")
+    e = np.exp(t - tmax[:, None])
+    s = e.sum(axis=1)
+    logmass = tmax + np.log(s)
+    return logmass, e / s[:, None] - np.exp(lp)
+
+
+def expected_all_loss(
+    theta: np.ndarray,
+    critiques: CritiqueSet,
+    user_model: UserModel = PAPER_USER_MODEL,
+    *,
+    l2: float = 0.0,
+) -> tuple[float, np.ndarray]:
+    """Negative log expected any-label likelihood (Equation 3, Theorem 1).
+
+    Args:
+        theta: ``(d,)`` parameters.
+        critiques: the critique data ``C``.
+        user_model: ``(eps+, eps-, delta)``; default the paper's ``(0, 0, 0.5)``.
+        l2: weight of ``l2/2 ||theta||^2`` added to the loss.
+
+    Returns:
+        ``(L, dL/dtheta)``; ``L = 0`` for an empty set.
+
+    Raises:
+        ValueError: if a state's expected ALL likelihood is 0 (every legal action
+            has ``q = 0``), naming the state.
+    """
+    theta, l2 = _theta(theta, critiques.features.shape[2]), _l2(l2)
+    value, grad = 0.5 * l2 * theta @ theta, l2 * theta
+    if len(critiques) == 0:
+        return float(value), grad
+    z = masked_logits(theta, critiques.features, critiques.mask)
+    logq = user_model.log_membership(critiques.plus, critiques.minus)
+    logmass, G = _log_weighted_mass(
+        z, logq, f"expected ALL likelihood is 0 under {user_model}: every legal action has q = 0")
+    return float(value - logmass.sum()), grad - G.ravel() @ _flat(critiques.features)
+
+
+def naive_loss(
+    theta: np.ndarray, critiques: CritiqueSet, negatives: bool = False, *, l2: float = 0.0
+) -> tuple[float, np.ndarray]:
+    """The naive baseline that treats ``c+`` as ``O(s)``.
+
+    ``-sum_{i: c+_i != {}} log pi(c+_i)``, plus, if ``negatives``,
+    ``-sum_{i: c-_i != {}} log(1 - pi(c-_i))``. States without the label type
+    contribute nothing.
+
+    Raises:
+        ValueError: with ``negatives=True``, if every legal action of a state is in ``c-``.
+    """
+    theta, l2 = _theta(theta, critiques.features.shape[2]), _l2(l2)
+    value, grad = 0.5 * l2 * theta @ theta, l2 * theta
+    if len(critiques) == 0:
+        return float(value), grad
+    z = masked_logits(theta, critiques.features, critiques.mask)
+    G = np.zeros_like(z)
+    # (actions whose mass is taken, states that have the term, message if the mass is 0)
+    terms = [(critiques.plus, critiques.plus.any(axis=1), "c+ has zero mass")]
+    if negatives:
+        terms.append((critiques.mask & ~critiques.minus, critiques.minus.any(axis=1),
+                      "every legal action is in c-, so log(1 - pi(c-)) is -inf"))
+    for good, rows, what in terms:
+        if not rows.any():
+            continue
+        logw = np.where(good[rows], 0.0, -np.inf)
+        logmass, Gr = _log_weighted_mass(z[rows], logw, what, np.flatnonzero(rows))
+        value -= logmass.sum()
+        G[rows] += Gr
+    return float(value), grad - G.ravel() @ _flat(critiques.features)
+
+
+def importance_weights(theta: np.ndarray, trajectories: TrajectorySet) -> np.ndarray:
+    """Self-normalised log importance weights ``log wbar_j``, ``(J,)``.
+
+    ``w_j = p_theta(T_j) / p_theta_j(T_j)``; the MDP's dynamics cancel, leaving the
+    product of policy probabilities over the decisions of ``T_j``.
+    """
+    theta = _theta(theta, trajectories.features.shape[2])
+    return _utility_parts(theta, trajectories)[0]
+
+
+def _utility_parts(
+    theta: np.ndarray, T: TrajectorySet
+) -> tuple[np.ndarray, np.ndarray]:
+    lp = log_softmax(masked_logits(theta, T.features, T.mask))
+    rows = np.arange(T.n_decisions)
+    logp = np.bincount(T.trajectory_index, lp[rows, T.actions], minlength=len(T))
+    lw = logp - T.behaviour_logp_total
+    top = lw.max()
+    return lw - (top + np.log(np.exp(lw - top).sum())), lp
+
+
+def trajectory_utility(
+    theta: np.ndarray,
+    trajectories: TrajectorySet,
+    *,
+    l2: float = 0.0,
+    return_ess: bool = False,
+) -> tuple[float, np.ndarray] | tuple[float, np.ndarray, float]:
+    """Importance-sampled utility ``U(theta, T)`` and its gradient.
+
+    ``grad U = sum_j wbar_j (R_j - U) grad log p_theta(T_j)``.
+
+    Args:
+        theta: ``(d,)`` parameters.
+        trajectories: practice trajectories with their behaviour log-probabilities.
+        l2: weight of ``l2/2 ||theta||^2`` subtracted from ``U``.
+        return_ess: also return the effective sample size
+            ``1 / sum_j wbar_j^2`` (between 1 and ``J``).
+
+    Returns:
+        ``(U, dU/dtheta)`` or ``(U, dU/dtheta, ess)``; ``U = 0`` and ``ess = 0``
+        for an empty set.
+    """
+    theta, l2 = _theta(theta, trajectories.features.shape[2]), _l2(l2)
+    value, grad = -0.5 * l2 * theta @ theta, -l2 * theta
+    if len(trajectories) == 0:
+        return (float(value), grad, 0.0) if return_ess else (float(value), grad)
+    T = trajectories
+    log_wbar, lp = _utility_parts(theta, T)
+    wbar = np.exp(log_wbar)
+    U = float(wbar @ T.returns)
+    c = (wbar * (T.returns - U))[T.trajectory_index]  # (N,) coefficient of each decision
+    G = -c[:, None] * np.exp(lp)
+    G[np.arange(T.n_decisions), T.actions] += c
+    value, grad = value + U, grad + G.ravel() @ _flat(T.features)
+    if return_ess:
+        return float(value), grad, float(1.0 / (wbar @ wbar))
+    return float(value), grad
+
+
+def combined_objective(
+    theta: np.ndarray,
+    lam: float,
+    trajectories: TrajectorySet | None,
+    critiques: CritiqueSet | None,
+    user_model: UserModel = PAPER_USER_MODEL,
+    *,
+    l2: float = 0.0,
+) -> tuple[float, np.ndarray]:
+    """``J_lambda = lambda U(theta, T) - (1 - lambda) L(theta, C) - l2/2 ||theta||^2``.
+
+    A term whose weight is 0, or whose data set is ``None`` or empty, is not computed.
+
+    Args:
+        theta: ``(d,)`` parameters.
+        lam: ``lambda`` in ``[0, 1]``; 1 is pure RL, 0 pure supervised.
+        trajectories: practice data ``T`` (or ``None``).
+        critiques: critique data ``C`` (or ``None``).
+        user_model: the user model of ``L``.
+        l2: regularisation weight.
+
+    Returns:
+        ``(J, dJ/dtheta)``, to be maximised.
+    """
+    if not (0.0 <= lam <= 1.0):
+        raise ValueError(f"lam must be in [0, 1]; got {lam}")
+    theta = np.asarray(theta, dtype=np.float64)
+    l2 = _l2(l2)
+    value, grad = -0.5 * l2 * float(theta @ theta), -l2 * theta
+    if lam > 0 and trajectories is not None and len(trajectories):
+        U, gU = trajectory_utility(theta, trajectories)
+        value, grad = value + lam * U, grad + lam * gU
+    if lam < 1 and critiques is not None and len(critiques):
+        L, gL = expected_all_loss(theta, critiques, user_model)
+        value, grad = value - (1 - lam) * L, grad - (1 - lam) * gL
+    return float(value), grad

@@ -1,0 +1,179 @@
+"""Optimisers for the objectives.
+
+* ``fit`` maximises ``J_lambda`` (``critique.objectives.combined_objective``) with
+  scipy's L-BFGS-B and the analytic gradient, from a warm start.
+* ``fit_ccp`` minimises the critique loss ``L`` alone by the convex-concave
+  procedure. Per state, ``L_i = logsumexp_a(z_ia) - logsumexp_a(z_ia + log q_ia)``
+  with ``z = f . theta``: a convex function minus a convex function. Each step
+  replaces the subtracted part by its tangent at the current ``theta`` and solves
+  the remaining convex problem with cvxpy. The loss never increases from step to
+  step. It shares no code with ``fit`` beyond the loss itself, so it is an
+  independent check of it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.optimize
+
+from critique.data import CritiqueSet, TrajectorySet
+from critique.objectives import combined_objective, expected_all_loss
+from critique.policy import log_softmax, masked_logits
+from critique.usermodel import PAPER_USER_MODEL, UserModel
+
+__all__ = ["FitResult", "fit", "fit_ccp"]
+
+
+@dataclass(frozen=True)
+class FitResult:
+    """The outcome of an optimisation.
+
+    Attributes:
+        theta: ``(d,)`` the parameters found.
+        value: the objective at ``theta`` (``J_lambda`` for ``fit``, ``L`` for ``fit_ccp``).
+        iterations: optimiser iterations (L-BFGS-B iterations, or CCP steps).
+        evaluations: objective evaluations (value and gradient, or convex solves).
+        converged: whether the stopping rule was met before the iteration limit.
+        message: the optimiser's own account of why it stopped.
+    """
+
+    theta: np.ndarray
+    value: float
+    iterations: int
+    evaluations: int
+    converged: bool
+    message: str
+
+
+def _n_features(theta0: np.ndarray | None, *sets: CritiqueSet | TrajectorySet | None) -> int:
+    for s in sets:
+        if s is not None:
+            return s.features.shape[2]
+    if theta0 is None:
+        raise ValueError("give theta0 or at least one data set, so that d is known")
+    return len(theta0)
+
+
+def fit(
+    lam: float,
+    trajectories: TrajectorySet | None,
+    critiques: CritiqueSet | None,
+    user_model: UserModel = PAPER_USER_MODEL,
+    *,
+    theta0: np.ndarray | None = None,
+    l2: float = 0.0,
+    max_iter: int = 200,
+    ftol: float = 1e-10,
+    gtol: float = 1e-6,
+) -> FitResult:
+    """``argmax_theta J_lambda(theta, C, T)`` by L-BFGS-B (line 8 of Algorithm 1).
+
+    Args:
+        lam: ``lambda`` in ``[0, 1]``.
+        trajectories: practice data ``T`` (or ``None``).
+        critiques: critique data ``C`` (or ``None``).
+        user_model: the user model of the critique loss.
+        theta0: the warm start (default zeros: the uniform policy).
+        l2: regularisation weight (see ``critique.objectives``).
+        max_iter: iteration limit of L-BFGS-B.
+        ftol: stop when the relative decrease of ``-J`` falls below this.
+        gtol: stop when the largest gradient component falls below this.
+
+    Returns:
+        A ``FitResult`` with ``value = J_lambda(theta)``.
+    """
+    d = _n_features(theta0, trajectories, critiques)
+    x0 = np.zeros(d) if theta0 is None else np.array(theta0, dtype=np.float64)
+    if x0.shape != (d,):
+        raise ValueError(f"theta0 must have shape ({d},); got {x0.shape}")
+
+    def negative(theta: np.ndarray) -> tuple[float, np.ndarray]:
+        value, grad = combined_objective(theta, lam, trajectories, critiques, user_model, l2=l2)
+        return -value, -grad
+
+    res = scipy.optimize.minimize(
+        negative, x0, jac=True, method="L-BFGS-B",
+        options={"maxiter": max_iter, "ftol": ftol, "gtol": gtol})
+    return FitResult(theta=res.x, value=float(-res.fun), iterations=int(res.nit),
+                     evaluations=int(res.nfev), converged=bool(res.success),
+                     message=str(res.message))
+
+
+def fit_ccp(
+    critiques: CritiqueSet,
+    user_model: UserModel = PAPER_USER_MODEL,
+    *,
+    theta0: np.ndarray | None = None,
+    l2: float = 0.0,
+    max_iter: int = 500,
+    tol: float = 1e-10,
+    solver: str = "CLARABEL",
+) -> FitResult:
+    """``argmin_theta L(theta, C) + l2/2 ||theta||^2`` by the convex-concave procedure.
+
+    Step ``k`` solves ``min_theta sum_i logsumexp(z_i) - g_k . theta + l2/2 ||theta||^2``
+    with ``g_k = sum_i E_{a ~ pi q}[f(s_i, a)]`` at ``theta_k`` (the gradient of the
+    subtracted part), until the loss decreases by less than ``tol`` relative.
+
+    When the critiques can be fitted perfectly the infimum lies at infinity and
+    a subproblem is unbounded; give ``l2 > 0`` then.
+
+    Args:
+        critiques: critique data ``C`` (non-empty).
+        user_model: the user model of the loss.
+        theta0: the starting point (default zeros).
+        l2: regularisation weight.
+        max_iter: limit on CCP steps.
+        tol: relative decrease of the loss below which the procedure stops.
+        solver: the cvxpy solver for the convex subproblems (exponential cone).
+
+    Returns:
+        A ``FitResult`` with ``value = L(theta) + l2/2 ||theta||^2``.
+
+    Raises:
+        ValueError: if ``critiques`` is empty.
+        RuntimeError: if a convex subproblem is not solved to optimality.
+    """
+    import cvxpy as cp  # imported here: cvxpy is slow to import and only this needs it
+
+    if len(critiques) == 0:
+        raise ValueError("fit_ccp needs at least one critiqued state")
+    X, mask = critiques.features, critiques.mask
+    d = X.shape[2]
+    theta = np.zeros(d) if theta0 is None else np.array(theta0, dtype=np.float64)
+    logq = user_model.log_membership(critiques.plus, critiques.minus)
+
+    var, g = cp.Variable(d), cp.Parameter(d)
+    convex = []  # sum_i logsumexp over the legal actions of state i, grouped by count
+    n_legal = mask.sum(axis=1)
+    for n in np.unique(n_legal):
+        rows = np.flatnonzero(n_legal == n)
+        F = np.stack([X[i][mask[i]] for i in rows])  # (m, n, d)
+        Z = cp.reshape(F.reshape(-1, d) @ var, (len(rows), int(n)), order="C")
+        convex.append(cp.sum(cp.log_sum_exp(Z, axis=1)))
+    problem = cp.Problem(cp.Minimize(cp.sum(convex) - g @ var + 0.5 * l2 * cp.sum_squares(var)))
+
+    loss = expected_all_loss(theta, critiques, user_model, l2=l2)[0]
+    converged, steps, message = False, 0, "iteration limit reached"
+    for steps in range(1, max_iter + 1):
+        lp = log_softmax(masked_logits(theta, X, mask)) + logq
+        piq = np.exp(lp - lp.max(axis=1, keepdims=True))
+        piq /= piq.sum(axis=1, keepdims=True)
+        g.value = np.einsum("ma,mad->d", piq, X)
+        problem.solve(solver=solver)
+        if problem.status != cp.OPTIMAL:
+            raise RuntimeError(f"CCP step {steps}: convex subproblem is {problem.status} "
+                               "(give l2 > 0 if the critiques can be fitted perfectly)")
+        new_theta = np.asarray(var.value, dtype=np.float64)
+        new_loss = expected_all_loss(new_theta, critiques, user_model, l2=l2)[0]
+        if new_loss <= loss:
+            theta, decrease, loss = new_theta, loss - new_loss, new_loss
+        else:  # solver inaccuracy: keep the better point and stop
+            decrease = 0.0
+        if decrease <= tol * max(1.0, abs(loss)):
+            converged, message = True, "relative decrease below tol"
+            break
+    return FitResult(theta=theta, value=float(loss), iterations=steps, evaluations=steps,
+                     converged=converged, message=message)
