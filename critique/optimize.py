@@ -13,6 +13,7 @@
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -162,8 +163,10 @@ def fit_ccp(
         piq = np.exp(lp - lp.max(axis=1, keepdims=True))
         piq /= piq.sum(axis=1, keepdims=True)
         g.value = np.einsum("ma,mad->d", piq, X)
-        problem.solve(solver=solver)
-        if problem.status != cp.OPTIMAL:
+        with warnings.catch_warnings():  # an inaccurate step is caught by the descent test below
+            warnings.filterwarnings("ignore", "Solution may be inaccurate", UserWarning)
+            problem.solve(solver=solver)
+        if problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
             raise RuntimeError(f"CCP step {steps}: convex subproblem is {problem.status} "
                                "(give l2 > 0 if the critiques can be fitted perfectly)")
         new_theta = np.asarray(var.value, dtype=np.float64)

@@ -1,0 +1,143 @@
+import json
+import os
+
+import numpy as np
+import pytest
+
+from critique import CritiqueSet, TrajectorySet
+from critique.data import SCHEMA_VERSION
+from tests.conftest import random_critiques, random_trajectories
+
+
+def test_roundtrip_and_frozen(rng, tmp_path):
+    for data in (random_critiques(rng), random_trajectories(rng)):
+        path = data.save(tmp_path / f"{type(data).__name__}.npz")
+        back = type(data).load(path)
+        assert back == data
+        with pytest.raises(ValueError, match="read-only"):
+            back.features[0, 0, 0] = 1.0
+        with pytest.raises(AttributeError):
+            back.features = None
+    assert sorted(os.listdir(tmp_path)) == ["CritiqueSet.npz", "TrajectorySet.npz"]
+
+
+def test_caller_arrays_are_not_frozen_or_shared(rng):
+    C = random_critiques(rng)
+    X = np.array(C.features)
+    C2 = CritiqueSet(X, C.mask, C.plus, C.minus)
+    X[0, 0, 0] = 99.0  # the caller may still write its own array
+    assert C2.features[0, 0, 0] != 99.0
+
+
+def test_concat_prefix_subset(rng):
+    C = random_critiques(rng, M=10)
+    assert CritiqueSet.concat([C.prefix(4), C.subset(slice(4, 10))]) == C
+    assert len(C.subset([1, 3])) == 2
+    T = random_trajectories(rng, J=6)
+    assert TrajectorySet.concat([T.prefix(2), T.subset([2, 3, 4, 5])]) == T
+    sub = T.subset([4, 1])
+    np.testing.assert_array_equal(sub.returns, T.returns[[4, 1]])
+    np.testing.assert_array_equal(sub.lengths, T.lengths[[4, 1]])
+    np.testing.assert_allclose(sub.behaviour_logp_total, T.behaviour_logp_total[[4, 1]])
+    assert len(T.prefix(0)) == 0 and T.prefix(0).n_decisions == 0
+
+
+def _critique_fields(rng):
+    C = random_critiques(rng, M=4, A=5)
+    return {n: np.array(getattr(C, n)) for n in ("features", "mask", "plus", "minus")}
+
+
+def test_critique_validation_names_state_and_action(rng):
+    f = _critique_fields(rng)
+    f["mask"][2, 3], f["plus"][2, 3], f["minus"][2, 3] = False, True, False
+    with pytest.raises(ValueError, match=r"state 2, action 3: labelled in 'plus' but .* masked"):
+        CritiqueSet(**f)
+    f = _critique_fields(rng)
+    f["mask"][1, 4], f["plus"][1, 4], f["minus"][1, 4] = True, True, True
+    with pytest.raises(ValueError, match="state 1, action 4 is in both 'plus' and 'minus'"):
+        CritiqueSet(**f)
+    for bad in (np.nan, np.inf):
+        f = _critique_fields(rng)
+        f["features"][3, 1, 2] = bad
+        with pytest.raises(ValueError, match="not finite at state 3, action 1, feature 2"):
+            CritiqueSet(**f)
+    f = _critique_fields(rng)
+    f["minus"] = f["minus"][:, :4]
+    with pytest.raises(ValueError, match="field 'minus' has shape"):
+        CritiqueSet(**f)
+    f = _critique_fields(rng)
+    f["plus"] = f["plus"].astype(float)
+    with pytest.raises(ValueError, match="field 'plus' must be boolean"):
+        CritiqueSet(**f)
+
+
+def _trajectory_fields(rng):
+    T = random_trajectories(rng, J=3, A=5)
+    return {n: np.array(getattr(T, n)) for n in TrajectorySet._fields}
+
+
+def test_trajectory_validation(rng):
+    f = _trajectory_fields(rng)
+    f["mask"][2, f["actions"][2]] = False
+    f["mask"][2, (f["actions"][2] + 1) % 5] = True
+    with pytest.raises(ValueError, match=rf"decision 2: action {f['actions'][2]} is masked"):
+        TrajectorySet(**f)
+    f = _trajectory_fields(rng)
+    f["offsets"][-1] += 1
+    with pytest.raises(ValueError, match="field 'offsets'"):
+        TrajectorySet(**f)
+    f = _trajectory_fields(rng)
+    f["returns"] = f["returns"][:2]
+    with pytest.raises(ValueError, match="field 'returns' has shape"):
+        TrajectorySet(**f)
+    f = _trajectory_fields(rng)
+    f["behaviour_logp"][1] = np.nan
+    with pytest.raises(ValueError, match="field 'behaviour_logp' is not finite at row 1"):
+        TrajectorySet(**f)
+    f = _trajectory_fields(rng)
+    f["features"][0, 0, 0] = np.inf
+    with pytest.raises(ValueError, match="not finite at decision 0"):
+        TrajectorySet(**f)
+
+
+def test_truncated_or_corrupted_file(rng, tmp_path):
+    path = random_critiques(rng).save(tmp_path / "c.npz")
+    blob = path.read_bytes()
+    (tmp_path / "trunc.npz").write_bytes(blob[: len(blob) // 2])
+    with pytest.raises(ValueError, match=r"trunc\.npz: not a readable CritiqueSet"):
+        CritiqueSet.load(tmp_path / "trunc.npz")
+    (tmp_path / "junk.npz").write_bytes(b"not an archive at all")
+    with pytest.raises(ValueError, match=r"junk\.npz"):
+        CritiqueSet.load(tmp_path / "junk.npz")
+    with pytest.raises(ValueError, match="holds a 'CritiqueSet', not a TrajectorySet"):
+        TrajectorySet.load(path)
+
+
+def test_other_schema_version_and_invalid_content(rng, tmp_path):
+    C = random_critiques(rng)
+    arrays = {n: getattr(C, n) for n in C._fields}
+    meta = {"kind": "CritiqueSet", "schema_version": SCHEMA_VERSION + 1}
+    np.savez(tmp_path / "v2.npz", __schema__=np.array(json.dumps(meta)), **arrays)
+    with pytest.raises(ValueError, match="schema version 2"):
+        CritiqueSet.load(tmp_path / "v2.npz")
+    meta["schema_version"] = SCHEMA_VERSION
+    arrays["plus"] = arrays["plus"] | arrays["minus"]
+    np.savez(tmp_path / "bad.npz", __schema__=np.array(json.dumps(meta)), **arrays)
+    with pytest.raises(ValueError, match=r"bad\.npz: CritiqueSet: state .* in both"):
+        CritiqueSet.load(tmp_path / "bad.npz")
+
+
+def test_failed_save_leaves_disk_untouched(rng, tmp_path, monkeypatch):
+    old = random_critiques(rng)
+    path = old.save(tmp_path / "c.npz")
+    before = path.read_bytes()
+
+    def broken_savez(fh, **arrays):
+        fh.write(b"partial")
+        raise OSError("disk full")
+
+    monkeypatch.setattr(np, "savez", broken_savez)
+    with pytest.raises(OSError, match="disk full"):
+        random_critiques(rng).save(path)
+    assert path.read_bytes() == before
+    assert os.listdir(tmp_path) == ["c.npz"]

@@ -1,0 +1,147 @@
+import numpy as np
+import pytest
+
+from critique import CritiqueSet, TrajectorySet, UserModel
+from critique.objectives import (
+    combined_objective,
+    expected_all_loss,
+    naive_loss,
+    trajectory_utility,
+)
+from critique.policy import log_probs, probs, sample
+from tests.conftest import check_gradient, random_critiques, random_trajectories
+
+MODELS = [UserModel(), UserModel(0.1, 0.2, 0.3), UserModel(0.0, 0.3, 0.9)]
+
+
+@pytest.mark.parametrize("empty", [None, "plus", "minus"])
+@pytest.mark.parametrize("model", MODELS, ids=str)
+def test_expected_all_gradient(rng, model, empty):
+    C = random_critiques(rng, empty_plus=empty == "plus", empty_minus=empty == "minus")
+    theta = rng.normal(size=5)
+    check_gradient(lambda t: expected_all_loss(t, C, model), theta)
+    check_gradient(lambda t: expected_all_loss(t, C, model, l2=0.3), theta)
+
+
+@pytest.mark.parametrize("negatives", [False, True])
+@pytest.mark.parametrize("empty", [None, "plus", "minus"])
+def test_naive_gradient(rng, negatives, empty):
+    C = random_critiques(rng, empty_plus=empty == "plus", empty_minus=empty == "minus")
+    check_gradient(lambda t: naive_loss(t, C, negatives), rng.normal(size=5))
+
+
+def test_utility_and_combined_gradients(rng):
+    T = random_trajectories(rng, behaviour=rng.normal(size=5) * 0.5)
+    C = random_critiques(rng)
+    theta = rng.normal(size=5) * 0.5
+    check_gradient(lambda t: trajectory_utility(t, T), theta)
+    check_gradient(lambda t: trajectory_utility(t, T, l2=0.2), theta)
+    for lam in (0.0, 0.3, 1.0):
+        check_gradient(lambda t, lam=lam: combined_objective(t, lam, T, C, MODELS[1], l2=0.1),
+                       theta)
+
+
+def test_paper_model_loss_is_log_one_plus_minus(rng):
+    C = random_critiques(rng, M=30)
+    theta = rng.normal(size=5)
+    p = probs(theta, C.features, C.mask)
+    paper = -np.log(1 + (p * C.plus).sum(1) - (p * C.minus).sum(1)).sum()
+    value, _ = expected_all_loss(theta, C, UserModel(0.0, 0.0, 0.5))
+    # L = -sum log(0.5 (1 + pi(c+) - pi(c-))) = paper + M log 2
+    np.testing.assert_allclose(value, paper + len(C) * np.log(2), rtol=1e-12)
+
+
+def test_naive_loss_values(rng):
+    C = random_critiques(rng, M=30)
+    theta = rng.normal(size=5)
+    p = probs(theta, C.features, C.mask)
+    pp, pm = (p * C.plus).sum(1), (p * C.minus).sum(1)
+    has_p, has_m = C.plus.any(1), C.minus.any(1)
+    assert has_p.any() and has_m.any() and not has_p.all()
+    np.testing.assert_allclose(naive_loss(theta, C)[0], -np.log(pp[has_p]).sum())
+    np.testing.assert_allclose(naive_loss(theta, C, negatives=True)[0],
+                               -np.log(pp[has_p]).sum() - np.log(1 - pm[has_m]).sum())
+
+
+def _toy(theta_b, rng, J):
+    """One decision per trajectory, 3 actions with features eye(3) and reward = action."""
+    X = np.tile(np.eye(3), (J, 1, 1))
+    mask = np.ones((J, 3), bool)
+    a = sample(theta_b, X, mask, rng=rng)
+    logp = log_probs(theta_b, X, mask)[np.arange(J), a]
+    return TrajectorySet(X, mask, a, logp, np.arange(J + 1), a.astype(float))
+
+
+def test_importance_sampled_utility_is_unbiased_on_a_toy_problem(rng):
+    theta_b, theta = np.zeros(3), np.array([0.5, -1.0, 1.2])
+    truth = probs(theta, np.eye(3)[None], np.ones((1, 3), bool))[0] @ np.arange(3)
+    J, runs = 50, 2000
+    estimates = np.array([trajectory_utility(theta, _toy(theta_b, rng, J))[0]
+                          for _ in range(runs)])
+    # Self-normalised IS has O(1/J) bias; with J = 50 it is far below the tolerance,
+    # which is 4 standard errors of the mean of the runs.
+    tol = 4 * estimates.std(ddof=1) / np.sqrt(runs)
+    assert abs(estimates.mean() - truth) < tol, (estimates.mean(), truth, tol)
+
+
+def test_on_policy_utility_is_the_plain_average(rng):
+    theta = rng.normal(size=5)
+    T = random_trajectories(rng, J=20, behaviour=theta)
+    value, _, ess = trajectory_utility(theta, T, return_ess=True)
+    np.testing.assert_allclose(value, T.returns.mean(), rtol=1e-12)
+    np.testing.assert_allclose(ess, 20.0, rtol=1e-12)
+
+
+def test_long_trajectory_and_large_logits_stay_finite(rng):
+    T = random_trajectories(rng, J=2, max_len=1, behaviour=np.zeros(5))
+    N = 10000
+    X = rng.normal(size=(N, 6, 5))
+    mask = np.ones((N, 6), bool)
+    a = rng.integers(0, 6, N)
+    long = TrajectorySet(X, mask, a, np.full(N, -np.log(6)), [0, N // 2, N], [1.0, -1.0])
+    for theta in (rng.normal(size=5), rng.normal(size=5) * 300):
+        for t in (long, T):
+            value, grad, ess = trajectory_utility(theta, t, return_ess=True)
+            assert np.isfinite(value) and np.isfinite(grad).all() and 1 <= ess <= len(t)
+    C = random_critiques(rng, M=50)
+    theta = rng.normal(size=5)
+    theta *= 1e3 / np.abs(np.einsum("mad,d->ma", C.features, theta)).max()
+    for value, grad in (expected_all_loss(theta, C, UserModel(0.1, 0.1, 0.5)),
+                        naive_loss(theta, C, negatives=False),
+                        combined_objective(theta, 0.5, T, C, UserModel(0.1, 0.1, 0.5))):
+        assert np.isfinite(value) and np.isfinite(grad).all()
+
+
+def test_zero_likelihood_state_is_rejected():
+    X = np.zeros((2, 3, 2))
+    mask = np.array([[True, True, False], [True, True, True]])
+    plus = np.array([[True, False, False], [False, False, False]])
+    C = CritiqueSet(X, mask, plus, np.zeros((2, 3), bool))
+    # delta = 0: state 1 has no label, so every legal action has q = 0
+    with pytest.raises(ValueError, match="state 1: expected ALL likelihood is 0"):
+        expected_all_loss(np.zeros(2), C, UserModel(0.0, 0.0, 0.0))
+    minus = np.array([[False, False, False], [True, True, True]])
+    C = CritiqueSet(X, mask, np.zeros((2, 3), bool), minus)
+    with pytest.raises(ValueError, match="state 1: every legal action is in c-"):
+        naive_loss(np.zeros(2), C, negatives=True)
+
+
+def test_bad_arguments(rng):
+    C = random_critiques(rng)
+    with pytest.raises(ValueError, match="theta must have shape"):
+        expected_all_loss(np.zeros(4), C)
+    with pytest.raises(ValueError, match="lam must be in"):
+        combined_objective(np.zeros(5), 1.5, None, C)
+    with pytest.raises(ValueError, match="l2"):
+        naive_loss(np.zeros(5), C, l2=-1.0)
+
+
+def test_empty_sets_and_zero_weights(rng):
+    C, T = random_critiques(rng), random_trajectories(rng)
+    theta = rng.normal(size=5)
+    assert expected_all_loss(theta, C.prefix(0))[0] == 0.0
+    assert trajectory_utility(theta, T.prefix(0))[0] == 0.0
+    np.testing.assert_allclose(combined_objective(theta, 1.0, T, C)[0],
+                               trajectory_utility(theta, T)[0])
+    np.testing.assert_allclose(combined_objective(theta, 0.0, T, C)[0],
+                               -expected_all_loss(theta, C)[0])

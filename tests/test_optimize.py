@@ -1,0 +1,65 @@
+import numpy as np
+import pytest
+
+from critique import UserModel, fit, fit_ccp
+from critique.objectives import combined_objective, expected_all_loss
+from tests.conftest import random_critiques, random_trajectories
+
+L2 = 0.05
+
+
+def _agree(fit_loss: float, ccp_loss: float) -> None:
+    assert abs(fit_loss - ccp_loss) <= 1e-4 * abs(ccp_loss), (fit_loss, ccp_loss)
+    # "fit never worse", up to the accuracy of the conic solver inside CCP
+    assert fit_loss <= ccp_loss + 1e-9 * abs(ccp_loss), (fit_loss, ccp_loss)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_fit_and_ccp_agree_on_convex_instances(seed):
+    """One good label per state and q = 0 elsewhere: multinomial logistic regression."""
+    rng = np.random.default_rng(seed)
+    C = random_critiques(rng, M=25, A=6, d=4, empty_minus=True)
+    plus = np.zeros_like(C.plus)
+    plus[np.arange(len(C)), np.argmax(C.mask, axis=1)] = True
+    C = type(C)(C.features, C.mask, plus, C.minus)
+    model = UserModel(0.0, 0.0, 0.0)
+    a = fit(0.0, None, C, model, l2=L2, ftol=1e-14, gtol=1e-9)
+    b = fit_ccp(C, model, l2=L2, tol=1e-12, max_iter=2000)
+    assert a.converged and b.converged
+    np.testing.assert_allclose(-a.value, expected_all_loss(a.theta, C, model, l2=L2)[0])
+    _agree(-a.value, b.value)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_fit_and_ccp_share_their_optima(seed):
+    """The loss is not convex in general: from theta = 0 the two methods can end in
+    different local minima (in 4 of 40 random sets CCP found the lower one). Each must
+    still confirm the other's point: warm-started there, it stays at the same loss."""
+    rng = np.random.default_rng(seed)
+    C = random_critiques(rng, M=25, A=6, d=4)
+    model = [UserModel(), UserModel(0.1, 0.2, 0.3)][seed % 2]
+    a = fit(0.0, None, C, model, l2=L2, ftol=1e-14, gtol=1e-9)
+    b = fit_ccp(C, model, l2=L2, tol=1e-12, max_iter=2000)
+    assert a.converged and b.converged
+    from_b = fit(0.0, None, C, model, l2=L2, theta0=b.theta, ftol=1e-14, gtol=1e-9)
+    _agree(-from_b.value, b.value)
+    from_a = fit_ccp(C, model, l2=L2, theta0=a.theta, tol=1e-12, max_iter=2000)
+    _agree(-a.value, from_a.value)
+
+
+def test_fit_improves_from_a_warm_start(rng):
+    T = random_trajectories(rng, J=10)
+    C = random_critiques(rng)
+    theta0 = rng.normal(size=5)
+    res = fit(0.5, T, C, theta0=theta0, l2=0.1)
+    assert res.value >= combined_objective(theta0, 0.5, T, C, l2=0.1)[0]
+    np.testing.assert_allclose(res.value, combined_objective(res.theta, 0.5, T, C, l2=0.1)[0])
+    warm = fit(0.5, T, C, theta0=res.theta, l2=0.1)
+    assert warm.iterations <= 2
+
+
+def test_fit_errors():
+    with pytest.raises(ValueError, match="theta0"):
+        fit(0.5, None, None)
+    with pytest.raises(ValueError, match="theta0 must have shape"):
+        fit(0.5, None, random_critiques(np.random.default_rng(0)), theta0=np.zeros(3))

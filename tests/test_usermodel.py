@@ -1,0 +1,64 @@
+import numpy as np
+import pytest
+
+from critique import UserModel
+from critique.policy import probs
+from tests.conftest import random_critiques
+
+MODELS = [UserModel(), UserModel(0.1, 0.2, 0.3), UserModel(0.0, 0.0, 0.0), UserModel(1, 1, 1),
+          UserModel(0.3, 0.05, 0.9)]
+
+
+@pytest.mark.parametrize("model", MODELS, ids=str)
+def test_theorem1_equals_enumeration(rng, model):
+    C = random_critiques(rng, M=20, A=8, d=4)
+    p = probs(rng.normal(size=4) * 2, C.features, C.mask)
+    closed = model.expected_all_likelihood(p, C.plus, C.minus)
+    exact = model.expected_all_likelihood_exact(p, C.plus, C.minus)
+    np.testing.assert_allclose(closed, exact, rtol=1e-12, atol=1e-15)
+    # Theorem 1 as printed in the paper
+    pp, pm = (p * C.plus).sum(1), (p * C.minus).sum(1)
+    e, f, d = model.eps_plus, model.eps_minus, model.delta
+    np.testing.assert_allclose(closed, d + (1 - e - d) * pp + (f - d) * pm, rtol=1e-12,
+                               atol=1e-15)
+
+
+def test_membership_values():
+    plus = np.array([[True, False, False]])
+    minus = np.array([[False, True, False]])
+    q = UserModel(0.1, 0.2, 0.3).membership(plus, minus)
+    np.testing.assert_allclose(q, [[0.9, 0.2, 0.3]])
+
+
+def test_sample_sets_frequencies_match_membership(rng):
+    model = UserModel(0.15, 0.25, 0.4)
+    C = random_critiques(rng, M=5, A=6)
+    n = 20000
+    plus, minus = np.repeat(C.plus, n, 0), np.repeat(C.minus, n, 0)
+    draws = model.sample_sets(plus, minus, rng=rng).reshape(5, n, 6)
+    freq = draws.mean(axis=1)
+    q = model.membership(C.plus, C.minus)
+    assert np.all(np.abs(freq - q) <= 4 * np.sqrt(q * (1 - q) / n) + 1e-12), (freq, q)
+
+
+@pytest.mark.parametrize("field", ["eps_plus", "eps_minus", "delta"])
+@pytest.mark.parametrize("value", [-0.1, 1.5, float("nan"), "0.5", None])
+def test_parameters_outside_unit_interval_are_rejected(field, value):
+    with pytest.raises(ValueError, match=field):
+        UserModel(**{field: value})
+
+
+def test_frozen():
+    with pytest.raises(AttributeError):
+        UserModel().delta = 0.1  # type: ignore[misc]
+
+
+def test_label_errors():
+    plus = np.array([[True, False]])
+    with pytest.raises(ValueError, match="state 0, action 0 is in both"):
+        UserModel().membership(plus, plus)
+    with pytest.raises(ValueError, match="boolean"):
+        UserModel().membership(plus.astype(int), plus)
+    with pytest.raises(ValueError, match="A <= 12"):
+        z = np.zeros((1, 13), bool)
+        UserModel().expected_all_likelihood_exact(np.full((1, 13), 1 / 13), z, z)
