@@ -1,0 +1,385 @@
+"""Batched cycle-level engine of a 5-vs-5 footman battle (B battles at once, plain numpy).
+
+Slots 0-4 are the friendly units (the agent's), 5-9 the enemies (the built-in AI).
+One :func:`step` is one agent decision: the orders are applied, then 20 game
+cycles run. Rules per unit (facts from Wargus/Stratagus, see ``docs/battle.md``):
+
+* A unit is *ready* (acts) at the cycle stored in ``ready``. When ready it first
+  resolves its target: if it has none or the target is dead it picks one by the
+  built-in rule (:mod:`critique.battle.ai`, reaction range 4 for friends, 6 for
+  enemies); with none in range it idles and rescans 15 cycles later.
+* Target within range 1 (``isqrt(dx^2+dy^2) <= 1``, the 8 neighbours): a swing
+  starts. Its hit lands 10 cycles later (if the target still lives, whatever the
+  distance); the unit is ready again 25 cycles after the start. Swings are never
+  interrupted.
+* Otherwise it steps to a neighbouring tile (8-connected), entering it at once and
+  ready again 16 cycles later. The step goes toward a *goal tile*: the free tile
+  adjacent to the target nearest to the unit (squared distance; ties in the fixed
+  ``OFFSETS`` order), or the target's tile if none is free. Of the free neighbours
+  that strictly reduce the squared distance to the goal it takes the one that
+  reduces it most (ties in ``OFFSETS`` order). With none, or when it loses a
+  conflict, it is blocked and waits 10 cycles.
+* Damage per landed hit is ``max(6 - 2, 1) + 3 - r % 4`` (uniform on 4..7), with
+  ``r`` from the battle's own pre-drawn stream, consumed in slot order.
+* Death at HP <= 0: the tile is freed, the pending hit and all actions are gone.
+  The battle ends in the cycle where a side has no unit left.
+
+Order of events within a cycle: (1) all hits due land, simultaneously (damage
+drawn in slot order; deaths after all hits, so two units can kill each other); an
+idle unit hit by the other side targets its attacker (lowest slot if several) and
+acts in this cycle; (2) all ready units act, simultaneously: they see the
+occupancy after the deaths of step 1; a tile vacated in this cycle is still taken;
+when several units pick the same free tile the lowest slot gets it, the others are
+blocked.
+
+Cycles in which no unit is ready and no hit is due change nothing, so the loop
+jumps from one such event cycle to the next; ``tests/battle`` checks this against
+an independent cycle-by-cycle reference implementation.
+
+Orders at the start of a step: a legal order (living target, not itself) replaces
+the unit's target; an idle unit acts on it in that cycle, a busy one (mid-swing,
+mid-step, blocked) when it is next ready. Illegal orders (``-1``, dead target,
+itself, out of range) are ignored: the unit keeps its current behaviour.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from critique.battle import ai
+from critique.battle.maps import BattleMap
+
+__all__ = ["CYCLE_LIMIT", "KILL_BONUS", "BattleState", "StepOutcome", "legal_targets",
+           "start", "step"]
+
+SIDE, UNITS = 5, 10
+MAX_HP = 60
+DECISION_CYCLES = 20
+MOVE_CYCLES, BLOCKED_WAIT, SWING_CYCLES, HIT_CYCLE, RESCAN_CYCLES = 16, 10, 25, 10, 15
+BASIC_DAMAGE, ARMOR, PIERCING = 6, 2, 3
+CYCLE_LIMIT = 6000  # 200 s of game time = 300 decisions
+KILL_BONUS = 50.0
+STREAM = 256  # damage draws per battle; a battle lands at most 10 * 24 = 240 hits
+IDLE, MOVE, SWING, WAIT = 0, 1, 2, 3
+NEVER = np.int64(2**60)
+OFFSETS = np.array([[1, 0], [-1, 0], [0, 1], [0, -1], [1, 1], [1, -1], [-1, 1], [-1, -1]])
+
+
+def hit_damage(r: np.ndarray) -> np.ndarray:
+    """Stratagus's melee damage for random integers ``r``: uniform on 4..7 for footmen."""
+    d = max(BASIC_DAMAGE - ARMOR, 1) + PIERCING
+    return d - r % ((d + 2) // 2)
+
+
+@dataclass
+class BattleState:
+    """The state of ``B`` battles; every field has the batch as its first axis.
+
+    Attributes:
+        pos: ``(B, 10, 2)`` int64 tile ``[x, y]`` of each slot.
+        hp: ``(B, 10)`` int64 hit points (0 once dead).
+        alive: ``(B, 10)`` bool.
+        target: ``(B, 10)`` int64 current target slot, -1 for none.
+        mode: ``(B, 10)`` int8: 0 idle, 1 stepping, 2 swinging, 3 blocked.
+        ready: ``(B, 10)`` int64 cycle at which the unit next acts (``NEVER`` if dead).
+        hit_at: ``(B, 10)`` int64 cycle at which its pending hit lands, or ``NEVER``.
+        swing_target: ``(B, 10)`` int64 slot the pending hit will strike.
+        cycle: ``(B,)`` int64 game cycle of the battle's clock.
+        done: ``(B,)`` bool, the battle has ended.
+        grid: ``(B, height * width)`` int8 occupancy: slot + 1, 0 for a free tile.
+        damage: ``(B, 256)`` int8 the battle's damage stream.
+        hits: ``(B,)`` int64 how many draws of the stream have been used.
+        width: map width. height: map height. cycle_limit: truncation cycle.
+    """
+
+    pos: np.ndarray
+    hp: np.ndarray
+    alive: np.ndarray
+    target: np.ndarray
+    mode: np.ndarray
+    ready: np.ndarray
+    hit_at: np.ndarray
+    swing_target: np.ndarray
+    cycle: np.ndarray
+    done: np.ndarray
+    grid: np.ndarray
+    damage: np.ndarray
+    hits: np.ndarray
+    width: int
+    height: int
+    cycle_limit: int = CYCLE_LIMIT
+
+    @property
+    def batch(self) -> int:
+        """Number of battles ``B``."""
+        return self.hp.shape[0]
+
+    def _arrays(self) -> list[str]:
+        return [f.name for f in fields(self) if f.name not in ("width", "height", "cycle_limit")]
+
+    def take(self, index: np.ndarray | Sequence[int] | int) -> BattleState:
+        """A deep copy of the battles ``index`` (repeats allowed), as a new batch."""
+        index = np.atleast_1d(np.asarray(index, dtype=np.int64))
+        arrays = {name: getattr(self, name)[index].copy() for name in self._arrays()}
+        return BattleState(**arrays, width=self.width, height=self.height,
+                           cycle_limit=self.cycle_limit)
+
+    def copy(self) -> BattleState:
+        """A deep copy of the whole batch."""
+        return self.take(np.arange(self.batch))
+
+    def reseed(self, rngs: Sequence[np.random.Generator]) -> BattleState:
+        """Give every battle a fresh damage stream (for rollouts from a saved state).
+
+        Args:
+            rngs: one generator per battle.
+
+        Returns:
+            ``self``, with ``damage`` redrawn and ``hits`` reset to 0.
+        """
+        if len(rngs) != self.batch:
+            raise ValueError(f"rngs: need one generator per battle ({self.batch}); got {len(rngs)}")
+        self.damage = _streams(rngs)
+        self.hits = np.zeros(self.batch, dtype=np.int64)
+        return self
+
+    @staticmethod
+    def concat(states: Sequence[BattleState]) -> BattleState:
+        """Stack batches on the same map size into one."""
+        s0 = states[0]
+        if any((s.width, s.height) != (s0.width, s0.height) for s in states):
+            raise ValueError("states: all batches must have the same map size")
+        arrays = {n: np.concatenate([getattr(s, n) for s in states]) for n in s0._arrays()}
+        return BattleState(**arrays, width=s0.width, height=s0.height, cycle_limit=s0.cycle_limit)
+
+
+@dataclass(frozen=True)
+class StepOutcome:
+    """What one decision step did, per battle (all ``(B,)``).
+
+    Attributes:
+        reward: damage dealt to enemies - damage taken by friends (HP lost,
+            friendly fire included) + ``kill_bonus`` x (enemies killed - friends lost).
+        terminated: a side was wiped out in this step.
+        truncated: the cycle limit was reached with both sides standing.
+    """
+
+    reward: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+
+
+def _streams(rngs: Sequence[np.random.Generator]) -> np.ndarray:
+    return np.stack([hit_damage(g.integers(0, 2**15, STREAM)) for g in rngs]).astype(np.int8)
+
+
+def start(
+    maps: BattleMap | Sequence[BattleMap],
+    rngs: Sequence[np.random.Generator],
+    *,
+    cycle_limit: int = CYCLE_LIMIT,
+) -> BattleState:
+    """New battles at cycle 0: every unit idle, full HP, ready to scan at once.
+
+    Args:
+        maps: one map for all battles or one per battle (same width and height).
+        rngs: one generator per battle; each battle's randomness comes only from
+            its own generator, so results do not depend on the batch.
+        cycle_limit: truncation cycle (a multiple of 20).
+
+    Returns:
+        The ``BattleState`` of ``len(rngs)`` battles.
+    """
+    B = len(rngs)
+    maps = [maps] * B if isinstance(maps, BattleMap) else list(maps)
+    if len(maps) != B:
+        raise ValueError(f"maps: need one map or one per battle ({B}); got {len(maps)}")
+    if B == 0:
+        raise ValueError("rngs: need at least one battle")
+    W, H = maps[0].width, maps[0].height
+    if any((m.width, m.height) != (W, H) for m in maps):
+        raise ValueError("maps: all maps of a batch must have the same width and height")
+    if cycle_limit <= 0 or cycle_limit % DECISION_CYCLES:
+        raise ValueError(f"cycle_limit must be a positive multiple of 20; got {cycle_limit}")
+    placed = [m.placement() for m in maps]
+    pos = np.stack([p for p, _ in placed])
+    alive = np.stack([a for _, a in placed])
+    grid = np.zeros((B, H * W), dtype=np.int8)
+    b, u = np.nonzero(alive)
+    grid[b, pos[b, u, 1] * W + pos[b, u, 0]] = u + 1
+    full = np.full((B, UNITS), NEVER)
+    return BattleState(
+        pos=pos, hp=np.where(alive, MAX_HP, 0).astype(np.int64), alive=alive,
+        target=np.full((B, UNITS), -1, dtype=np.int64), mode=np.zeros((B, UNITS), np.int8),
+        ready=np.where(alive, 0, NEVER), hit_at=full.copy(),
+        swing_target=np.full((B, UNITS), -1, dtype=np.int64), cycle=np.zeros(B, np.int64),
+        done=np.zeros(B, dtype=bool), grid=grid, damage=_streams(rngs),
+        hits=np.zeros(B, dtype=np.int64), width=W, height=H, cycle_limit=cycle_limit)
+
+
+def legal_targets(state: BattleState) -> np.ndarray:
+    """``(B, 5, 10)`` bool: friendly unit u may attack slot k (both alive, k != u, not done)."""
+    m = state.alive[:, :SIDE, None] & state.alive[:, None, :] & ~state.done[:, None, None]
+    m[:, np.arange(SIDE), np.arange(SIDE)] = False
+    return m
+
+
+def step(state: BattleState, actions: np.ndarray, *, kill_bonus: float = KILL_BONUS,
+         ) -> StepOutcome:
+    """Apply one decision and run 20 game cycles, in place.
+
+    Args:
+        state: the battles; ended battles are left unchanged (reward 0).
+        actions: ``(B, 5)`` int target slot per friendly unit (illegal ones ignored).
+        kill_bonus: reward per enemy killed (and penalty per friend lost).
+
+    Returns:
+        The :class:`StepOutcome` of this step.
+    """
+    s = state
+    actions = np.asarray(actions)
+    if actions.shape != (s.batch, SIDE) or not np.issubdtype(actions.dtype, np.integer):
+        raise ValueError(f"actions must be ({s.batch}, {SIDE}) integers; got {actions.shape} "
+                         f"{actions.dtype}")
+    running = ~s.done
+    a = np.clip(actions, 0, UNITS - 1)
+    valid = (actions == a) & np.take_along_axis(legal_targets(s), a[..., None], 2)[..., 0]
+    s.target[:, :SIDE] = np.where(valid, a, s.target[:, :SIDE])
+    wake = valid & (s.mode[:, :SIDE] == IDLE)
+    s.ready[:, :SIDE] = np.where(wake, s.cycle[:, None], s.ready[:, :SIDE])
+    hp0, alive0 = s.hp.copy(), s.alive.copy()
+    _advance(s, DECISION_CYCLES)
+    s.cycle += np.where(running, DECISION_CYCLES, 0)
+    lost = hp0 - s.hp
+    killed = alive0 & ~s.alive
+    reward = (lost[:, SIDE:].sum(1) - lost[:, :SIDE].sum(1)
+              + kill_bonus * (killed[:, SIDE:].sum(1) - killed[:, :SIDE].sum(1)))
+    terminated = running & s.done
+    truncated = running & ~s.done & (s.cycle >= s.cycle_limit)
+    if truncated.any():
+        s.done |= truncated
+        s.ready[truncated] = NEVER
+        s.hit_at[truncated] = NEVER
+    return StepOutcome(reward.astype(np.float64), terminated, truncated)
+
+
+def _advance(s: BattleState, n: int) -> None:
+    """Run ``n`` cycles, jumping between cycles with events."""
+    t0 = s.cycle[:, None]
+    while True:
+        o = (np.minimum(s.ready, s.hit_at) - t0).min()
+        if o >= n:
+            return
+        now = t0 + o
+        due = s.hit_at == now
+        if due.any():
+            _land_hits(s, *np.nonzero(due), s.cycle + o)
+        acting = s.ready == now
+        if acting.any():
+            _act(s, *np.nonzero(acting), s.cycle + o)
+
+
+def _land_hits(s: BattleState, b: np.ndarray, u: np.ndarray, now: np.ndarray) -> None:
+    k = s.swing_target[b, u]
+    s.hit_at[b, u] = NEVER
+    ok = s.alive[b, k]
+    b, u, k = b[ok], u[ok], k[ok]
+    if not len(b):
+        return
+    rank = np.arange(len(b)) - np.searchsorted(b, b)  # b is sorted: rank of the hit in its battle
+    dmg = s.damage[b, (s.hits[b] + rank) % STREAM].astype(np.int64)
+    np.add.at(s.hits, b, 1)
+    np.subtract.at(s.hp, (b, k), dmg)
+    # Retaliation: an idle victim of the other side takes its lowest-slot attacker.
+    kt = s.target[b, k]
+    rv = (((u < SIDE) != (k < SIDE)) & (s.mode[b, k] == IDLE) & (s.hp[b, k] > 0)
+          & ((kt < 0) | ~s.alive[b, np.maximum(kt, 0)]))
+    if rv.any():
+        rb, ru, rk = b[rv], u[rv], k[rv]
+        _, first = np.unique(rb * UNITS + rk, return_index=True)
+        rb, ru, rk = rb[first], ru[first], rk[first]
+        s.target[rb, rk] = ru
+        s.ready[rb, rk] = now[rb]
+    dead = s.alive[b, k] & (s.hp[b, k] <= 0)
+    if not dead.any():
+        return
+    db, dk = b[dead], k[dead]
+    s.hp[db, dk] = 0
+    s.alive[db, dk] = False
+    s.grid[db, s.pos[db, dk, 1] * s.width + s.pos[db, dk, 0]] = 0
+    s.ready[db, dk] = NEVER
+    s.hit_at[db, dk] = NEVER
+    s.mode[db, dk] = IDLE
+    s.target[db, dk] = -1
+    db = np.unique(db)
+    over = db[~s.alive[db, :SIDE].any(1) | ~s.alive[db, SIDE:].any(1)]
+    if len(over):
+        s.done[over] = True
+        s.ready[over] = NEVER
+        s.hit_at[over] = NEVER
+
+
+def _act(s: BattleState, b: np.ndarray, u: np.ndarray, now: np.ndarray) -> None:
+    k = s.target[b, u]
+    lost = (k < 0) | ~s.alive[b, np.maximum(k, 0)]
+    if lost.any():
+        reach = np.where(u[lost] < SIDE, ai.REACT_FRIEND, ai.REACT_ENEMY)
+        k[lost] = ai.nearest_opponent(s.pos, s.hp, s.alive, b[lost], u[lost], reach)
+        s.target[b[lost], u[lost]] = k[lost]
+    t = now[b]
+    idle = k < 0
+    if idle.any():
+        s.mode[b[idle], u[idle]] = IDLE
+        s.ready[b[idle], u[idle]] = t[idle] + RESCAN_CYCLES
+        b, u, k, t = b[~idle], u[~idle], k[~idle], t[~idle]
+    p, q = s.pos[b, u], s.pos[b, k]
+    near = ((p - q) ** 2).sum(1) < 4
+    if near.any():
+        sb, su = b[near], u[near]
+        s.mode[sb, su] = SWING
+        s.hit_at[sb, su] = t[near] + HIT_CYCLE
+        s.swing_target[sb, su] = k[near]
+        s.ready[sb, su] = t[near] + SWING_CYCLES
+    far = ~near
+    if far.any():
+        _move(s, b[far], u[far], p[far], q[far], t[far])
+
+
+def _free(s: BattleState, b: np.ndarray, tiles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(n, 8)`` free-and-on-map flags and flat indices of ``(n, 8, 2)`` tiles."""
+    x, y = tiles[..., 0], tiles[..., 1]
+    on = (x >= 0) & (x < s.width) & (y >= 0) & (y < s.height)
+    flat = np.where(on, y * s.width + x, 0)
+    return on & (s.grid[b[:, None], flat] == 0), flat
+
+
+def _move(s: BattleState, b: np.ndarray, u: np.ndarray, p: np.ndarray, q: np.ndarray,
+          t: np.ndarray) -> None:
+    n = np.arange(len(b))
+    goals = q[:, None, :] + OFFSETS
+    free, _ = _free(s, b, goals)
+    gd = np.where(free, ((goals - p[:, None, :]) ** 2).sum(2), NEVER)
+    goal = np.where(free.any(1)[:, None], goals[n, gd.argmin(1)], q)
+    nbs = p[:, None, :] + OFFSETS
+    free, flat = _free(s, b, nbs)
+    cur = ((p - goal) ** 2).sum(1)
+    nd = ((nbs - goal[:, None, :]) ** 2).sum(2)
+    ok = free & (nd < cur[:, None])
+    best = np.where(ok, nd, NEVER).argmin(1)
+    go = ok[n, best]
+    key = np.where(go, b * s.grid.shape[1] + flat[n, best], -1 - n)
+    _, first = np.unique(key, return_index=True)  # movers are in (battle, slot) order
+    win = np.zeros(len(b), dtype=bool)
+    win[first] = go[first]
+    mb, mu, dest = b[win], u[win], nbs[n[win], best[win]]
+    s.grid[mb, p[win, 1] * s.width + p[win, 0]] = 0
+    s.grid[mb, dest[:, 1] * s.width + dest[:, 0]] = mu + 1
+    s.pos[mb, mu] = dest
+    s.mode[mb, mu] = MOVE
+    s.ready[mb, mu] = t[win] + MOVE_CYCLES
+    lb, lu = b[~win], u[~win]
+    s.mode[lb, lu] = WAIT
+    s.ready[lb, lu] = t[~win] + BLOCKED_WAIT

@@ -1,0 +1,114 @@
+"""Friendly-side policies for :func:`critique.battle.run`: log-linear, built-in, focus fire.
+
+A policy is a callable ``policy(state, X, mask, uniforms) -> (actions, logp)``:
+
+* ``state``: the :class:`~critique.battle.engine.BattleState` of ``B`` battles,
+* ``X`` ``(B, 5, 10, 27)`` features and ``mask`` ``(B, 5, 10)`` legal targets,
+* ``uniforms`` ``(B, 5)`` floats in [0, 1), one per friendly slot, drawn from each
+  battle's own stream (so a battle's actions never depend on the other battles),
+
+and returns ``actions`` ``(B, 5)`` int64 (ignored where the mask row is empty) and
+``logp`` ``(B, 5)`` float64, the log-probability of each action under the policy
+(0 for the deterministic reference policies).
+
+The reference policies of the paper's premise:
+
+* ``log_linear(np.zeros(27))``: uniform random over legal targets,
+* ``builtin``: the game's default behaviour driving the friendly side
+  (:func:`critique.battle.ai.builtin_actions`),
+* ``focus_fire``: a hand-written expert that concentrates the team's attacks.
+  Before contact (no enemy within distance 6 of any friend) every friend heads
+  for the enemy nearest to it by squared distance, so the team arrives in
+  formation. After contact every friend attacks the *team target*, the living
+  enemy with the lowest HP (ties: smallest summed tile distance to the living
+  friends, then lowest slot), except that a friend with an enemy on a
+  neighbouring tile attacks the weakest such enemy (reachable now) instead of
+  walking away from it. The literal rule "everyone attacks the team target at
+  all times" crowds the friends around one enemy and loses on ``map1`` (see
+  ``docs/battle.md``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from critique.battle import ai
+from critique.battle.engine import SIDE, BattleState
+from critique.policy import log_probs
+
+__all__ = ["Policy", "builtin", "focus_fire", "focus_fire_actions", "log_linear"]
+
+_NONE = np.iinfo(np.int64).max
+
+Policy = Callable[[BattleState, np.ndarray, np.ndarray, np.ndarray],
+                  tuple[np.ndarray, np.ndarray]]
+
+
+def log_linear(theta: np.ndarray, temperature: float = 1.0) -> Policy:
+    """The paper's shared log-linear policy ``pi(k | s, u) ∝ exp(f(s, u, k) . theta / T)``.
+
+    Every living friendly unit draws its target by inverse CDF on its uniform,
+    the same rule as :func:`critique.policy.sample`, from
+    :func:`critique.policy.log_probs` at ``theta / temperature``.
+
+    Args:
+        theta: ``(27,)`` parameters.
+        temperature: positive; the logits are divided by it.
+
+    Returns:
+        A :data:`Policy`.
+    """
+    theta = np.asarray(theta, dtype=np.float64)
+    if not (np.isfinite(temperature) and temperature > 0):
+        raise ValueError(f"temperature must be a positive finite number; got {temperature}")
+    scaled = theta / temperature
+
+    def policy(state: BattleState, X: np.ndarray, mask: np.ndarray, uniforms: np.ndarray,
+               ) -> tuple[np.ndarray, np.ndarray]:
+        B, S, A, _ = X.shape
+        actions = np.zeros((B, S), dtype=np.int64)
+        logp = np.zeros((B, S))
+        rows = mask.any(-1)
+        if rows.any():
+            lp = log_probs(scaled, X[rows], mask[rows])
+            cdf = np.cumsum(np.exp(lp), axis=1)
+            a = (cdf <= (uniforms[rows] * cdf[:, -1])[:, None]).sum(1)
+            last_legal = A - 1 - np.argmax(mask[rows][:, ::-1], axis=1)
+            a = np.minimum(a, last_legal)
+            actions[rows] = a
+            logp[rows] = lp[np.arange(len(a)), a]
+        return actions, logp
+
+    return policy
+
+
+def builtin(state: BattleState, X: np.ndarray, mask: np.ndarray, uniforms: np.ndarray,
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """The built-in behaviour for the friendly side (deterministic, ``logp = 0``)."""
+    return ai.builtin_actions(state), np.zeros(mask.shape[:2])
+
+
+def focus_fire_actions(state: BattleState) -> np.ndarray:
+    """``(B, 5)`` targets of the focus-fire expert (module docstring); ``-1`` if no enemy lives."""
+    alive_f, alive_e = state.alive[:, :SIDE], state.alive[:, SIDE:]
+    d = state.pos[:, :SIDE, None, :] - state.pos[:, None, SIDE:, :]  # (B, 5 friends, 5 enemies)
+    d2 = (d * d).sum(-1)
+    dist = ai.isqrt(d2)
+    live = alive_f[:, :, None] & alive_e[:, None, :]
+    slot = np.arange(SIDE)
+    total = (dist * alive_f[:, :, None]).sum(1)  # (B, 5 enemies)
+    team = np.where(alive_e, (state.hp[:, SIDE:] * 4096 + total) * 16 + slot, _NONE).argmin(1)
+    ahead = np.where(live, d2 * 16 + slot, _NONE).argmin(2)  # (B, 5) nearest by squared distance
+    contact = ((dist <= ai.REACT_ENEMY) & live).any((1, 2))
+    choice = np.where(contact[:, None], team[:, None], ahead)
+    adjacent = np.where((dist <= 1) & live, state.hp[:, None, SIDE:] * 16 + slot, _NONE)
+    choice = np.where((adjacent < _NONE).any(2), adjacent.argmin(2), choice)
+    return np.where(alive_f & alive_e.any(1)[:, None], SIDE + choice, -1)
+
+
+def focus_fire(state: BattleState, X: np.ndarray, mask: np.ndarray, uniforms: np.ndarray,
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """The focus-fire expert as a :data:`Policy` (deterministic, ``logp = 0``)."""
+    return focus_fire_actions(state), np.zeros(mask.shape[:2])
