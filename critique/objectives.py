@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from critique.data import CritiqueSet, TrajectorySet
-from critique.policy import log_softmax, masked_logits
+from critique.policy import log_softmax, masked_logits, softmax_parts
 from critique.usermodel import PAPER_USER_MODEL, UserModel
 
 __all__ = [
@@ -163,12 +163,14 @@ def importance_weights(theta: np.ndarray, trajectories: TrajectorySet) -> np.nda
 def _utility_parts(
     theta: np.ndarray, T: TrajectorySet
 ) -> tuple[np.ndarray, np.ndarray]:
-    lp = log_softmax(masked_logits(theta, T.features, T.mask))
-    rows = np.arange(T.n_decisions)
-    logp = np.bincount(T.trajectory_index, lp[rows, T.actions], minlength=len(T))
+    """``log wbar (J,)`` and the policy's probabilities ``(N, A)`` at every decision."""
+    N, A = T.mask.shape
+    z = (_flat(T.features) @ theta).reshape(N, A)
+    lse, p = softmax_parts(z, T.mask)
+    logp = np.bincount(T.trajectory_index, z[np.arange(N), T.actions] - lse, minlength=len(T))
     lw = logp - T.behaviour_logp_total
     top = lw.max()
-    return lw - (top + np.log(np.exp(lw - top).sum())), lp
+    return lw - (top + np.log(np.exp(lw - top).sum())), p
 
 
 def trajectory_utility(
@@ -198,11 +200,12 @@ def trajectory_utility(
     if len(trajectories) == 0:
         return (float(value), grad, 0.0) if return_ess else (float(value), grad)
     T = trajectories
-    log_wbar, lp = _utility_parts(theta, T)
+    log_wbar, p = _utility_parts(theta, T)
     wbar = np.exp(log_wbar)
     U = float(wbar @ T.returns)
     c = (wbar * (T.returns - U))[T.trajectory_index]  # (N,) coefficient of each decision
-    G = -c[:, None] * np.exp(lp)
+    G = p
+    G *= -c[:, None]
     G[np.arange(T.n_decisions), T.actions] += c
     value, grad = value + U, grad + G.ravel() @ _flat(T.features)
     if return_ess:

@@ -1,0 +1,85 @@
+"""Benchmark of the learning core: objective evaluation, one fit, a lambda sweep.
+
+Workload (fixed seed): 100 trajectories x 200 decisions (N = 20,000, A = 10,
+d = 27, about 20% of actions masked) and 115 critique states. Returns depend
+on the actions taken, so the fits have something to find.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from critique import CritiqueSet, TrajectorySet, UserModel, fit
+from critique.objectives import combined_objective
+from critique.policy import log_probs, sample
+
+LAMBDAS = np.linspace(0.0, 1.0, 11)
+
+
+def workload(seed: int = 0) -> tuple[TrajectorySet, CritiqueSet]:
+    """The benchmark's data sets."""
+    rng = np.random.default_rng(seed)
+    J, L, A, d, M = 100, 200, 10, 27, 115
+    N = J * L
+    X = rng.random((N, A, d))
+    mask = rng.random((N, A)) > 0.2
+    mask[np.arange(N), rng.integers(0, A, N)] = True
+    a = sample(np.zeros(d), X, mask, rng=rng)
+    logp = log_probs(np.zeros(d), X, mask)[np.arange(N), a]
+    good = X[np.arange(N), a] @ rng.normal(size=d)
+    returns = good.reshape(J, L).sum(axis=1) + rng.normal(size=J)
+    T = TrajectorySet(X, mask, a, logp, np.arange(0, N + 1, L), returns)
+    Xc = rng.random((M, A, d))
+    mc = rng.random((M, A)) > 0.2
+    mc[:, 0] = True
+    plus = np.zeros((M, A), bool)
+    plus[np.arange(M), np.argmax(mc, axis=1)] = True
+    minus = mc & ~plus & (rng.random((M, A)) < 0.15)
+    return T, CritiqueSet(Xc, mc, plus, minus)
+
+
+def _median_time(f, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        f()
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
+def sweep(T: TrajectorySet, C: CritiqueSet, model: UserModel, theta0: np.ndarray) -> int:
+    """Fit the 11 lambdas from 0 to 1, each warm-started from the previous; total iterations."""
+    theta, iterations = theta0, 0
+    for lam in LAMBDAS:
+        res = fit(float(lam), T, C, model, theta0=theta, l2=1e-2)
+        theta, iterations = res.theta, iterations + res.iterations
+    return iterations
+
+
+def run(repeats: int = 7) -> dict:
+    """Measure; returns a dict of medians in seconds plus context."""
+    T, C = workload()
+    model = UserModel()
+    theta = np.zeros(T.features.shape[2])
+    vg = _median_time(lambda: combined_objective(theta, 0.5, T, C, model), repeats * 3)
+    cold = fit(0.5, T, C, model, l2=1e-2)
+    t_cold = _median_time(lambda: fit(0.5, T, C, model, l2=1e-2), repeats)
+    t_sweep = _median_time(lambda: sweep(T, C, model, theta), repeats)
+    X = T.features
+    t_pass = _median_time(lambda: X.reshape(-1, X.shape[2]) @ theta, repeats * 3)
+    return {
+        "workload": {"trajectories": len(T), "decisions": T.n_decisions, "actions": 10,
+                     "features": 27, "critique_states": len(C),
+                     "feature_bytes": int(X.nbytes)},
+        "value_and_grad_s": vg,
+        "one_feature_pass_s": t_pass,
+        "value_and_grad_in_feature_passes": vg / t_pass,
+        "cold_fit_s": t_cold,
+        "cold_fit_iterations": cold.iterations,
+        "cold_fit_evaluations": cold.evaluations,
+        "sweep_11_lambdas_s": t_sweep,
+        "sweep_iterations": sweep(T, C, model, theta),
+        "targets": {"value_and_grad_s": 0.010, "cold_fit_s": 0.3, "sweep_11_lambdas_s": 1.5},
+    }

@@ -1,0 +1,52 @@
+"""`make bench`: run every benchmark on one core and write benchmarks/results.json.
+
+BLAS threads are pinned to 1 before numpy is imported, so the figures are
+per-core figures whatever the machine.
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_var] = "1"
+
+import importlib  # noqa: E402
+import json  # noqa: E402
+import platform  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+SUITES = ("bench_core", "bench_battle")
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    with os.fdopen(fd, "w") as fh:
+        fh.write(text)
+    os.replace(tmp, path)
+
+
+def main() -> None:
+    results = {"python": platform.python_version(), "numpy": np.__version__,
+               "machine": platform.machine(), "cpus": os.cpu_count(), "threads": 1}
+    for name in SUITES:
+        if not (HERE / f"{name}.py").exists():
+            continue
+        print(f"running {name} ...", flush=True)
+        results[name] = importlib.import_module(name).run()
+    _atomic_write(HERE / "results.json", json.dumps(results, indent=2) + "\n")
+    for name in SUITES:
+        for key, value in results.get(name, {}).items():
+            if isinstance(value, float):
+                print(f"{name:13s} {key:34s} {value:12.4g}")
+    print(f"written {HERE / 'results.json'}")
+
+
+if __name__ == "__main__":
+    main()

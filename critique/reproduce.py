@@ -1,0 +1,86 @@
+"""`make reproduce`: regenerate every notebook, table and figure.
+
+Executes every ``notebooks/NN_topic.ipynb`` in place with nbclient, in full mode
+(``QUICK = False``), so the committed notebooks carry the outputs of a full run;
+the notebooks write ``figures/`` and ``data/results/``. Prints what it ran and
+how long each step took.
+
+Parameters are injected as papermill does: a new cell, tagged
+``injected-parameters``, right after the cell tagged ``parameters``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+KERNEL = "critique"
+
+
+def inject_parameters(nb, parameters: dict) -> None:
+    """Insert a cell assigning ``parameters`` after the cell tagged ``parameters``.
+
+    Raises:
+        ValueError: if the notebook has no cell tagged ``parameters``.
+    """
+    import nbformat
+
+    tagged = [i for i, c in enumerate(nb.cells) if "parameters" in c.metadata.get("tags", [])]
+    if not tagged:
+        raise ValueError("notebook has no cell tagged 'parameters'")
+    source = "\n".join(f"{k} = {v!r}" for k, v in parameters.items())
+    cell = nbformat.v4.new_code_cell(source, metadata={"tags": ["injected-parameters"]})
+    nb.cells = [c for c in nb.cells if "injected-parameters" not in c.metadata.get("tags", [])]
+    nb.cells.insert(tagged[0] + 1, cell)
+
+
+def execute_notebook(path: Path, out: Path, parameters: dict, timeout: int = 1800) -> float:
+    """Execute ``path`` with ``parameters`` and write the executed notebook to ``out`` atomically.
+
+    Returns:
+        The wall time in seconds.
+    """
+    import nbformat
+    from nbclient import NotebookClient
+
+    nb = nbformat.read(path, as_version=4)
+    inject_parameters(nb, parameters)
+    start = time.perf_counter()
+    NotebookClient(nb, timeout=timeout, kernel_name=KERNEL,
+                   resources={"metadata": {"path": str(path.parent)}}).execute()
+    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
+    with os.fdopen(fd, "w", encoding="utf-8") as fh:
+        nbformat.write(nb, fh)
+    os.replace(tmp, out)
+    return time.perf_counter() - start
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m critique.reproduce", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--quick", action="store_true", help="run the notebooks in QUICK mode")
+    parser.add_argument("--seed", type=int, default=0, help="the notebooks' SEED (default 0)")
+    args = parser.parse_args(argv)
+    notebooks = sorted((ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
+    if not notebooks:
+        print("make reproduce: there are no notebooks yet (notebooks/NN_topic.ipynb); "
+              "nothing to regenerate.")
+        return 0
+    total = 0.0
+    for path in notebooks:
+        print(f"executing {path.relative_to(ROOT)} ...", flush=True)
+        seconds = execute_notebook(path, path, {"QUICK": args.quick, "SEED": args.seed,
+                                                "OUT_DIR": str(ROOT)})
+        total += seconds
+        print(f"  done in {seconds:.1f} s", flush=True)
+    print(f"make reproduce: executed {len(notebooks)} notebook(s) in {total:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
