@@ -4,15 +4,22 @@ See ``docs/battle.md`` for the rules, maps, features, reward and score, and the
 measured scores of the reference policies.
 """
 
+import gymnasium
+
 from critique.battle.engine import BattleState, StepOutcome, legal_targets, start, step
+from critique.battle.env import ENV_ID, BattleEnv
 from critique.battle.features import FEATURE_NAMES, N_FEATURES, features
 from critique.battle.maps import MAP1, MAP2, BattleMap, get_map, load_map, random_map
 from critique.battle.policies import builtin, focus_fire, log_linear
+from critique.battle.render import draw_frame, rgb_frame
 from critique.battle.simulate import SimulationResult, run, score, simulate, summarize
 
+if ENV_ID not in gymnasium.registry:
+    gymnasium.register(id=ENV_ID, entry_point="critique.battle.env:BattleEnv")
+
 __all__ = [
-    "FEATURE_NAMES", "MAP1", "MAP2", "N_FEATURES", "BattleMap", "BattleState",
-    "SimulationResult", "StepOutcome", "builtin", "features", "focus_fire", "get_map",
-    "legal_targets", "load_map", "log_linear", "random_map", "run", "score", "simulate",
-    "start", "step", "summarize",
+    "ENV_ID", "FEATURE_NAMES", "MAP1", "MAP2", "N_FEATURES", "BattleEnv", "BattleMap",
+    "BattleState", "SimulationResult", "StepOutcome", "builtin", "draw_frame", "features",
+    "focus_fire", "get_map", "legal_targets", "load_map", "log_linear", "random_map", "rgb_frame",
+    "run", "score", "simulate", "start", "step", "summarize",
 ]

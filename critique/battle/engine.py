@@ -52,7 +52,7 @@ import numpy as np
 from critique.battle import ai
 from critique.battle.maps import BattleMap
 
-__all__ = ["CYCLE_LIMIT", "KILL_BONUS", "BattleState", "StepOutcome", "legal_targets",
+__all__ = ["CYCLE_LIMIT", "KILL_BONUS", "BattleState", "StepOutcome", "advance", "legal_targets",
            "start", "step"]
 
 SIDE, UNITS = 5, 10
@@ -251,8 +251,7 @@ def step(state: BattleState, actions: np.ndarray, *, kill_bonus: float = KILL_BO
     wake = valid & (s.mode[:, :SIDE] == IDLE)
     s.ready[:, :SIDE] = np.where(wake, s.cycle[:, None], s.ready[:, :SIDE])
     hp0, alive0 = s.hp.copy(), s.alive.copy()
-    _advance(s, DECISION_CYCLES)
-    s.cycle += np.where(running, DECISION_CYCLES, 0)
+    advance(s, DECISION_CYCLES)
     lost = hp0 - s.hp
     killed = alive0 & ~s.alive
     reward = (lost[:, SIDE:].sum(1) - lost[:, :SIDE].sum(1)
@@ -266,13 +265,19 @@ def step(state: BattleState, actions: np.ndarray, *, kill_bonus: float = KILL_BO
     return StepOutcome(reward.astype(np.float64), terminated, truncated)
 
 
-def _advance(s: BattleState, n: int) -> None:
-    """Run ``n`` cycles, jumping between cycles with events."""
+def advance(state: BattleState, cycles: int) -> None:
+    """Run ``cycles`` game cycles without new orders, in place (ended battles stay put).
+
+    Jumps from one cycle with an event (a unit ready or a hit due) to the next;
+    nothing changes in the cycles between.
+    """
+    s = state
+    running = ~s.done
     t0 = s.cycle[:, None]
     while True:
         o = (np.minimum(s.ready, s.hit_at) - t0).min()
-        if o >= n:
-            return
+        if o >= cycles:
+            break
         now = t0 + o
         due = s.hit_at == now
         if due.any():
@@ -280,6 +285,7 @@ def _advance(s: BattleState, n: int) -> None:
         acting = s.ready == now
         if acting.any():
             _act(s, *np.nonzero(acting), s.cycle + o)
+    s.cycle += np.where(running, cycles, 0)
 
 
 def _land_hits(s: BattleState, b: np.ndarray, u: np.ndarray, now: np.ndarray) -> None:

@@ -89,10 +89,10 @@ class BattleMap:
         """Engine slots of this map.
 
         Returns:
-            ``pos`` ``(10, 2)`` int64 start tiles ``[x, y]`` (``[0, 0]`` in empty
+            ``pos`` ``(10, 2)`` int64 start tiles ``[x, y]`` (``[-1, -1]`` in empty
             slots) and ``present`` ``(10,)`` bool, False in empty slots.
         """
-        pos = np.zeros((2 * SIDE, 2), dtype=np.int64)
+        pos = np.full((2 * SIDE, 2), -1, dtype=np.int64)
         present = np.zeros(2 * SIDE, dtype=bool)
         for offset, units in ((0, self.friends), (SIDE, self.enemies)):
             for i, p in enumerate(units):
