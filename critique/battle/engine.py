@@ -53,7 +53,7 @@ from critique.battle import ai
 from critique.battle.maps import BattleMap
 
 __all__ = ["CYCLE_LIMIT", "KILL_BONUS", "BattleState", "StepOutcome", "advance", "legal_targets",
-           "start", "step"]
+           "order", "start", "step"]
 
 SIDE, UNITS = 5, 10
 MAX_HP = 60
@@ -227,9 +227,29 @@ def legal_targets(state: BattleState) -> np.ndarray:
     return m
 
 
+def order(state: BattleState, actions: np.ndarray) -> None:
+    """Give every living friendly unit its ordered target, in place (module docstring).
+
+    Args:
+        state: the battles.
+        actions: ``(B, 5)`` int target slot per friendly unit; illegal orders
+            (``-1``, out of range, itself, a dead target, an ended battle) are ignored.
+    """
+    s = state
+    actions = np.asarray(actions)
+    if actions.shape != (s.batch, SIDE) or not np.issubdtype(actions.dtype, np.integer):
+        raise ValueError(f"actions must be ({s.batch}, {SIDE}) integers; got {actions.shape} "
+                         f"{actions.dtype}")
+    a = np.clip(actions, 0, UNITS - 1)
+    valid = (actions == a) & np.take_along_axis(legal_targets(s), a[..., None], 2)[..., 0]
+    s.target[:, :SIDE] = np.where(valid, a, s.target[:, :SIDE])
+    wake = valid & (s.mode[:, :SIDE] == IDLE)
+    s.ready[:, :SIDE] = np.where(wake, s.cycle[:, None], s.ready[:, :SIDE])
+
+
 def step(state: BattleState, actions: np.ndarray, *, kill_bonus: float = KILL_BONUS,
          ) -> StepOutcome:
-    """Apply one decision and run 20 game cycles, in place.
+    """One decision: :func:`order`, then :func:`advance` 20 cycles, in place.
 
     Args:
         state: the battles; ended battles are left unchanged (reward 0).
@@ -240,16 +260,8 @@ def step(state: BattleState, actions: np.ndarray, *, kill_bonus: float = KILL_BO
         The :class:`StepOutcome` of this step.
     """
     s = state
-    actions = np.asarray(actions)
-    if actions.shape != (s.batch, SIDE) or not np.issubdtype(actions.dtype, np.integer):
-        raise ValueError(f"actions must be ({s.batch}, {SIDE}) integers; got {actions.shape} "
-                         f"{actions.dtype}")
     running = ~s.done
-    a = np.clip(actions, 0, UNITS - 1)
-    valid = (actions == a) & np.take_along_axis(legal_targets(s), a[..., None], 2)[..., 0]
-    s.target[:, :SIDE] = np.where(valid, a, s.target[:, :SIDE])
-    wake = valid & (s.mode[:, :SIDE] == IDLE)
-    s.ready[:, :SIDE] = np.where(wake, s.cycle[:, None], s.ready[:, :SIDE])
+    order(s, actions)
     hp0, alive0 = s.hp.copy(), s.alive.copy()
     advance(s, DECISION_CYCLES)
     lost = hp0 - s.hp
