@@ -1,0 +1,34 @@
+"""The paper's premise on both maps over 200 seeded battles: focus fire wins, random loses."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import critique.battle as cb
+
+
+@pytest.mark.parametrize("map_name", ["map1", "map2"])
+def test_focus_fire_wins_and_random_loses(map_name):
+    seed = {"map1": 2010, "map2": 2011}[map_name]
+    focus = cb.run(cb.focus_fire, map_name, 200, np.random.default_rng(seed))
+    random = cb.run(cb.log_linear(np.zeros(27)), map_name, 200, np.random.default_rng(seed))
+    f_mean, f_lo, _ = cb.summarize(focus.scores)
+    r_mean, _, r_hi = cb.summarize(random.scores)
+    assert f_lo > 0, f"{map_name}: focus fire mean score {f_mean:.1f} (95% CI low {f_lo:.1f})"
+    assert r_hi < 0, f"{map_name}: random mean score {r_mean:.1f} (95% CI high {r_hi:.1f})"
+    assert focus.timeouts.mean() < 0.01 and random.timeouts.mean() < 0.01, "timeouts are rare"
+
+
+def test_scores_follow_the_definition():
+    r = cb.run(cb.focus_fire, "map2", 20, np.random.default_rng(3), record=True)
+    for j in range(20):
+        last = r.states.take(int(r.state_offsets[j + 1]) - 1)
+        cb.step(last, cb.policies.focus_fire_actions(last))
+        hp = last.hp[0]
+        want = hp[:5].sum() if r.wins[j] else -hp[5:].sum()
+        assert r.scores[j] == want
+        assert r.wins[j] == (hp[5:].sum() == 0 and hp[:5].sum() > 0)
+    np.testing.assert_allclose(r.returns, [r.step_rewards[r.state_offsets[j]:
+                                                         r.state_offsets[j + 1]].sum()
+                                           for j in range(20)])
