@@ -65,11 +65,14 @@ N_FEATURES = len(FEATURE_NAMES)
 _BIG = 1 << 30
 
 
-def features(state: BattleState) -> tuple[np.ndarray, np.ndarray]:
+def features(state: BattleState, out: np.ndarray | None = None,
+             ) -> tuple[np.ndarray, np.ndarray]:
     """Features and action mask of every friendly unit's decision.
 
     Args:
         state: a batch of ``B`` battles.
+        out: optional C-contiguous ``(B, 5, 10, 27)`` float64 array to fill and
+            return (reusing one buffer saves the first-touch cost of 11 kB per battle).
 
     Returns:
         ``X`` ``(B, 5, 10, 27)`` float64 (columns in ``FEATURE_NAMES`` order) and
@@ -84,9 +87,9 @@ def features(state: BattleState) -> tuple[np.ndarray, np.ndarray]:
     du = dist[:, :SIDE]  # (B, 5, 10) from friendly u to k
     is_enemy = np.zeros(UNITS, dtype=bool)
     is_enemy[SIDE:] = True
-    enemy = np.broadcast_to(is_enemy, (B, SIDE, UNITS))
-    hpk = np.broadcast_to(hp[:, None, :], (B, SIDE, UNITS))
-    hpu = hp[:, :SIDE, None]
+    hpk = hp[:, None, :]  # (B, 1, 10)
+    hpu = hp[:, :SIDE, None]  # (B, 5, 1)
+    hpf = hpk / MAX_HP
     tgt = state.target
     live_t = (tgt >= 0) & np.take_along_axis(alive, np.maximum(tgt, 0), 1) & alive  # (B, 10)
     aims = live_t[:, :, None] & (tgt[:, :, None] == np.arange(UNITS))  # (B, i, k): i targets k
@@ -111,7 +114,7 @@ def features(state: BattleState) -> tuple[np.ndarray, np.ndarray]:
     in_range = du <= 1
     diag = max(int(ai.isqrt(np.array((state.width - 1) ** 2 + (state.height - 1) ** 2))), 1)
     cols = (
-        enemy, ~enemy, hpk / MAX_HP, enemy * hpu / MAX_HP, np.minimum(du / diag, 1.0),
+        is_enemy, ~is_enemy, hpf, is_enemy * (hpu / MAX_HP), np.minimum(du / diag, 1.0),
         in_range, (du >= 2) & (du <= 4), (du >= 5) & (du <= 8), du > 8, mine,
         aims[:, :, :SIDE].transpose(0, 2, 1), (state.mode == SWING)[:, None, :],
         ((state.mode == IDLE) & ~live_t)[:, None, :], weakest[:, None, :], nearest,
@@ -119,11 +122,17 @@ def features(state: BattleState) -> tuple[np.ndarray, np.ndarray]:
         aims[:, SIDE:].sum(1)[:, None, :] / 5, (f_near[:, None, :] - near2[:, :SIDE]) / 4,
         e_near[:, None, :] / 5, ((f_att == f_att.max(1, keepdims=True)) & (f_att > 0))[:, None, :],
         nearest_friend, hpk < hpu, weak4, (is_enemy & live_t & (tgt < SIDE))[:, None, :],
-        in_range * (1 - hpk / MAX_HP),
+        in_range * (1 - hpf),
     )
-    planes = np.empty((N_FEATURES, B, SIDE, UNITS))  # feature-major, filled plane by plane
+    planes = np.empty((B, N_FEATURES, SIDE, UNITS))  # feature-major within each battle
     for i, col in enumerate(cols):
-        planes[i] = col
-    planes *= mask
-    X = np.ascontiguousarray(planes.transpose(1, 2, 3, 0))
+        planes[:, i] = col
+    planes *= mask[:, None]
+    if out is None:
+        out = np.empty((B, SIDE, UNITS, N_FEATURES))
+    elif out.shape != (B, SIDE, UNITS, N_FEATURES) or out.dtype != np.float64:
+        raise ValueError(f"out must be a ({B}, 5, 10, 27) float64 array; got {out.shape} "
+                         f"{out.dtype}")
+    out[...] = planes.transpose(0, 2, 3, 1)
+    X = out
     return X, mask
