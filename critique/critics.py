@@ -1,0 +1,296 @@
+"""Simulated end-users: an oracle of equally good actions ``O(s)`` and a labelling behaviour.
+
+An *oracle* gives, for every recorded decision (a battle state and a friendly
+unit), the set ``O(s)`` of targets a competent user considers equally good, as
+an ``(N, 10)`` bool array inside the action mask:
+
+* ``FocusFireOracle``: a domain rule with ties (the weakest enemies within one
+  hit of the weakest, among those next to the unit if any, and not much farther
+  than the nearest of them), so ``O(s)`` often holds several actions.
+* ``RolloutOracle``: Monte-Carlo estimates of ``Q(s, a)``: from a copy of the
+  state the unit attacks ``a``, everybody then follows a reference policy
+  (focus fire) to the end of the battle, with fresh damage draws;
+  ``O(s) = {a : Q(s, a) >= max_b Q(s, b) - tolerance}``.
+
+``SimulatedUser`` turns ``O(s)`` into labels the way the paper says people do
+(Section 4 and 6.2): it scrolls through the recorded battle, looks at some
+decisions, marks the agent's action bad when it is outside ``O(s)``, often
+marks just one good action even when ``O(s)`` has several, and errs. Its
+labelling model, per decision with agent action ``a``, ``O = O(s)`` and
+``out`` = the legal actions outside ``O``:
+
+1. it looks at the decision with probability ``look_rate``, times
+   ``mistake_bias`` when ``a`` is outside ``O`` (capped at 1);
+2. if it looks and ``a`` is outside ``O``, with probability ``p_bad`` it gives one
+   bad label: on ``a``, or, with probability ``eps_minus_true``, on an action of
+   ``O`` chosen uniformly (an error: a bad label inside ``O(s)``);
+3. if it looks, with probability ``p_good`` it gives good labels: with
+   probability ``p_single`` one action of ``O`` chosen uniformly, otherwise all
+   of ``O`` (never the action it just labelled bad). Each good label is, with
+   probability ``eps_plus_true``, put instead on an action of ``out`` (an
+   error), drawn uniformly without replacement from the ones not yet labelled;
+   when none is left the label is dropped;
+4. it stops when the session's labels reach ``budget``.
+
+So every bad label is wrong with probability ``eps_minus_true`` and every good
+label with probability ``eps_plus_true`` (exactly, while ``out`` has room).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from critique.battle import SimulationResult, engine, score
+from critique.battle.ai import isqrt
+from critique.battle.engine import SIDE, BattleState
+from critique.battle.policies import focus_fire_actions
+from critique.data import CritiqueSet
+
+__all__ = ["FocusFireOracle", "LabelProbabilities", "RolloutOracle", "SimulatedUser",
+           "decision_states"]
+
+
+def decision_states(recording: SimulationResult, episode: int = 0
+                    ) -> tuple[BattleState, np.ndarray, np.ndarray]:
+    """The states behind the recorded decisions of one battle.
+
+    Returns:
+        ``(states, units, rows)``: a ``BattleState`` with one battle per decision,
+        the friendly slot ``(n,)`` deciding, and the decisions' rows ``(n,)`` in
+        ``recording.trajectories``.
+    """
+    if recording.trajectories is None or recording.states is None:
+        raise ValueError("the recording has no trajectories (simulate with record=True)")
+    lo, hi = recording.trajectories.offsets[episode: episode + 2]
+    rows = np.arange(lo, hi)
+    snap = recording.state_offsets[episode] + recording.decision_step[rows]
+    return recording.states.take(snap), recording.decision_unit[rows], rows
+
+
+@dataclass(frozen=True)
+class FocusFireOracle:
+    """``O(s)`` by the focus-fire rule, with ties.
+
+    Candidates are the living enemies on a tile next to the unit if there are
+    any, else all living enemies. ``O(s)`` = the candidates whose HP is within
+    ``hp_tolerance`` of the weakest candidate's, and among those the ones at most
+    ``distance_tolerance`` tiles farther from the unit than the nearest of them.
+
+    Attributes:
+        hp_tolerance: HP within which targets count as equally weak (7: one hit).
+        distance_tolerance: extra tiles within which targets count as equally near.
+    """
+
+    hp_tolerance: int = 7
+    distance_tolerance: int = 3
+
+    def good_actions(self, states: BattleState, units: np.ndarray,
+                     rng: np.random.Generator | None = None) -> np.ndarray:
+        """``(n, 10)`` bool ``O(s)`` for unit ``units[i]`` in battle ``i`` of ``states``."""
+        n = states.batch
+        i = np.arange(n)
+        alive = states.alive[:, SIDE:]
+        d = states.pos[:, SIDE:, :] - states.pos[i, units][:, None, :]
+        dist = isqrt((d * d).sum(-1))
+        hp = states.hp[:, SIDE:]
+        adjacent = alive & (dist <= 1)
+        cand = np.where(adjacent.any(1, keepdims=True), adjacent, alive)
+        weakest = np.where(cand, hp, np.iinfo(np.int64).max).min(1, keepdims=True)
+        ok = cand & (hp <= weakest + self.hp_tolerance)
+        nearest = np.where(ok, dist, np.iinfo(np.int64).max).min(1, keepdims=True)
+        good = np.zeros((n, 2 * SIDE), dtype=bool)
+        good[:, SIDE:] = ok & (dist <= nearest + self.distance_tolerance)
+        return good
+
+
+@dataclass(frozen=True)
+class RolloutOracle:
+    """``O(s)`` from Monte-Carlo estimates of ``Q(s, a)`` under the focus-fire policy.
+
+    Attributes:
+        rollouts: battles simulated per action (fresh damage draws each).
+        tolerance: score points within which actions count as equally good.
+    """
+
+    rollouts: int = 8
+    tolerance: float = 10.0
+
+    def q_values(self, states: BattleState, units: np.ndarray, rng: np.random.Generator
+                 ) -> np.ndarray:
+        """``(n, 10)`` estimated ``Q(s, a)`` (mean final score), ``-inf`` on illegal actions."""
+        n, A, R = states.batch, 2 * SIDE, self.rollouts
+        legal = engine.legal_targets(states)[np.arange(n), units]  # (n, 10)
+        idx = np.repeat(np.arange(n), A * R)
+        sim = states.take(idx).reseed(list(rng.spawn(n * A * R)))
+        first = focus_fire_actions(sim)
+        first[np.arange(len(idx)), np.repeat(units, A * R)] = np.tile(np.repeat(np.arange(A), R), n)
+        engine.step(sim, first)
+        while not sim.done.all():
+            engine.step(sim, focus_fire_actions(sim))
+        q = score(sim)[0].reshape(n, A, R).mean(2)
+        return np.where(legal, q, -np.inf)
+
+    def good_actions(self, states: BattleState, units: np.ndarray,
+                     rng: np.random.Generator | None = None) -> np.ndarray:
+        """``(n, 10)`` bool ``O(s)``: the legal actions within ``tolerance`` of the best."""
+        if not isinstance(rng, np.random.Generator):
+            raise ValueError("RolloutOracle needs an explicit rng=np.random.Generator")
+        q = self.q_values(states, units, rng)
+        return q >= q.max(1, keepdims=True) - self.tolerance
+
+
+@dataclass(frozen=True)
+class LabelProbabilities:
+    """Per decision and action, the probability of a good and of a bad label.
+
+    Attributes:
+        rows: ``(n,)`` the decisions' rows in the recording's trajectories.
+        good: ``(n, 10)`` the oracle's ``O(s)``.
+        plus: ``(n, 10)`` probability that the action is labelled good.
+        minus: ``(n, 10)`` probability that the action is labelled bad.
+    """
+
+    rows: np.ndarray
+    good: np.ndarray
+    plus: np.ndarray
+    minus: np.ndarray
+
+
+@dataclass(frozen=True)
+class SimulatedUser:
+    """A simulated end-user: an oracle plus the labelling model of the module docstring.
+
+    Attributes:
+        oracle: gives ``O(s)`` (``FocusFireOracle`` or ``RolloutOracle``).
+        look_rate: probability of looking at a decision the agent got right.
+        mistake_bias: factor on ``look_rate`` for decisions the agent got wrong.
+        p_bad: probability of marking a wrong agent action bad, having looked.
+        p_good: probability of giving good labels, having looked.
+        p_single: probability that those are a single action rather than all of ``O(s)``.
+        eps_plus_true: probability that a good label is on an action outside ``O(s)``.
+        eps_minus_true: probability that a bad label is on an action inside ``O(s)``.
+        budget: most labels in a session (``None``: no limit).
+    """
+
+    oracle: FocusFireOracle | RolloutOracle = FocusFireOracle()
+    look_rate: float = 0.1
+    mistake_bias: float = 3.0
+    p_bad: float = 0.8
+    p_good: float = 0.5
+    p_single: float = 0.7
+    eps_plus_true: float = 0.0
+    eps_minus_true: float = 0.0
+    budget: int | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("look_rate", "p_bad", "p_good", "p_single", "eps_plus_true",
+                     "eps_minus_true"):
+            value = getattr(self, name)
+            if not 0.0 <= value <= 1.0:
+                raise ValueError(f"SimulatedUser.{name} must be in [0, 1]; got {value}")
+        if self.mistake_bias < 0:
+            raise ValueError(f"SimulatedUser.mistake_bias must be >= 0; got {self.mistake_bias}")
+        if self.budget is not None and self.budget < 0:
+            raise ValueError(f"SimulatedUser.budget must be >= 0 or None; got {self.budget}")
+
+    def _setup(self, recording: SimulationResult, rng: np.random.Generator | None):
+        states, units, rows = decision_states(recording)
+        T = recording.trajectories
+        mask, actions = T.mask[rows], T.actions[rows]
+        good = self.oracle.good_actions(states, units, rng) & mask
+        wrong = ~good[np.arange(len(rows)), actions]
+        look = np.minimum(1.0, self.look_rate * np.where(wrong, self.mistake_bias, 1.0))
+        return rows, mask, actions, good, wrong, look
+
+    def critique(self, recording: SimulationResult, *, rng: np.random.Generator,
+                 labels_so_far: int = 0, sample: bool = True
+                 ) -> CritiqueSet | LabelProbabilities:
+        """Critique one recorded battle.
+
+        Args:
+            recording: ``simulate(..., episodes=1, record=True)``.
+            rng: the random generator (required when ``sample``).
+            labels_so_far: labels the session already holds (counted against ``budget``).
+            sample: draw labels (a ``CritiqueSet`` of the labelled decisions, in
+                scroll order) or, if ``False``, return their probabilities
+                (``LabelProbabilities``; the budget is not applied).
+        """
+        if sample and not isinstance(rng, np.random.Generator):
+            raise ValueError("SimulatedUser.critique needs an explicit rng=np.random.Generator")
+        rows, mask, actions, good, wrong, look = self._setup(recording, rng)
+        if not sample:
+            plus, minus = self._probabilities(mask, actions, good, wrong, look)
+            return LabelProbabilities(rows, good, plus, minus)
+        left = math.inf if self.budget is None else max(self.budget - labels_so_far, 0)
+        plus, minus = np.zeros_like(mask), np.zeros_like(mask)
+        for n in range(len(rows)):
+            if left <= 0:
+                break
+            if rng.random() >= look[n]:
+                continue
+            p, m = self._label(mask[n], actions[n], good[n], wrong[n], rng)
+            for labels, target in ((m, minus), (p, plus)):  # bad label first
+                take = labels[: max(int(min(left, len(labels))), 0)]
+                target[n, take] = True
+                left -= len(take)
+        keep = (plus | minus).any(1)
+        T = recording.trajectories
+        return CritiqueSet(T.features[rows][keep], mask[keep], plus[keep], minus[keep])
+
+    def _label(self, mask, a, good, wrong, rng) -> tuple[list[int], list[int]]:
+        """Draw the (good, bad) labels of one looked-at decision."""
+        bad: list[int] = []
+        if wrong and rng.random() < self.p_bad:
+            inside = np.flatnonzero(good)
+            wrong_label = rng.random() < self.eps_minus_true and len(inside) > 0
+            bad = [int(rng.choice(inside))] if wrong_label else [int(a)]
+        plus: list[int] = []
+        if rng.random() < self.p_good:
+            cand = np.flatnonzero(good & ~np.isin(np.arange(len(mask)), bad))
+            if len(cand):
+                intended = [int(rng.choice(cand))] if rng.random() < self.p_single else list(cand)
+                out = [k for k in np.flatnonzero(mask & ~good) if k not in bad]
+                for k in intended:
+                    if rng.random() < self.eps_plus_true:
+                        if out:
+                            plus.append(out.pop(int(rng.integers(len(out)))))
+                    else:
+                        plus.append(k)
+        return plus, bad
+
+    def _probabilities(self, mask, actions, good, wrong, look) -> tuple[np.ndarray, np.ndarray]:
+        """Exact label probabilities of the model (no budget)."""
+        n, A = mask.shape
+        plus, minus = np.zeros((n, A)), np.zeros((n, A))
+        ep, em = self.eps_plus_true, self.eps_minus_true
+        for i in range(n):
+            inside = np.flatnonzero(good[i])
+            # outcomes of step 2: (probability, action labelled bad or None)
+            if wrong[i]:
+                p_err = em if len(inside) else 0.0
+                bad = [(1 - self.p_bad, None), (self.p_bad * (1 - p_err), int(actions[i]))]
+                bad += [(self.p_bad * p_err / len(inside), int(k)) for k in inside]
+            else:
+                bad = [(1.0, None)]
+            for p_b, b in bad:
+                if b is not None:
+                    minus[i, b] += look[i] * p_b
+                cand = [int(k) for k in inside if k != b]
+                out = [int(k) for k in np.flatnonzero(mask[i] & ~good[i]) if k != b]
+                if not cand:
+                    continue
+                w = look[i] * p_b * self.p_good
+                # one good label: correct on a uniform candidate, or moved to a uniform out
+                plus[i, cand] += w * self.p_single * (1 - ep) / len(cand)
+                if out:
+                    plus[i, out] += w * self.p_single * ep / len(out)
+                # all candidates: each kept w.p. 1 - ep; W ~ Bin(|cand|, ep) moved, capped by |out|
+                plus[i, cand] += w * (1 - self.p_single) * (1 - ep)
+                if out:
+                    moved = sum(math.comb(len(cand), k) * ep**k * (1 - ep) ** (len(cand) - k)
+                                * min(k, len(out)) for k in range(len(cand) + 1))
+                    plus[i, out] += w * (1 - self.p_single) * moved / len(out)
+        return plus, minus

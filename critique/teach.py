@@ -1,0 +1,221 @@
+"""Algorithm 1 of the paper: critique stage, practice stage, lambda validation.
+
+A ``TeachingSession`` holds the state of one session (the current ``theta``, the
+critique data ``C``, the practice data ``T`` and the history) and is driven one
+stage at a time, so that a person can sit between the stages:
+
+>>> session = TeachingSession(TeachSettings(system="combined"), critic, rng=rng)
+>>> session.critique_stage()     # line 3: C := C u GETCRITIQUEDATA(theta)
+>>> session.practice_stage()     # line 5: T := T u GETPRACTICETRAJECTORIES(theta)
+>>> session.select()             # lines 6-12: fit J_lambda for every lambda, keep the best
+
+``session.run_stage()`` does the three in order (skipping the stages a system
+does not have) and ``session.run(n)`` repeats it. The three systems of Section 5:
+
+* ``"rl"``: no critique stage, lambda = 1;
+* ``"supervised"``: no practice stage, lambda = 0;
+* ``"combined"``: both stages, lambda chosen from ``settings.lambdas``.
+
+Exploration (footnote 1 of the paper): each practice trajectory comes from the
+current policy with probability ``1 - explore_prob`` (0.8); otherwise from
+``theta / c`` with ``c ~ Uniform(explore_divisor)`` = ``Uniform(1, 5)`` by default,
+a policy up to five times hotter.
+
+Validation (line 9): every candidate ``theta_i`` is scored by the mean battle score
+of ``n_eval`` battles. All candidates of a stage play the same ``n_eval`` battle
+seeds (common random numbers), so the choice of lambda compares policies, not luck.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+import pandas as pd
+
+from critique.battle import N_FEATURES, SimulationResult, simulate
+from critique.data import CritiqueSet, TrajectorySet
+from critique.optimize import fit
+from critique.usermodel import PAPER_USER_MODEL, UserModel
+
+__all__ = ["LAMBDA_GRID", "SYSTEMS", "Critic", "TeachSettings", "TeachingSession"]
+
+LAMBDA_GRID: tuple[float, ...] = tuple(float(x) for x in np.linspace(0.0, 1.0, 11))
+SYSTEMS = ("combined", "supervised", "rl")
+N_ACTIONS = 10
+
+
+class Critic(Protocol):
+    """Anything that turns a recorded battle into critique labels (a simulated or real user)."""
+
+    def critique(self, recording: SimulationResult, *, rng: np.random.Generator,
+                 labels_so_far: int = 0) -> CritiqueSet:
+        """Labels for the decisions of ``recording`` (one battle, recorded).
+
+        ``labels_so_far`` is how many labels this session already holds (a user
+        with a label budget stops at it; others may ignore it).
+        """
+        ...
+
+
+@dataclass(frozen=True)
+class TeachSettings:
+    """Settings of one teaching session (Algorithm 1)."""
+
+    system: str = "combined"
+    """``"combined"``, ``"supervised"`` (no practice, lambda = 0) or ``"rl"`` (no critique,
+    lambda = 1)."""
+    map: str = "map1"
+    """The battle map (``"map1"``, ``"map2"``, ``"random"`` or a map of ``critique.battle``)."""
+    practice_episodes: int = 10
+    """Trajectories per practice stage (the paper: 10)."""
+    explore_prob: float = 0.2
+    """Probability that a practice trajectory is played by the hotter policy ``theta / c``."""
+    explore_divisor: tuple[float, float] = (1.0, 5.0)
+    """``c ~ Uniform(low, high)`` for an exploring trajectory."""
+    lambdas: tuple[float, ...] = LAMBDA_GRID
+    """The lambdas validated by the combined system (the paper: 11 equally spaced in [0, 1])."""
+    n_eval: int = 20
+    """Battles that estimate the value ``U_i`` of each candidate (line 9)."""
+    user_model: UserModel = PAPER_USER_MODEL
+    """The user model of the critique loss (the paper: noise-free, ``delta = 0.5``)."""
+    l2: float = 1e-3
+    """L2 regularisation of every fit (keeps ``theta`` finite when the data can be fitted
+    perfectly)."""
+    fit_max_iter: int = 100
+    """Iteration limit of each L-BFGS-B fit (warm-started from the current ``theta``)."""
+
+    def __post_init__(self) -> None:
+        if self.system not in SYSTEMS:
+            raise ValueError(f"system must be one of {SYSTEMS}; got {self.system!r}")
+        if not 0.0 <= self.explore_prob <= 1.0:
+            raise ValueError(f"explore_prob must be in [0, 1]; got {self.explore_prob}")
+        low, high = self.explore_divisor
+        if not 0 < low <= high:
+            raise ValueError(f"explore_divisor must be 0 < low <= high; got {self.explore_divisor}")
+        if not self.lambdas or any(not 0.0 <= lam <= 1.0 for lam in self.lambdas):
+            raise ValueError(f"lambdas must be a non-empty tuple in [0, 1]; got {self.lambdas}")
+        for name in ("practice_episodes", "n_eval", "fit_max_iter"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"{name} must be >= 1; got {getattr(self, name)}")
+
+    @property
+    def grid(self) -> tuple[float, ...]:
+        """The lambdas this system validates: ``(1.0,)`` for RL, ``(0.0,)`` for supervised."""
+        return {"rl": (1.0,), "supervised": (0.0,)}.get(self.system, tuple(self.lambdas))
+
+
+@dataclass
+class TeachingSession:
+    """The state of one session of Algorithm 1, driven one stage at a time.
+
+    Attributes:
+        settings: the session's settings.
+        critic: who critiques (``None`` only for the ``"rl"`` system).
+        rng: the session's random generator (every stage draws from it).
+        theta: ``(27,)`` the current policy's parameters.
+        critiques: all critique data so far, ``C``.
+        trajectories: all practice data so far, ``T``.
+        history: one dict per ``select`` (see ``frame``).
+        best_value: the best validated value so far, and ``best_theta`` its parameters.
+    """
+
+    settings: TeachSettings
+    critic: Critic | None
+    rng: np.random.Generator
+    theta: np.ndarray = field(default_factory=lambda: np.zeros(N_FEATURES))
+    critiques: CritiqueSet = field(
+        default_factory=lambda: CritiqueSet.empty(N_ACTIONS, N_FEATURES))
+    trajectories: TrajectorySet = field(
+        default_factory=lambda: TrajectorySet.empty(N_ACTIONS, N_FEATURES))
+    history: list[dict[str, Any]] = field(default_factory=list)
+    best_value: float = -np.inf
+    best_theta: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.rng, np.random.Generator):
+            raise ValueError("TeachingSession needs an explicit rng=np.random.Generator")
+        if self.critic is None and self.settings.system != "rl":
+            raise ValueError(f"the {self.settings.system!r} system needs a critic")
+        self.theta = np.array(self.theta, dtype=np.float64)
+        self._stage_start = time.perf_counter()
+
+    def critique_stage(self) -> CritiqueSet:
+        """Line 3: the critic watches one battle of the current policy; its labels join ``C``."""
+        if self.critic is None:
+            raise ValueError("this session has no critic")
+        recording = simulate(self.theta, self.settings.map, 1, self.rng, record=True)
+        new = self.critic.critique(recording, rng=self.rng,
+                                   labels_so_far=self.critiques.n_labels)
+        self.critiques = CritiqueSet.concat([self.critiques, new])
+        return new
+
+    def practice_stage(self) -> TrajectorySet:
+        """Line 5: ``practice_episodes`` battles, some by the hotter policy; they join ``T``."""
+        s = self.settings
+        explore = self.rng.random(s.practice_episodes) < s.explore_prob
+        temperatures = [float(self.rng.uniform(*s.explore_divisor)) for _ in range(explore.sum())]
+        # the greedy trajectories play as one batch, each exploring one alone
+        runs = [(1.0, int((~explore).sum()))] + [(t, 1) for t in temperatures]
+        new = [simulate(self.theta, s.map, n, self.rng, temperature=t).trajectories
+               for t, n in runs if n > 0]
+        batch = TrajectorySet.concat(new)
+        self.trajectories = TrajectorySet.concat([self.trajectories, batch])
+        return batch
+
+    def evaluate(self, theta: np.ndarray, seed: int) -> float:
+        """Mean score of ``pi_theta`` over ``n_eval`` battles drawn from ``seed``."""
+        result = simulate(theta, self.settings.map, self.settings.n_eval,
+                          np.random.default_rng(seed), record=False)
+        return float(result.scores.mean())
+
+    def select(self) -> dict[str, Any]:
+        """Lines 6-12: ``theta_i = argmax J_lambda_i`` for each lambda, scored, best kept.
+
+        Returns:
+            The history row of this stage (also appended to ``history``).
+        """
+        s = self.settings
+        seed = int(self.rng.integers(2**63))  # the same battles for every candidate
+        values, thetas, iterations = [], [], 0
+        for lam in s.grid:
+            res = fit(lam, self.trajectories, self.critiques, s.user_model, theta0=self.theta,
+                      l2=s.l2, max_iter=s.fit_max_iter)
+            thetas.append(res.theta)
+            values.append(self.evaluate(res.theta, seed))
+            iterations += res.iterations
+        best = int(np.argmax(values))
+        self.theta = thetas[best]
+        if values[best] > self.best_value:
+            self.best_value, self.best_theta = values[best], thetas[best]
+        now = time.perf_counter()
+        row = {"stage": len(self.history) + 1, "critique_states": len(self.critiques),
+               "labels": self.critiques.n_labels, "episodes": len(self.trajectories),
+               "lambda": s.grid[best], "value": values[best], "best_value": self.best_value,
+               "fit_iterations": iterations, "wall_time_s": now - self._stage_start}
+        row.update({f"U[{lam:.1f}]": v for lam, v in zip(s.grid, values, strict=True)})
+        self._stage_start = now
+        self.history.append(row)
+        return row
+
+    def run_stage(self) -> dict[str, Any]:
+        """One loop of Algorithm 1 for this system; returns the history row."""
+        if self.settings.system != "rl":
+            self.critique_stage()
+        if self.settings.system != "supervised":
+            self.practice_stage()
+        return self.select()
+
+    def run(self, stages: int) -> pd.DataFrame:
+        """``stages`` loops of Algorithm 1; returns ``frame()``."""
+        for _ in range(stages):
+            self.run_stage()
+        return self.frame()
+
+    def frame(self) -> pd.DataFrame:
+        """The history as a DataFrame: one row per stage with the critique states and
+        labels so far, ``|T|`` (episodes), every ``U_i`` (columns ``U[lambda]``), the
+        chosen lambda, its value, the best value so far, fit iterations and wall time."""
+        return pd.DataFrame(self.history)
