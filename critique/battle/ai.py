@@ -59,12 +59,15 @@ def nearest_opponent(
     Returns:
         ``(n,)`` int64 slot of the chosen target, ``-1`` where no opponent qualifies.
     """
+    units = alive.shape[1]
     first = np.where(u < SIDE, SIDE, 0)  # slot of the first opponent
     slots = first[:, None] + np.arange(SIDE)  # (n, 5)
-    d2 = ((pos[b[:, None], slots] - pos[b, u][:, None, :]) ** 2).sum(-1)
-    dist = isqrt(d2)
-    key = (dist * 128 + hp[b[:, None], slots]) * 16 + slots
-    ok = alive[b[:, None], slots]
+    flat = b[:, None] * units + slots
+    xy = pos.reshape(-1, 2)
+    d = xy[flat] - xy[b * units + u][:, None, :]
+    dist = isqrt((d * d).sum(-1))
+    key = (dist * 128 + hp.reshape(-1)[flat]) * 16 + slots
+    ok = alive.reshape(-1)[flat]
     if reach is not None:
         ok &= dist <= np.asarray(reach).reshape(-1, 1)
     key = np.where(ok, key, _NONE)

@@ -89,7 +89,9 @@ class BattleState:
         swing_target: ``(B, 10)`` int64 slot the pending hit will strike.
         cycle: ``(B,)`` int64 game cycle of the battle's clock.
         done: ``(B,)`` bool, the battle has ended.
-        grid: ``(B, height * width)`` int8 occupancy: slot + 1, 0 for a free tile.
+        grid: ``(B, (height + 2) * (width + 2))`` int8 occupancy of the map with a
+            border of blocked cells: slot + 1, 0 for a free tile, -1 off the map;
+            tile ``(x, y)`` is cell :meth:`cell` ``(x, y)``.
         damage: ``(B, 256)`` int8 the battle's damage stream.
         hits: ``(B,)`` int64 how many draws of the stream have been used.
         width: map width. height: map height. cycle_limit: truncation cycle.
@@ -111,6 +113,10 @@ class BattleState:
     width: int
     height: int
     cycle_limit: int = CYCLE_LIMIT
+
+    def cell(self, x: int, y: int) -> int:
+        """Index into ``grid[b]`` of tile ``(x, y)``."""
+        return (y + 1) * (self.width + 2) + x + 1
 
     @property
     def batch(self) -> int:
@@ -207,9 +213,11 @@ def start(
     placed = [m.placement() for m in maps]
     pos = np.stack([p for p, _ in placed])
     alive = np.stack([a for _, a in placed])
-    grid = np.zeros((B, H * W), dtype=np.int8)
+    grid = np.full((B, H + 2, W + 2), -1, dtype=np.int8)  # a blocked border around the map
+    grid[:, 1:-1, 1:-1] = 0
     b, u = np.nonzero(alive)
-    grid[b, pos[b, u, 1] * W + pos[b, u, 0]] = u + 1
+    grid[b, pos[b, u, 1] + 1, pos[b, u, 0] + 1] = u + 1
+    grid = grid.reshape(B, -1)
     full = np.full((B, UNITS), NEVER)
     return BattleState(
         pos=pos, hp=np.where(alive, MAX_HP, 0).astype(np.int64), alive=alive,
@@ -284,6 +292,10 @@ def advance(state: BattleState, cycles: int) -> None:
     nothing changes in the cycles between.
     """
     s = state
+    for name in ("hp", "alive", "target", "mode", "ready", "hit_at", "swing_target", "pos",
+                 "grid"):
+        setattr(s, name, np.ascontiguousarray(getattr(s, name)))  # the flat views below
+    v = _Flat(s)
     running = ~s.done
     t0 = s.cycle[:, None]
     while True:
@@ -291,47 +303,67 @@ def advance(state: BattleState, cycles: int) -> None:
         if o >= cycles:
             break
         now = t0 + o
-        due = s.hit_at == now
-        if due.any():
-            _land_hits(s, *np.nonzero(due), s.cycle + o)
-        acting = s.ready == now
-        if acting.any():
-            _act(s, *np.nonzero(acting), s.cycle + o)
+        due = np.flatnonzero(s.hit_at == now)
+        if len(due):
+            _land_hits(s, v, due, o)
+        acting = np.flatnonzero(s.ready == now)
+        if len(acting):
+            _act(s, v, acting, o)
     s.cycle += np.where(running, cycles, 0)
 
 
-def _land_hits(s: BattleState, b: np.ndarray, u: np.ndarray, now: np.ndarray) -> None:
-    k = s.swing_target[b, u]
-    s.hit_at[b, u] = NEVER
-    ok = s.alive[b, k]
-    b, u, k = b[ok], u[ok], k[ok]
-    if not len(b):
+class _Flat:
+    """Flat views of the per-unit arrays, indexed by ``i = battle * 10 + slot``."""
+
+    def __init__(self, s: BattleState) -> None:
+        self.hp, self.alive, self.target = s.hp.reshape(-1), s.alive.reshape(-1), \
+            s.target.reshape(-1)
+        self.mode, self.ready, self.hit_at = s.mode.reshape(-1), s.ready.reshape(-1), \
+            s.hit_at.reshape(-1)
+        self.swing_target, self.pos = s.swing_target.reshape(-1), s.pos.reshape(-1, 2)
+        self.grid = s.grid.reshape(-1)
+        self.tiles = s.grid.shape[1]
+        self.row = s.width + 2
+        self.step = OFFSETS[:, 1] * self.row + OFFSETS[:, 0]  # flat offsets of the 8 neighbours
+
+    def cell(self, b: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """Flat index into ``grid`` of tiles ``p`` ``(n, 2)`` of battles ``b``."""
+        return b * self.tiles + (p[:, 1] + 1) * self.row + p[:, 0] + 1
+
+
+def _land_hits(s: BattleState, v: _Flat, i: np.ndarray, o: int) -> None:
+    b = i // UNITS
+    ik = b * UNITS + v.swing_target[i]
+    v.hit_at[i] = NEVER
+    ok = v.alive[ik]
+    i, b, ik = i[ok], b[ok], ik[ok]
+    if not len(i):
         return
-    rank = np.arange(len(b)) - np.searchsorted(b, b)  # b is sorted: rank of the hit in its battle
+    rank = np.arange(len(i)) - np.searchsorted(b, b)  # i is sorted: rank of the hit in its battle
     dmg = s.damage[b, (s.hits[b] + rank) % STREAM].astype(np.int64)
-    np.add.at(s.hits, b, 1)
-    np.subtract.at(s.hp, (b, k), dmg)
+    s.hits += np.bincount(b, minlength=s.batch)
+    np.subtract.at(v.hp, ik, dmg)
     # Retaliation: an idle victim of the other side takes its lowest-slot attacker.
-    kt = s.target[b, k]
-    rv = (((u < SIDE) != (k < SIDE)) & (s.mode[b, k] == IDLE) & (s.hp[b, k] > 0)
-          & ((kt < 0) | ~s.alive[b, np.maximum(kt, 0)]))
+    u, k = i - b * UNITS, ik - b * UNITS
+    kt = v.target[ik]
+    rv = (((u < SIDE) != (k < SIDE)) & (v.mode[ik] == IDLE) & (v.hp[ik] > 0)
+          & ((kt < 0) | ~v.alive[b * UNITS + np.maximum(kt, 0)]))
     if rv.any():
-        rb, ru, rk = b[rv], u[rv], k[rv]
-        _, first = np.unique(rb * UNITS + rk, return_index=True)
-        rb, ru, rk = rb[first], ru[first], rk[first]
-        s.target[rb, rk] = ru
-        s.ready[rb, rk] = now[rb]
-    dead = s.alive[b, k] & (s.hp[b, k] <= 0)
+        victims, first = np.unique(ik[rv], return_index=True)
+        v.target[victims] = u[rv][first]
+        v.ready[victims] = s.cycle[victims // UNITS] + o
+    dead = v.alive[ik] & (v.hp[ik] <= 0)
     if not dead.any():
         return
-    db, dk = b[dead], k[dead]
-    s.hp[db, dk] = 0
-    s.alive[db, dk] = False
-    s.grid[db, s.pos[db, dk, 1] * s.width + s.pos[db, dk, 0]] = 0
-    s.ready[db, dk] = NEVER
-    s.hit_at[db, dk] = NEVER
-    s.mode[db, dk] = IDLE
-    s.target[db, dk] = -1
+    d = np.unique(ik[dead])
+    db = d // UNITS
+    v.hp[d] = 0
+    v.alive[d] = False
+    v.grid[v.cell(db, v.pos[d])] = 0
+    v.ready[d] = NEVER
+    v.hit_at[d] = NEVER
+    v.mode[d] = IDLE
+    v.target[d] = -1
     db = np.unique(db)
     over = db[~s.alive[db, :SIDE].any(1) | ~s.alive[db, SIDE:].any(1)]
     if len(over):
@@ -340,64 +372,66 @@ def _land_hits(s: BattleState, b: np.ndarray, u: np.ndarray, now: np.ndarray) ->
         s.hit_at[over] = NEVER
 
 
-def _act(s: BattleState, b: np.ndarray, u: np.ndarray, now: np.ndarray) -> None:
-    k = s.target[b, u]
-    lost = (k < 0) | ~s.alive[b, np.maximum(k, 0)]
+def _act(s: BattleState, v: _Flat, i: np.ndarray, o: int) -> None:
+    b = i // UNITS
+    k = v.target[i]
+    lost = (k < 0) | ~v.alive[b * UNITS + np.maximum(k, 0)]
     if lost.any():
-        reach = np.where(u[lost] < SIDE, ai.REACT_FRIEND, ai.REACT_ENEMY)
-        k[lost] = ai.nearest_opponent(s.pos, s.hp, s.alive, b[lost], u[lost], reach)
-        s.target[b[lost], u[lost]] = k[lost]
-    t = now[b]
+        bl, ul = b[lost], i[lost] - b[lost] * UNITS
+        k[lost] = ai.nearest_opponent(s.pos, s.hp, s.alive, bl, ul,
+                                      np.where(ul < SIDE, ai.REACT_FRIEND, ai.REACT_ENEMY))
+        v.target[i[lost]] = k[lost]
+    t = s.cycle[b] + o
     idle = k < 0
     if idle.any():
-        s.mode[b[idle], u[idle]] = IDLE
-        s.ready[b[idle], u[idle]] = t[idle] + RESCAN_CYCLES
-        b, u, k, t = b[~idle], u[~idle], k[~idle], t[~idle]
-    p, q = s.pos[b, u], s.pos[b, k]
-    near = ((p - q) ** 2).sum(1) < 4
+        v.mode[i[idle]] = IDLE
+        v.ready[i[idle]] = t[idle] + RESCAN_CYCLES
+        keep = ~idle
+        i, b, k, t = i[keep], b[keep], k[keep], t[keep]
+    p, q = v.pos[i], v.pos[b * UNITS + k]
+    delta = q - p
+    near = (delta * delta).sum(1) < 4
     if near.any():
-        sb, su = b[near], u[near]
-        s.mode[sb, su] = SWING
-        s.hit_at[sb, su] = t[near] + HIT_CYCLE
-        s.swing_target[sb, su] = k[near]
-        s.ready[sb, su] = t[near] + SWING_CYCLES
+        si, tn = i[near], t[near]
+        v.mode[si] = SWING
+        v.hit_at[si] = tn + HIT_CYCLE
+        v.swing_target[si] = k[near]
+        v.ready[si] = tn + SWING_CYCLES
     far = ~near
     if far.any():
-        _move(s, b[far], u[far], p[far], q[far], t[far])
+        _move(v, i[far], b[far], p[far], delta[far], t[far])
 
 
-def _free(s: BattleState, b: np.ndarray, tiles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(n, 8)`` free-and-on-map flags and flat indices of ``(n, 8, 2)`` tiles."""
-    x, y = tiles[..., 0], tiles[..., 1]
-    on = (x >= 0) & (x < s.width) & (y >= 0) & (y < s.height)
-    flat = np.where(on, y * s.width + x, 0)
-    return on & (s.grid[b[:, None], flat] == 0), flat
-
-
-def _move(s: BattleState, b: np.ndarray, u: np.ndarray, p: np.ndarray, q: np.ndarray,
+def _move(v: _Flat, i: np.ndarray, b: np.ndarray, p: np.ndarray, delta: np.ndarray,
           t: np.ndarray) -> None:
-    n = np.arange(len(b))
-    goals = q[:, None, :] + OFFSETS
-    free, _ = _free(s, b, goals)
-    gd = np.where(free, ((goals - p[:, None, :]) ** 2).sum(2), NEVER)
-    goal = np.where(free.any(1)[:, None], goals[n, gd.argmin(1)], q)
-    nbs = p[:, None, :] + OFFSETS
-    free, flat = _free(s, b, nbs)
-    cur = ((p - goal) ** 2).sum(1)
-    nd = ((nbs - goal[:, None, :]) ** 2).sum(2)
-    ok = free & (nd < cur[:, None])
-    best = np.where(ok, nd, NEVER).argmin(1)
-    go = ok[n, best]
-    key = np.where(go, b * s.grid.shape[1] + flat[n, best], -1 - n)
-    _, first = np.unique(key, return_index=True)  # movers are in (battle, slot) order
-    win = np.zeros(len(b), dtype=bool)
+    """Step units ``i`` at tiles ``p`` toward targets at ``p + delta`` (module docstring)."""
+    n = np.arange(len(i))
+    here = v.cell(b, p)
+    dx, dy = delta[:, 0:1], delta[:, 1:2]
+    # goal: the free tile next to the target nearest to the unit (else the target's tile)
+    there = here + delta[:, 1] * v.row + delta[:, 0]  # the target's cell
+    free = v.grid[there[:, None] + v.step] == 0
+    gx, gy = dx + OFFSETS[:, 0], dy + OFFSETS[:, 1]  # (n, 8) goal candidates relative to p
+    gd = np.where(free, gx * gx + gy * gy, NEVER)
+    g = gd.argmin(1)
+    has = free[n, g]
+    gx, gy = np.where(has, gx[n, g], dx[:, 0]), np.where(has, gy[n, g], dy[:, 0])
+    # step: the free neighbour that most reduces the squared distance to the goal
+    free = v.grid[here[:, None] + v.step] == 0
+    ex, ey = gx[:, None] - OFFSETS[:, 0], gy[:, None] - OFFSETS[:, 1]
+    nd = np.where(free, ex * ex + ey * ey, NEVER)
+    best = nd.argmin(1)
+    go = nd[n, best] < (gx * gx + gy * gy)
+    dest = here + v.step[best]
+    _, first = np.unique(np.where(go, dest, -1 - n), return_index=True)  # lowest slot wins
+    win = np.zeros(len(i), dtype=bool)
     win[first] = go[first]
-    mb, mu, dest = b[win], u[win], nbs[n[win], best[win]]
-    s.grid[mb, p[win, 1] * s.width + p[win, 0]] = 0
-    s.grid[mb, dest[:, 1] * s.width + dest[:, 0]] = mu + 1
-    s.pos[mb, mu] = dest
-    s.mode[mb, mu] = MOVE
-    s.ready[mb, mu] = t[win] + MOVE_CYCLES
-    lb, lu = b[~win], u[~win]
-    s.mode[lb, lu] = WAIT
-    s.ready[lb, lu] = t[~win] + BLOCKED_WAIT
+    wi = i[win]
+    v.grid[here[win]] = 0
+    v.grid[dest[win]] = (wi % UNITS + 1).astype(np.int8)
+    v.pos[wi] += OFFSETS[best[win]]
+    v.mode[wi] = MOVE
+    v.ready[wi] = t[win] + MOVE_CYCLES
+    lose = i[~win]
+    v.mode[lose] = WAIT
+    v.ready[lose] = t[~win] + BLOCKED_WAIT

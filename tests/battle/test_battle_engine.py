@@ -22,9 +22,9 @@ def duel(seeds):
 
 def place(s, u, x, y, b=0):
     """Teleport unit ``u`` of battle ``b`` to tile (x, y), keeping the occupancy grid right."""
-    s.grid[b, s.pos[b, u, 1] * s.width + s.pos[b, u, 0]] = 0
+    s.grid[b, s.cell(*s.pos[b, u])] = 0
     s.pos[b, u] = [x, y]
-    s.grid[b, y * s.width + x] = u + 1
+    s.grid[b, s.cell(x, y)] = u + 1
 
 
 def hits_cycle_by_cycle(s, cycles=600):
@@ -117,8 +117,9 @@ def test_no_two_units_share_a_tile_and_grid_is_consistent():
             live = np.nonzero(s.alive[b])[0]
             tiles = {tuple(s.pos[b, u]) for u in live}
             assert len(tiles) == len(live), f"battle {b} cycle {s.cycle[b]}: shared tile"
-            flat = s.pos[b, live, 1] * s.width + s.pos[b, live, 0]
-            assert (s.grid[b, flat] == live + 1).all() and (s.grid[b] > 0).sum() == len(live)
+            cells = [s.cell(*s.pos[b, u]) for u in live]
+            assert (s.grid[b, cells] == live + 1).all() and (s.grid[b] > 0).sum() == len(live)
+            assert (s.grid[b] < 0).sum() == 2 * (s.width + s.height) + 4, "border intact"
     random_battles(range(6), 60, check=check)
 
 
