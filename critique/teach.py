@@ -40,7 +40,8 @@ from critique.data import CritiqueSet, TrajectorySet
 from critique.optimize import fit
 from critique.usermodel import PAPER_USER_MODEL, UserModel
 
-__all__ = ["LAMBDA_GRID", "SYSTEMS", "Critic", "TeachSettings", "TeachingSession"]
+__all__ = ["LAMBDA_GRID", "SYSTEMS", "Critic", "TeachSettings", "TeachingSession",
+           "evaluate_policy"]
 
 LAMBDA_GRID: tuple[float, ...] = tuple(float(x) for x in np.linspace(0.0, 1.0, 11))
 SYSTEMS = ("combined", "supervised", "rl")
@@ -58,6 +59,12 @@ class Critic(Protocol):
         with a label budget stops at it; others may ignore it).
         """
         ...
+
+
+def evaluate_policy(theta: np.ndarray, map: str, battles: int, seed: int) -> float:
+    """Mean score of ``pi_theta`` over ``battles`` battles on ``map`` drawn from ``seed``."""
+    result = simulate(theta, map, battles, np.random.default_rng(seed), record=False)
+    return float(result.scores.mean())
 
 
 @dataclass(frozen=True)
@@ -113,7 +120,8 @@ class TeachingSession:
 
     Attributes:
         settings: the session's settings.
-        critic: who critiques (``None`` only for the ``"rl"`` system).
+        critic: who critiques; ``None`` for the ``"rl"`` system, or to learn from fixed
+            ``critiques`` given at the start (no critique stage).
         rng: the session's random generator (every stage draws from it).
         theta: ``(27,)`` the current policy's parameters.
         critiques: all critique data so far, ``C``.
@@ -137,8 +145,8 @@ class TeachingSession:
     def __post_init__(self) -> None:
         if not isinstance(self.rng, np.random.Generator):
             raise ValueError("TeachingSession needs an explicit rng=np.random.Generator")
-        if self.critic is None and self.settings.system != "rl":
-            raise ValueError(f"the {self.settings.system!r} system needs a critic")
+        if self.critic is None and self.settings.system != "rl" and not len(self.critiques):
+            raise ValueError(f"the {self.settings.system!r} system needs a critic or critiques")
         self.theta = np.array(self.theta, dtype=np.float64)
         self._stage_start = time.perf_counter()
 
@@ -167,9 +175,17 @@ class TeachingSession:
 
     def evaluate(self, theta: np.ndarray, seed: int) -> float:
         """Mean score of ``pi_theta`` over ``n_eval`` battles drawn from ``seed``."""
-        result = simulate(theta, self.settings.map, self.settings.n_eval,
-                          np.random.default_rng(seed), record=False)
-        return float(result.scores.mean())
+        return evaluate_policy(theta, self.settings.map, self.settings.n_eval, seed)
+
+    def baseline(self) -> float:
+        """Score the current ``theta`` on ``n_eval`` battles and keep it as the best so far.
+
+        The ``|T| = 0`` point of a pure-RL learning curve (the initial policy).
+        """
+        value = self.evaluate(self.theta, int(self.rng.integers(2**63)))
+        if value > self.best_value:
+            self.best_value, self.best_theta = value, self.theta.copy()
+        return value
 
     def select(self) -> dict[str, Any]:
         """Lines 6-12: ``theta_i = argmax J_lambda_i`` for each lambda, scored, best kept.
@@ -201,8 +217,11 @@ class TeachingSession:
         return row
 
     def run_stage(self) -> dict[str, Any]:
-        """One loop of Algorithm 1 for this system; returns the history row."""
-        if self.settings.system != "rl":
+        """One loop of Algorithm 1 for this system; returns the history row.
+
+        Without a critic the critique stage is skipped (the critiques are fixed).
+        """
+        if self.settings.system != "rl" and self.critic is not None:
             self.critique_stage()
         if self.settings.system != "supervised":
             self.practice_stage()

@@ -117,7 +117,7 @@ def features(state: BattleState, out: np.ndarray | None = None,
     Z *= (alive & ~state.done[:, None])[..., None]
     out[..., :N_TARGET] = Z[:, None]
     out[:, _SELF, _SELF, :N_TARGET] = 0.0
-    no_decision = ~mask.any(-1)
+    no_decision = ~mask.any(-1) & ~state.done[:, None]  # dead units of running battles
     if no_decision.any():
         out[no_decision, :, :N_TARGET] = 0.0
 

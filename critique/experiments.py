@@ -1,0 +1,266 @@
+"""The paper's experiments with simulated users: Table 1 (Section 6.1) and Table 2 (6.2).
+
+Table 1. Each of the four users (``critique.profiles.TABLE1_USERS``) teaches the
+combined system on its map until it has given its label total; its critique data
+is cut, in order, at 25, 50, 75 and 100% of its labels (whole states; a state is
+kept when the labels up to and including it fit the share). From each cut, a
+fresh combined system (``theta = 0``) practises ``stages`` x ``practice_episodes``
+= 100 episodes with no new critiques. A cell is the value of the best policy found
+up to ``|T|`` episodes (best by the validation of Algorithm 1), averaged over
+``runs`` runs. The value is measured on ``n_test`` fresh battles, not the
+validation battles that chose it, so the maximum over stages is not biased
+upwards by validation noise. The top row is pure RL; pure RL is also run for
+``rl_long_stages`` x ``practice_episodes`` = 500 episodes.
+
+Table 2. Each participant (``critique.profiles.PARTICIPANTS``) teaches the
+supervised system for 30 minutes on its map and the combined system for 60
+minutes on the other, on a modelled clock: watching a battle costs the profile's
+``seconds_per_watch``, each label ``seconds_per_label``, a supervised update
+``UPDATE_SECONDS`` and a practice stage ``PRACTICE_SECONDS`` during which a
+*captive* user waits (the paper: 3-7 minutes). A session stops at the first
+critique stage that ends past its time. A user who is not captive leaves during
+practice: practice costs them nothing, and they give the combined system the
+same 30 minutes as the supervised one. A cell of the table is the fraction of
+participants whose best policy (measured on ``n_test`` fresh battles) reaches the
+performance level.
+
+Every task's randomness comes from ``SeedSequence(seed, spawn_key=key)``
+(``critique.runner``), so the tables do not depend on the executor.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from critique.data import CritiqueSet
+from critique.profiles import PARTICIPANTS, TABLE1_USERS, get_profile
+from critique.results import bootstrap_ci
+from critique.runner import Task, run_tasks
+from critique.teach import LAMBDA_GRID, TeachingSession, TeachSettings, evaluate_policy
+
+__all__ = ["LEVELS", "PERCENTS", "PRACTICE_SECONDS", "UPDATE_SECONDS", "ExperimentSettings",
+           "critique_segments", "table1", "table2"]
+
+PERCENTS = (25, 50, 75, 100)
+LEVELS = (-50, 0, 50, 80, 100)
+PRACTICE_SECONDS = 300.0
+UPDATE_SECONDS = 10.0
+
+
+@dataclass(frozen=True)
+class ExperimentSettings:
+    """Settings of the Table 1 and Table 2 experiments."""
+
+    runs: int = 5
+    """Table 1: runs averaged per cell (the paper: 5)."""
+    stages: int = 10
+    """Table 1: practice stages after the critique data is fixed (10 x 10 = 100 episodes)."""
+    practice_episodes: int = 10
+    """Episodes per practice stage (the paper: 10)."""
+    rl_long_stages: int = 50
+    """Table 1: stages of the long pure-RL reference (50 x 10 = 500 episodes)."""
+    collect_max_stages: int = 60
+    """Table 1: most stages a user may take to give its label total."""
+    lambdas: tuple[float, ...] = LAMBDA_GRID
+    """The lambdas validated by the combined system."""
+    n_eval: int = 20
+    """Validation battles per candidate policy (line 9 of Algorithm 1)."""
+    n_test: int = 100
+    """Fresh battles that measure the best policy of a cell."""
+    fit_max_iter: int = 100
+    """Iteration limit of each fit."""
+    l2: float = 1e-3
+    """L2 regularisation of each fit."""
+    supervised_minutes: float = 30.0
+    """Table 2: the supervised session's length."""
+    combined_minutes: float = 60.0
+    """Table 2: the combined session's length (for a captive user)."""
+    captive: bool = True
+    """Table 2: the user waits through practice stages (as in the paper's study)."""
+
+    @classmethod
+    def quick(cls) -> ExperimentSettings:
+        """Small settings for smoke runs: 1 run, 3 lambdas (0, 0.5, 1), 4 validation and
+        20 test battles, fits of at most 10 iterations, no long RL run beyond 100
+        episodes, and Table 2 sessions of a third of the time. The tables keep
+        their layout."""
+        return cls(runs=1, rl_long_stages=10, lambdas=(0.0, 0.5, 1.0), n_eval=4, n_test=20,
+                   fit_max_iter=10, supervised_minutes=10.0, combined_minutes=20.0)
+
+    def teach(self, system: str, map: str) -> TeachSettings:
+        """The Algorithm 1 settings of one session."""
+        return TeachSettings(system=system, map=map, practice_episodes=self.practice_episodes,
+                             lambdas=self.lambdas, n_eval=self.n_eval, l2=self.l2,
+                             fit_max_iter=self.fit_max_iter)
+
+
+def critique_segments(critiques: CritiqueSet, percents=PERCENTS) -> list[CritiqueSet]:
+    """The ordered cuts of ``critiques`` at ``percents`` of its labels (whole states)."""
+    cum = np.cumsum((critiques.plus | critiques.minus).sum(axis=1))
+    total = critiques.n_labels
+    return [critiques.prefix(int(np.searchsorted(cum, total * p / 100, side="right")))
+            for p in percents]
+
+
+class _BestTracker:
+    """Measures the best-so-far policy of a session on ``n_test`` fixed fresh battles."""
+
+    def __init__(self, session: TeachingSession, n_test: int, rng: np.random.Generator):
+        self.session, self.seed, self.n_test = session, int(rng.integers(2**63)), n_test
+        self.theta: np.ndarray | None = None
+        self.value = float("nan")
+
+    def update(self) -> float:
+        best = self.session.best_theta
+        if best is not None and (self.theta is None or not np.array_equal(best, self.theta)):
+            self.theta = best
+            self.value = evaluate_policy(best, self.session.settings.map, self.n_test, self.seed)
+        return self.value
+
+
+# ---- tasks (module level, so that worker processes can run them) ----------------------
+
+def collect_task(user: str, settings: ExperimentSettings, *, rng: np.random.Generator
+                 ) -> dict[str, Any]:
+    """Table 1: a user teaches the combined system until it has given its labels."""
+    p = get_profile(user)
+    session = TeachingSession(settings.teach("combined", p.map), p.user, rng=rng)
+    while session.critiques.n_labels < p.user.budget and len(session.history) < \
+            settings.collect_max_stages:
+        session.run_stage()
+    return {"critiques": session.critiques, "history": session.frame()}
+
+
+def practice_task(map: str, critiques: CritiqueSet | None, stages: int,
+                  settings: ExperimentSettings, *, rng: np.random.Generator) -> pd.DataFrame:
+    """Table 1: practice from fixed critiques (``None``: pure RL); one row per ``|T|``."""
+    system = "rl" if critiques is None else "combined"
+    kwargs = {} if critiques is None else {"critiques": critiques}
+    session = TeachingSession(settings.teach(system, map), None, rng=rng, **kwargs)
+    tracker = _BestTracker(session, settings.n_test, rng)
+    rows = []
+    if critiques is None:  # |T| = 0: the initial (uniform random) policy
+        session.baseline()
+    else:  # |T| = 0: pure supervised, lambda chosen among the candidates without practice
+        session.select()
+    rows.append({"episodes": 0, "value": tracker.update(), "lambda": np.nan})
+    for _ in range(stages):
+        row = session.run_stage()
+        rows.append({"episodes": row["episodes"], "value": tracker.update(),
+                     "lambda": row["lambda"]})
+    return pd.DataFrame(rows)
+
+
+def participant_task(user: str, system: str, settings: ExperimentSettings, *,
+                     rng: np.random.Generator) -> dict[str, Any]:
+    """Table 2: one participant teaches one system on a modelled clock."""
+    p = get_profile(user)
+    map = p.map if system == "supervised" else p.other_map
+    captive = settings.captive or system == "supervised"
+    minutes = settings.supervised_minutes if system == "supervised" or not captive \
+        else settings.combined_minutes
+    session = TeachingSession(settings.teach(system, map), p.user, rng=rng)
+    tracker = _BestTracker(session, settings.n_test, rng)
+    clock = 0.0
+    while True:
+        new = session.critique_stage()
+        clock += p.seconds_per_watch + new.n_labels * p.seconds_per_label
+        if clock > 60 * minutes:
+            break
+        if system == "combined":
+            session.practice_stage()
+            clock += PRACTICE_SECONDS if captive else 0.0
+        else:
+            clock += UPDATE_SECONDS
+        session.select()
+    return {"user": user, "system": system, "map": map, "labels": session.critiques.n_labels,
+            "stages": len(session.history), "episodes": len(session.trajectories),
+            "best_value": tracker.update()}
+
+
+# ---- the tables --------------------------------------------------------------------
+
+def table1(settings: ExperimentSettings, seed: int = 0, executor=None, cache_dir=None,
+           progress: bool = True) -> dict[str, pd.DataFrame]:
+    """Table 1 with simulated users.
+
+    Returns:
+        ``{"table": ..., "runs": ..., "cells": ..., "rl_long": ..., "collection": ...}``:
+        the table in the paper's layout (rows ``(map, user, percent)``, columns ``|T|``),
+        the long per-run results, the cells with bootstrap 95% CIs, the long pure-RL
+        curve, and the label totals collected.
+    """
+    users = list(TABLE1_USERS)
+    maps = sorted({TABLE1_USERS[u].map for u in users})
+    collect = [Task(collect_task, (u, settings), (1, i), seed) for i, u in enumerate(users)]
+    rl = [Task(practice_task, (m, None, settings.stages, settings), (2, mi, r), seed)
+          for mi, m in enumerate(maps) for r in range(settings.runs)]
+    rl_long = [Task(practice_task, (m, None, settings.rl_long_stages, settings), (3, mi, r), seed)
+               for mi, m in enumerate(maps) for r in range(settings.runs)]
+    first = run_tasks(collect + rl + rl_long, executor, cache_dir, "table1 collect+RL", progress)
+    collected = first[: len(collect)]
+    practice, labels = [], []
+    for i, (u, c) in enumerate(zip(users, collected, strict=True)):
+        for k, seg in enumerate(critique_segments(c["critiques"])):
+            labels.append({"user": u, "percent": PERCENTS[k], "states": len(seg),
+                           "labels": seg.n_labels})
+            practice += [Task(practice_task, (TABLE1_USERS[u].map, seg, settings.stages,
+                                              settings), (4, i, k, r), seed)
+                         for r in range(settings.runs)]
+    second = run_tasks(practice, executor, cache_dir, "table1 practice", progress)
+    long_rows = []
+    for t, frame in zip(rl + practice, first[len(collect): len(collect) + len(rl)] + second,
+                        strict=True):
+        map, crit = t.args[0], t.args[1]
+        user = "RL" if crit is None else users[t.key[1]]
+        pct = 0 if crit is None else PERCENTS[t.key[2]]
+        long_rows.append(frame.assign(map=map, user=user, percent=pct, run=t.key[-1]))
+    runs = pd.concat(long_rows, ignore_index=True)[
+        ["map", "user", "percent", "run", "episodes", "lambda", "value"]]
+    cells = _cells(runs, ["map", "user", "percent", "episodes"], seed)
+    table = cells.pivot_table(index=["map", "user", "percent"], columns="episodes",
+                              values="mean", sort=False)
+    table = table.reindex(sorted(table.index, key=lambda k: (k[0], k[1] != "RL", k[1], k[2])))
+    long = pd.concat([f.assign(map=t.args[0], run=t.key[-1])
+                      for t, f in zip(rl_long, first[len(collect) + len(rl):], strict=True)])
+    rl_long_cells = _cells(long, ["map", "episodes"], seed)
+    return {"table": table, "runs": runs, "cells": cells, "rl_long": rl_long_cells,
+            "collection": pd.DataFrame(labels)}
+
+
+def _cells(frame: pd.DataFrame, by: list[str], seed: int) -> pd.DataFrame:
+    """Mean, bootstrap 95% CI and count of ``value`` per group (seeded, order-free)."""
+    rows = []
+    for i, (keys, group) in enumerate(frame.groupby(by, sort=True)):
+        low, high = bootstrap_ci(group["value"].to_numpy(),
+                                 rng=np.random.default_rng([seed, 7, i]))
+        rows.append({**dict(zip(by, keys, strict=True)), "mean": group["value"].mean(),
+                     "ci_low": low, "ci_high": high, "n": len(group)})
+    return pd.DataFrame(rows)
+
+
+def table2(settings: ExperimentSettings, seed: int = 0, executor=None, cache_dir=None,
+           progress: bool = True) -> dict[str, pd.DataFrame]:
+    """Table 2 with simulated participants.
+
+    Returns:
+        ``{"table": ..., "participants": ...}``: the fractions ``k/n`` of participants
+        reaching each level per map and system (the paper's layout), and one row per
+        participant and system.
+    """
+    names = list(PARTICIPANTS)
+    tasks = [Task(participant_task, (u, s, settings), (5, i, j), seed)
+             for i, u in enumerate(names) for j, s in enumerate(("supervised", "combined"))]
+    per = pd.DataFrame(run_tasks(tasks, executor, cache_dir, "table2", progress))
+    columns = {}
+    for map in ("map1", "map2", "both maps"):
+        for system in ("supervised", "combined"):
+            sel = per[(per.system == system) & ((per.map == map) | (map == "both maps"))]
+            columns[(map, system.capitalize())] = [
+                f"{int((sel.best_value >= level).sum())}/{len(sel)}" for level in LEVELS]
+    table = pd.DataFrame(columns, index=pd.Index(LEVELS, name="performance level"))
+    return {"table": table, "participants": per}

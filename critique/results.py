@@ -1,0 +1,91 @@
+"""Writing result tables with their provenance, and bootstrap confidence intervals.
+
+Every table is a CSV written atomically, with ``<name>.provenance.json`` beside
+it: the settings, the seed, the package versions and the git commit.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import subprocess
+import tempfile
+from dataclasses import asdict, is_dataclass
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+import critique
+
+__all__ = ["bootstrap_ci", "provenance", "write_table"]
+
+_PACKAGES = ("numpy", "scipy", "pandas", "cvxpy", "gymnasium", "matplotlib", "dask")
+
+
+def bootstrap_ci(values: np.ndarray, *, rng: np.random.Generator, n_boot: int = 2000,
+                 level: float = 0.95) -> tuple[float, float]:
+    """Percentile bootstrap confidence interval of the mean of ``values`` ``(n,)``.
+
+    Returns ``(nan, nan)`` for fewer than two values.
+    """
+    values = np.asarray(values, dtype=np.float64)
+    if len(values) < 2:
+        return float("nan"), float("nan")
+    means = values[rng.integers(0, len(values), (n_boot, len(values)))].mean(axis=1)
+    alpha = (1 - level) / 2
+    low, high = np.quantile(means, [alpha, 1 - alpha])
+    return float(low), float(high)
+
+
+def _git_commit() -> str | None:
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
+                             cwd=Path(__file__).resolve().parent, timeout=10, check=True)
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=10,
+                               cwd=Path(__file__).resolve().parent).stdout.strip()
+        return out.stdout.strip() + ("-dirty" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def provenance(settings: Any, seed: int, **extra: Any) -> dict[str, Any]:
+    """The provenance record of a result: settings, seed, versions, git commit."""
+    versions = {"critique": critique.__version__, "python": platform.python_version()}
+    for name in _PACKAGES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = None
+    return {"settings": asdict(settings) if is_dataclass(settings) else settings,
+            "seed": seed, "versions": versions, "git_commit": _git_commit(), **extra}
+
+
+def _atomic_text(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_table(frame: pd.DataFrame, path: str | Path, prov: dict[str, Any],
+                index: bool = True) -> Path:
+    """Write ``frame`` as CSV at ``path`` and its provenance beside it, both atomically.
+
+    Floats are written with 6 significant digits, so the same numbers give
+    byte-identical files.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    _atomic_text(path, frame.to_csv(index=index, float_format="%.6g", lineterminator="\n"))
+    _atomic_text(path.with_suffix(".provenance.json"),
+                 json.dumps(prov, indent=2, default=str) + "\n")
+    return path
