@@ -1,10 +1,13 @@
 """Simulator throughput: battle-steps per second and the time of one ``BattleEnv.step``.
 
 One battle-step is one 20-cycle decision of one battle, features included: per
-step the batch computes ``features``, the focus-fire expert picks the targets and
-``step`` runs the engine. Whole battles are played from the start of ``map1`` to
-the end (fixed seeds); only steps of battles still running are counted. Each
-figure is the median over repeats. Run as a script to print the table::
+step the batch computes ``features`` (into a reused buffer) and ``step`` runs the
+engine on orders drawn in advance (uniform over the 10 slots; illegal ones are
+ignored, as in the engine). Whole battles are played from the start of ``map1``
+to the end (fixed seeds); only steps of battles still running are counted. Each
+figure is the median over repeats. ``simulate_steps_per_s_batch_256`` adds the
+policy (sampling from the uniform log-linear policy) and the bookkeeping of
+``simulate``. Run as a script to print the table::
 
     .venv/bin/python benchmarks/bench_battle.py
 """
@@ -17,7 +20,6 @@ import numpy as np
 
 import critique.battle as cb
 from critique.battle import engine
-from critique.battle.policies import focus_fire_actions
 
 BATCHES = (1, 64, 1024)
 
@@ -28,12 +30,16 @@ def battle_steps_per_second(batch: int, repeats: int, seed: int = 0) -> float:
     for r in range(repeats):
         gens = [np.random.default_rng([seed, r, b]) for b in range(batch)]
         state = engine.start(cb.MAP1, gens)
-        steps = 0
+        orders = np.random.default_rng([seed, r]).integers(0, 10, (state.cycle_limit // 20,
+                                                                   batch, 5))
+        buffer = np.empty((batch, 5, 10, cb.N_FEATURES))
+        steps = t = 0
         t0 = time.perf_counter()
         while not state.done.all():
             steps += int((~state.done).sum())
-            cb.features(state)
-            engine.step(state, focus_fire_actions(state))
+            cb.features(state, out=buffer)
+            engine.step(state, orders[t])
+            t += 1
         rates.append(steps / (time.perf_counter() - t0))
     return float(np.median(rates))
 

@@ -10,9 +10,16 @@ from critique.battle.engine import BattleState, StepOutcome, legal_targets, star
 from critique.battle.env import ENV_ID, BattleEnv
 from critique.battle.features import FEATURE_NAMES, N_FEATURES, features
 from critique.battle.maps import MAP1, MAP2, BattleMap, get_map, load_map, random_map
-from critique.battle.policies import builtin, focus_fire, log_linear
+from critique.battle.policies import builtin, focus_fire, focus_fire_naive, log_linear
 from critique.battle.render import draw_frame, rgb_frame
-from critique.battle.simulate import SimulationResult, run, score, simulate, summarize
+from critique.battle.simulate import (
+    SimulationResult,
+    reference_scores,
+    run,
+    score,
+    simulate,
+    summarize,
+)
 
 if ENV_ID not in gymnasium.registry:
     gymnasium.register(id=ENV_ID, entry_point="critique.battle.env:BattleEnv")
@@ -20,6 +27,7 @@ if ENV_ID not in gymnasium.registry:
 __all__ = [
     "ENV_ID", "FEATURE_NAMES", "MAP1", "MAP2", "N_FEATURES", "BattleEnv", "BattleMap",
     "BattleState", "SimulationResult", "StepOutcome", "builtin", "draw_frame", "features",
-    "focus_fire", "get_map", "legal_targets", "load_map", "log_linear", "random_map", "rgb_frame",
-    "run", "score", "simulate", "start", "step", "summarize",
+    "focus_fire", "focus_fire_naive", "get_map", "legal_targets", "load_map", "log_linear",
+    "random_map", "reference_scores", "rgb_frame", "run", "score", "simulate", "start", "step",
+    "summarize",
 ]

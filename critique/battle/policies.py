@@ -23,9 +23,10 @@ The reference policies of the paper's premise:
   enemy with the lowest HP (ties: smallest summed tile distance to the living
   friends, then lowest slot), except that a friend with an enemy on a
   neighbouring tile attacks the weakest such enemy (reachable now) instead of
-  walking away from it. The literal rule "everyone attacks the team target at
-  all times" crowds the friends around one enemy and loses on ``map1`` (see
-  ``docs/battle.md``).
+  walking away from it.
+* ``focus_fire_naive``: the literal rule, every friend attacks the team target
+  at all times (from the first decision on). It crowds the friends around one
+  enemy and loses on ``map1`` (see ``docs/battle.md``); kept as an ablation.
 """
 
 from __future__ import annotations
@@ -38,7 +39,8 @@ from critique.battle import ai
 from critique.battle.engine import SIDE, BattleState
 from critique.policy import log_probs
 
-__all__ = ["Policy", "builtin", "focus_fire", "focus_fire_actions", "log_linear"]
+__all__ = ["Policy", "builtin", "focus_fire", "focus_fire_actions", "focus_fire_naive",
+           "log_linear"]
 
 _NONE = np.iinfo(np.int64).max
 
@@ -90,8 +92,13 @@ def builtin(state: BattleState, X: np.ndarray, mask: np.ndarray, uniforms: np.nd
     return ai.builtin_actions(state), np.zeros(mask.shape[:2])
 
 
-def focus_fire_actions(state: BattleState) -> np.ndarray:
-    """``(B, 5)`` targets of the focus-fire expert (module docstring); ``-1`` if no enemy lives."""
+def focus_fire_actions(state: BattleState, *, naive: bool = False) -> np.ndarray:
+    """``(B, 5)`` targets of the focus-fire expert (module docstring); ``-1`` if no enemy lives.
+
+    Args:
+        state: the battles.
+        naive: the literal rule (team target only) instead of the expert.
+    """
     alive_f, alive_e = state.alive[:, :SIDE], state.alive[:, SIDE:]
     d = state.pos[:, :SIDE, None, :] - state.pos[:, None, SIDE:, :]  # (B, 5 friends, 5 enemies)
     d2 = (d * d).sum(-1)
@@ -100,6 +107,8 @@ def focus_fire_actions(state: BattleState) -> np.ndarray:
     slot = np.arange(SIDE)
     total = (dist * alive_f[:, :, None]).sum(1)  # (B, 5 enemies)
     team = np.where(alive_e, (state.hp[:, SIDE:] * 4096 + total) * 16 + slot, _NONE).argmin(1)
+    if naive:
+        return np.where(alive_f & alive_e.any(1)[:, None], SIDE + team[:, None], -1)
     ahead = np.where(live, d2 * 16 + slot, _NONE).argmin(2)  # (B, 5) nearest by squared distance
     contact = ((dist <= ai.REACT_ENEMY) & live).any((1, 2))
     choice = np.where(contact[:, None], team[:, None], ahead)
@@ -112,3 +121,9 @@ def focus_fire(state: BattleState, X: np.ndarray, mask: np.ndarray, uniforms: np
                ) -> tuple[np.ndarray, np.ndarray]:
     """The focus-fire expert as a :data:`Policy` (deterministic, ``logp = 0``)."""
     return focus_fire_actions(state), np.zeros(mask.shape[:2])
+
+
+def focus_fire_naive(state: BattleState, X: np.ndarray, mask: np.ndarray, uniforms: np.ndarray,
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """The literal focus-fire rule as a :data:`Policy` (deterministic, ``logp = 0``)."""
+    return focus_fire_actions(state, naive=True), np.zeros(mask.shape[:2])

@@ -25,12 +25,13 @@ import numpy as np
 
 from critique.battle import engine
 from critique.battle.engine import CYCLE_LIMIT, DECISION_CYCLES, KILL_BONUS, SIDE, BattleState
-from critique.battle.features import features
+from critique.battle.features import N_FEATURES, features
 from critique.battle.maps import BattleMap, get_map, random_map
-from critique.battle.policies import Policy, log_linear
+from critique.battle.policies import Policy, builtin, focus_fire, focus_fire_naive, log_linear
 from critique.data import TrajectorySet
 
-__all__ = ["SimulationResult", "episode_rngs", "run", "score", "simulate", "summarize"]
+__all__ = ["SimulationResult", "episode_rngs", "reference_scores", "run", "score", "simulate",
+           "summarize"]
 
 MapSpec = str | BattleMap | Mapping[str, Any] | Path
 
@@ -164,6 +165,22 @@ def simulate(
     return run(log_linear(theta, temperature), map, episodes, rng, record=record, **kwargs)
 
 
+def reference_scores(map: MapSpec, episodes: int, rng: np.random.Generator,
+                     ) -> dict[str, SimulationResult]:
+    """Play the three reference policies on the same ``episodes`` seeded battles.
+
+    Returns:
+        ``{"random": ..., "builtin": ..., "focus_fire": ..., "focus_fire_naive": ...}``;
+        the random policy is the log-linear policy at ``theta = 0``. Summarise with
+        :func:`summarize`.
+    """
+    gens_seed = int(rng.integers(0, 2**63))
+    policies = {"random": log_linear(np.zeros(N_FEATURES)), "builtin": builtin,
+                "focus_fire": focus_fire, "focus_fire_naive": focus_fire_naive}
+    return {name: run(policy, map, episodes, np.random.default_rng(gens_seed))
+            for name, policy in policies.items()}
+
+
 def _play(policy: Policy, maps: list[BattleMap], gens: list[np.random.Generator],
           record: bool, cycle_limit: int, kill_bonus: float) -> dict[str, Any]:
     state = engine.start(maps, gens, cycle_limit=cycle_limit)
@@ -176,9 +193,10 @@ def _play(policy: Policy, maps: list[BattleMap], gens: list[np.random.Generator]
                                         ("X", "mask", "a", "logp", "ep", "t", "u", "r",
                                                   "snap_ep")}
     snaps: list[BattleState] = []
+    buffer = np.empty((B, SIDE, 2 * SIDE, N_FEATURES))
     t = 0
     while not state.done.all():
-        X, mask = features(state)
+        X, mask = features(state, out=buffer)
         actions, logp = policy(state, X, mask, uniforms[:, t])
         running = ~state.done
         if record:
