@@ -1,0 +1,109 @@
+import numpy as np
+import pytest
+
+from critique.battle import simulate
+from critique.critics import FocusFireOracle, RolloutOracle, SimulatedUser, decision_states
+
+
+@pytest.fixture(scope="module")
+def recordings():
+    rng = np.random.default_rng(5)
+    return [simulate(np.zeros(27), "map1", 1, rng) for _ in range(6)]
+
+
+def test_oracle_sets_are_legal_enemies_and_often_ties(recordings):
+    rec = recordings[0]
+    states, units, rows = decision_states(rec)
+    good = FocusFireOracle().good_actions(states, units)
+    mask = rec.trajectories.mask[rows]
+    assert good.any(1).all() and not (good & ~mask).any()
+    assert not good[:, :5].any()  # never a friend
+    assert (good.sum(1) > 1).mean() > 0.3  # several equally good actions is common
+
+
+def test_rollout_oracle_prefers_what_rollouts_say(recordings):
+    rec = recordings[1]
+    states, units, rows = decision_states(rec)
+    idx = np.arange(0, len(rows), max(1, len(rows) // 6))[:6]
+    oracle = RolloutOracle(rollouts=4, tolerance=5.0)
+    q = oracle.q_values(states.take(idx), units[idx], np.random.default_rng(0))
+    good = oracle.good_actions(states.take(idx), units[idx], rng=np.random.default_rng(0))
+    mask = rec.trajectories.mask[rows[idx]]
+    assert np.array_equal(np.isfinite(q), mask)
+    np.testing.assert_array_equal(good, q >= q.max(1, keepdims=True) - 5.0)
+    with pytest.raises(ValueError, match="explicit rng"):
+        oracle.good_actions(states.take(idx), units[idx])
+
+
+def _rates(user, recordings, draws):
+    """Good labels outside O and bad labels inside O, over many critiques."""
+    wrong_plus = n_plus = wrong_minus = n_minus = 0
+    rng = np.random.default_rng(11)
+    for rec in recordings:
+        states, units, rows = decision_states(rec)
+        good = user.oracle.good_actions(states, units)
+        X = rec.trajectories.features[rows]
+        for _ in range(draws):
+            C = user.critique(rec, rng=rng)
+            # map each critiqued state back to its decision by its features
+            where = [int(np.flatnonzero((X == x).all((1, 2)))[0]) for x in C.features]
+            g = good[where]
+            n_plus += C.plus.sum()
+            wrong_plus += (C.plus & ~g).sum()
+            n_minus += C.minus.sum()
+            wrong_minus += (C.minus & g).sum()
+    return wrong_plus, n_plus, wrong_minus, n_minus
+
+
+def test_empirical_error_rates_match_the_true_rates(recordings):
+    user = SimulatedUser(look_rate=0.5, p_good=0.8, p_bad=0.9, eps_plus_true=0.2,
+                         eps_minus_true=0.3)
+    wp, n_p, wm, n_m = _rates(user, recordings[:3], draws=8)
+    for wrong, n, rate in ((wp, n_p, 0.2), (wm, n_m, 0.3)):
+        assert n > 300
+        # 99.9% normal-approximation binomial interval around the true rate
+        half = 3.29 * np.sqrt(rate * (1 - rate) / n)
+        assert abs(wrong / n - rate) <= half, (wrong, n, rate)
+
+
+def test_noise_free_user_never_errs(recordings):
+    wp, n_p, wm, n_m = _rates(SimulatedUser(look_rate=0.5), recordings[:2], draws=3)
+    assert n_p > 0 and n_m > 0 and wp == 0 and wm == 0
+
+
+def test_probabilities_match_frequencies(recordings):
+    rec = recordings[2]
+    user = SimulatedUser(look_rate=0.3, mistake_bias=2.0, p_single=0.5, eps_plus_true=0.25,
+                         eps_minus_true=0.2)
+    P = user.critique(rec, rng=None, sample=False)
+    X = rec.trajectories.features[P.rows]
+    draws = 600
+    plus, minus = np.zeros(P.plus.shape), np.zeros(P.minus.shape)
+    rng = np.random.default_rng(3)
+    for _ in range(draws):
+        C = user.critique(rec, rng=rng)
+        where = [int(np.flatnonzero((X == x).all((1, 2)))[0]) for x in C.features]
+        plus[where] += C.plus
+        minus[where] += C.minus
+    for freq, p in ((plus / draws, P.plus), (minus / draws, P.minus)):
+        se = np.sqrt(p * (1 - p) / draws)
+        assert np.all(np.abs(freq - p) <= 4.5 * se + 1e-9), np.abs(freq - p).max()
+        assert p.sum() > 10
+
+
+def test_budget_is_exact_and_counts_earlier_labels(recordings):
+    user = SimulatedUser(look_rate=0.6, budget=17)
+    C = user.critique(recordings[3], rng=np.random.default_rng(0))
+    assert C.n_labels == 17
+    C = user.critique(recordings[3], rng=np.random.default_rng(0), labels_so_far=12)
+    assert C.n_labels == 5
+    assert len(user.critique(recordings[3], rng=np.random.default_rng(0), labels_so_far=17)) == 0
+
+
+def test_bad_knobs_and_missing_rng(recordings):
+    with pytest.raises(ValueError, match="look_rate"):
+        SimulatedUser(look_rate=1.5)
+    with pytest.raises(ValueError, match="budget"):
+        SimulatedUser(budget=-1)
+    with pytest.raises(ValueError, match="explicit rng"):
+        SimulatedUser().critique(recordings[0], rng=None)

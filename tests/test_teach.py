@@ -1,0 +1,70 @@
+import numpy as np
+import pytest
+
+from critique import fit
+from critique.critics import SimulatedUser
+from critique.teach import TeachingSession, TeachSettings
+
+TINY = dict(practice_episodes=3, n_eval=3, fit_max_iter=15, lambdas=(0.0, 0.5, 1.0))
+
+
+USER = SimulatedUser(look_rate=0.2)
+
+
+def _session(system, seed=0):
+    return TeachingSession(TeachSettings(system=system, **TINY),
+                           None if system == "rl" else USER, rng=np.random.default_rng(seed))
+
+
+def test_chosen_lambda_is_the_argmax_of_the_measured_values():
+    s = _session("combined")
+    for _ in range(3):
+        row = s.run_stage()
+        values = [row[f"U[{lam:.1f}]"] for lam in TINY["lambdas"]]
+        assert row["lambda"] == TINY["lambdas"][int(np.argmax(values))]
+        assert row["value"] == max(values)
+    frame = s.frame()
+    assert list(frame["episodes"]) == [3, 6, 9]
+    assert (np.diff(frame["labels"]) >= 0).all()
+    assert list(frame["best_value"]) == list(np.maximum.accumulate(frame["value"]))
+
+
+def test_the_chosen_theta_is_the_fit_at_the_chosen_lambda():
+    s = _session("combined", seed=4)
+    s.critique_stage()
+    s.practice_stage()
+    theta0 = s.theta.copy()
+    row = s.select()
+    expect = fit(row["lambda"], s.trajectories, s.critiques, s.settings.user_model,
+                 theta0=theta0, l2=s.settings.l2, max_iter=s.settings.fit_max_iter)
+    np.testing.assert_array_equal(s.theta, expect.theta)
+
+
+def test_pure_systems_are_special_cases():
+    rl = _session("rl")
+    rl.run(2)
+    assert rl.settings.grid == (1.0,) and len(rl.critiques) == 0
+    assert len(rl.trajectories) == 6 and set(rl.frame()["lambda"]) == {1.0}
+    sup = _session("supervised")
+    sup.run(2)
+    assert sup.settings.grid == (0.0,) and len(sup.trajectories) == 0
+    assert len(sup.critiques) > 0 and set(sup.frame()["lambda"]) == {0.0}
+
+
+def test_same_seed_same_session():
+    a, b = _session("combined", seed=9), _session("combined", seed=9)
+    fa, fb = a.run(2), b.run(2)
+    cols = [c for c in fa.columns if c != "wall_time_s"]
+    assert fa[cols].equals(fb[cols])
+    np.testing.assert_array_equal(a.theta, b.theta)
+
+
+def test_settings_and_session_errors():
+    with pytest.raises(ValueError, match="system must be one of"):
+        TeachSettings(system="magic")
+    with pytest.raises(ValueError, match="lambdas"):
+        TeachSettings(lambdas=(0.5, 2.0))
+    with pytest.raises(ValueError, match="needs a critic"):
+        TeachingSession(TeachSettings(), None, rng=np.random.default_rng(0))
+    with pytest.raises(ValueError, match="explicit rng"):
+        TeachingSession(TeachSettings(system="rl"), None, rng=0)
