@@ -6,7 +6,7 @@ measured scores of the reference policies.
 
 import gymnasium
 
-from critique.battle.engine import BattleState, StepOutcome, legal_targets, start, step
+from critique.battle.engine import advance, legal_targets, order, start, step
 from critique.battle.env import ENV_ID, BattleEnv
 from critique.battle.features import FEATURE_NAMES, N_FEATURES, features
 from critique.battle.maps import MAP1, MAP2, BattleMap, get_map, load_map, random_map
@@ -20,14 +20,15 @@ from critique.battle.simulate import (
     simulate,
     summarize,
 )
+from critique.battle.state import BattleState, StepOutcome
 
 if ENV_ID not in gymnasium.registry:
     gymnasium.register(id=ENV_ID, entry_point="critique.battle.env:BattleEnv")
 
 __all__ = [
     "ENV_ID", "FEATURE_NAMES", "MAP1", "MAP2", "N_FEATURES", "BattleEnv", "BattleMap",
-    "BattleState", "SimulationResult", "StepOutcome", "builtin", "draw_frame", "features",
-    "focus_fire", "focus_fire_naive", "get_map", "legal_targets", "load_map", "log_linear",
-    "random_map", "reference_scores", "rgb_frame", "run", "score", "simulate", "start", "step",
-    "summarize",
+    "BattleState", "SimulationResult", "StepOutcome", "advance", "builtin", "draw_frame",
+    "features", "focus_fire", "focus_fire_naive", "get_map", "legal_targets", "load_map",
+    "log_linear", "order", "random_map", "reference_scores", "rgb_frame", "run", "score",
+    "simulate", "start", "step", "summarize",
 ]

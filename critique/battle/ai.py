@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from critique.battle.engine import BattleState
+    from critique.battle.state import BattleState
 
 __all__ = ["REACT_ENEMY", "REACT_FRIEND", "builtin_actions", "isqrt", "nearest_opponent"]
 
@@ -34,8 +34,12 @@ _NONE = np.iinfo(np.int64).max
 
 
 def isqrt(d2: np.ndarray) -> np.ndarray:
-    """Integer square root ``floor(sqrt(d2))`` of non-negative integers (exact below 2**52)."""
-    return np.floor(np.sqrt(d2)).astype(np.int64)
+    """Integer square root ``floor(sqrt(d2))`` of non-negative integers (exact below 2**52).
+
+    The result has the integer dtype of ``d2``.
+    """
+    d2 = np.asarray(d2)
+    return np.sqrt(d2).astype(d2.dtype)
 
 
 def nearest_opponent(

@@ -26,11 +26,11 @@ import gymnasium as gym
 import numpy as np
 
 from critique.battle import engine
-from critique.battle.engine import CYCLE_LIMIT, KILL_BONUS, MAX_HP, SIDE, SWING, UNITS
 from critique.battle.features import features
 from critique.battle.maps import get_map, random_map
 from critique.battle.render import rgb_frame
 from critique.battle.simulate import MapSpec, score
+from critique.battle.state import CYCLE_LIMIT, KILL_BONUS, MAX_HP, SIDE, SWING, UNITS
 
 __all__ = ["ENV_ID", "BattleEnv"]
 

@@ -50,7 +50,8 @@ from __future__ import annotations
 import numpy as np
 
 from critique.battle import ai
-from critique.battle.engine import IDLE, MAX_HP, SIDE, SWING, UNITS, BattleState, legal_targets
+from critique.battle.engine import legal_targets
+from critique.battle.state import IDLE, MAX_HP, SIDE, SWING, UNITS, BattleState
 
 __all__ = ["FEATURE_NAMES", "N_FEATURES", "features"]
 

@@ -36,7 +36,7 @@ from collections.abc import Callable
 import numpy as np
 
 from critique.battle import ai
-from critique.battle.engine import SIDE, BattleState
+from critique.battle.state import SIDE, BattleState
 from critique.policy import log_probs
 
 __all__ = ["Policy", "builtin", "focus_fire", "focus_fire_actions", "focus_fire_naive",

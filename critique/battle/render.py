@@ -20,7 +20,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
-from critique.battle.engine import MAX_HP, SIDE, SWING, BattleState
+from critique.battle.state import MAX_HP, SIDE, SWING, BattleState
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes

@@ -24,10 +24,10 @@ from typing import Any
 import numpy as np
 
 from critique.battle import engine
-from critique.battle.engine import CYCLE_LIMIT, DECISION_CYCLES, KILL_BONUS, SIDE, BattleState
 from critique.battle.features import N_FEATURES, features
 from critique.battle.maps import BattleMap, get_map, random_map
 from critique.battle.policies import Policy, builtin, focus_fire, focus_fire_naive, log_linear
+from critique.battle.state import CYCLE_LIMIT, DECISION_CYCLES, KILL_BONUS, SIDE, BattleState
 from critique.data import TrajectorySet
 
 __all__ = ["SimulationResult", "episode_rngs", "reference_scores", "run", "score", "simulate",

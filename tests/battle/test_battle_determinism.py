@@ -8,7 +8,7 @@ from battle_reference import ReferenceBattle
 
 import critique.battle as cb
 from critique.battle import engine
-from critique.battle.engine import NEVER
+from critique.battle.state import NEVER
 
 
 def reference_of(s, b):

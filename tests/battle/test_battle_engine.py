@@ -7,7 +7,8 @@ import pytest
 from scipy import stats
 
 from critique.battle import ai, engine, get_map, load_map
-from critique.battle.engine import NEVER, SWING, advance, order, start, step
+from critique.battle.engine import advance, order, start, step
+from critique.battle.state import NEVER, SWING, WAIT
 
 NO_ORDERS = np.full((1, 5), -1)
 
@@ -89,7 +90,7 @@ def test_blocked_unit_waits_10_cycles():
     s.target[0, 0] = 5
     s.ready[0, 1:3] = NEVER  # friends 1 and 2 stand still
     advance(s, 1)
-    assert s.mode[0, 0] == engine.WAIT and s.ready[0, 0] == 10
+    assert s.mode[0, 0] == WAIT and s.ready[0, 0] == 10
 
 
 def random_battles(seeds, steps, check=None):
