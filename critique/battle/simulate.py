@@ -125,7 +125,8 @@ def run(
             a :class:`BattleMap`, a dict or a JSON path.
         episodes: number of battles ``E``.
         rng: source of the battles' seeds (used only if ``rngs`` is None).
-        record: keep trajectories and states (memory: about 11 kB per decision).
+        record: keep trajectories and states (memory: about 2.2 kB per decision
+            plus 2.3 kB per battle step on a 36 x 36 map).
         batch_size: battles simulated together (does not change results).
         cycle_limit: truncation cycle.
         kill_bonus: reward per enemy killed / penalty per friend lost.

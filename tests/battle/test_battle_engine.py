@@ -93,6 +93,21 @@ def test_blocked_unit_waits_10_cycles():
     assert s.mode[0, 0] == WAIT and s.ready[0, 0] == 10
 
 
+@pytest.mark.parametrize("mirror", [False, True])
+def test_two_units_wanting_the_same_tile_lowest_slot_wins(mirror):
+    # Both friends step toward the goal tile (1, 3) and both pick (1, 1).
+    friends = [[0, 0], [2, 0]]
+    enemies = [[2, 4], [0, 4]]
+    if mirror:
+        friends, enemies = friends[::-1], enemies[::-1]
+    s = start(load_map({"width": 3, "height": 5, "friends": friends, "enemies": enemies}),
+              [np.random.default_rng(0)])
+    order(s, np.array([[5, 6, -1, -1, -1]]))
+    advance(s, 1)
+    assert s.pos[0, 0].tolist() == [1, 1], "slot 0 takes the contested tile"
+    assert s.pos[0, 1].tolist() == friends[1] and s.mode[0, 1] == WAIT and s.ready[0, 1] == 10
+
+
 def random_battles(seeds, steps, check=None):
     """Random orders on map1 (illegal ones included), cycle by cycle; ``check(s, before)``."""
     s = start(get_map("map1"), [np.random.default_rng(x) for x in seeds])
