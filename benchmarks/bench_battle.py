@@ -24,7 +24,8 @@ from critique.battle import engine
 BATCHES = (1, 64, 1024)
 
 
-def battle_steps_per_second(batch: int, repeats: int, seed: int = 0) -> float:
+def battle_steps_per_second(batch: int, repeats: int, seed: int = 0,
+                            with_features: bool = True) -> float:
     """Median battle-steps/s of full ``map1`` battles at a batch size."""
     rates = []
     for r in range(repeats):
@@ -37,7 +38,8 @@ def battle_steps_per_second(batch: int, repeats: int, seed: int = 0) -> float:
         t0 = time.perf_counter()
         while not state.done.all():
             steps += int((~state.done).sum())
-            cb.features(state, out=buffer)
+            if with_features:
+                cb.features(state, out=buffer)
             engine.step(state, orders[t])
             t += 1
         rates.append(steps / (time.perf_counter() - t0))
@@ -69,10 +71,13 @@ def env_step_seconds(steps: int = 2000, seed: int = 0) -> float:
 
 
 def run() -> dict[str, float]:
-    """All simulator figures: ``steps_per_s_batch_{1,64,1024}``, ``simulate_steps_per_s``,
-    ``env_step_ms``."""
+    """All simulator figures: ``steps_per_s_batch_{1,64,1024}`` (features included),
+    ``engine_only_steps_per_s_batch_1024``, ``simulate_steps_per_s_batch_256``, ``env_step_ms``.
+    """
     out = {f"steps_per_s_batch_{b}": battle_steps_per_second(b, {1: 20, 64: 5, 1024: 3}[b])
            for b in BATCHES}
+    out["engine_only_steps_per_s_batch_1024"] = battle_steps_per_second(1024, 3,
+                                                                        with_features=False)
     out["simulate_steps_per_s_batch_256"] = simulate_steps_per_second()
     out["env_step_ms"] = 1e3 * env_step_seconds()
     return out

@@ -238,16 +238,19 @@ def _land_hits(s: BattleState, v: _Flat, i: np.ndarray, o: int) -> None:
     dmg = s.damage[b, (s.hits[b] + rank) % STREAM].astype(np.int64)
     s.hits += np.bincount(b, minlength=s.batch)
     np.subtract.at(v.hp, ik, dmg)
+    hp = v.hp[ik]
     # Retaliation: an idle victim of the other side takes its lowest-slot attacker.
-    u, k = i - b * UNITS, ik - b * UNITS
-    kt = v.target[ik]
-    rv = (((u < SIDE) != (k < SIDE)) & (v.mode[ik] == IDLE) & (v.hp[ik] > 0)
-          & ((kt < 0) | ~v.alive[b * UNITS + np.maximum(kt, 0)]))
-    if rv.any():
-        victims, first = np.unique(ik[rv], return_index=True)
-        v.target[victims] = u[rv][first]
-        v.ready[victims] = s.cycle[victims // UNITS] + o
-    dead = v.alive[ik] & (v.hp[ik] <= 0)
+    idle = (v.mode[ik] == IDLE) & (hp > 0)
+    if idle.any():
+        ri, rb, rk = i[idle], b[idle], ik[idle]
+        kt = v.target[rk]
+        rv = (((ri - rb * UNITS < SIDE) != (rk - rb * UNITS < SIDE))
+              & ((kt < 0) | ~v.alive[rb * UNITS + np.maximum(kt, 0)]))
+        if rv.any():
+            victims, first = np.unique(rk[rv], return_index=True)
+            v.target[victims] = ri[rv][first] % UNITS
+            v.ready[victims] = s.cycle[victims // UNITS] + o
+    dead = hp <= 0  # the victims were alive before this cycle's hits
     if not dead.any():
         return
     d = np.unique(ik[dead])
