@@ -46,6 +46,7 @@ def draw_frame(
     ax: Axes | None = None,
     *,
     episode: int = 0,
+    crop: int | None = None,
 ) -> Axes:
     """Draw one state of a battle.
 
@@ -56,6 +57,8 @@ def draw_frame(
         t: decision step (or batch index for a ``BattleState``).
         ax: where to draw; a new figure's axes when None.
         episode: battle of a ``SimulationResult``.
+        crop: if given, show only the box around the living units, widened by
+            this many tiles (the whole map by default).
 
     Returns:
         The axes drawn on.
@@ -64,11 +67,15 @@ def draw_frame(
     if ax is None:
         ax = Figure(figsize=(6, 6)).add_subplot()
     W, H = s.width, s.height
-    ax.set_xlim(-0.5, W - 0.5)
-    ax.set_ylim(H - 0.5, -0.5)
+    x0, x1, y0, y1 = 0, W - 1, 0, H - 1
+    live = s.pos[0][s.alive[0]]
+    if crop is not None and len(live):
+        (x0, y0), (x1, y1) = live.min(0) - crop, live.max(0) + crop
+    ax.set_xticks(np.arange(x0 - 0.5, x1 + 1), minor=True)  # tile borders
+    ax.set_yticks(np.arange(y0 - 0.5, y1 + 1), minor=True)
+    ax.set_xlim(x0 - 0.5, x1 + 0.5)  # after the ticks, which widen the limits
+    ax.set_ylim(y1 + 0.5, y0 - 0.5)  # rows grow downwards
     ax.set_aspect("equal")
-    ax.set_xticks(np.arange(-0.5, W, 1), minor=True)
-    ax.set_yticks(np.arange(-0.5, H, 1), minor=True)
     ax.grid(which="minor", color="0.9", linewidth=0.5)
     ax.tick_params(which="minor", length=0)
     ax.set_facecolor("#f4f8ec")

@@ -22,5 +22,8 @@ def test_draw_frame_of_a_recorded_battle():
     assert len(arrows) == live.sum() > 0, "one arrow per living unit with a living target"
     assert f"cycle {int(s.cycle[0])}" in ax.get_title()
     assert cb.draw_frame(r.states, 0).get_title().startswith("cycle 0")
+    cropped = cb.draw_frame(r, t, crop=2)
+    live = s.pos[0][s.alive[0]]
+    assert cropped.get_xlim() == (live[:, 0].min() - 2.5, live[:, 0].max() + 2.5)
     with pytest.raises(ValueError, match="out of range"):
         cb.draw_frame(r, int(r.lengths[0]))
