@@ -66,7 +66,7 @@ FEATURE_NAMES: tuple[str, ...] = (
 )
 N_FEATURES = len(FEATURE_NAMES)
 N_TARGET = 12  # features 0-11 depend on the target only
-_BIG = 1 << 30
+_BIG = 30_000  # above any distance or HP, fits int16
 _IS_ENEMY = np.arange(UNITS) >= SIDE
 _SELF = np.arange(SIDE)
 
@@ -92,7 +92,8 @@ def features(state: BattleState, out: np.ndarray | None = None,
                          f"{out.dtype}")
     alive, hp = state.alive, state.hp
     mask = legal_targets(state)
-    x, y = state.pos[..., 0].astype(np.int32), state.pos[..., 1].astype(np.int32)
+    small = np.int16 if max(state.width, state.height) <= 128 else np.int32  # no overflow
+    x, y = state.pos[..., 0].astype(small), state.pos[..., 1].astype(small)
     dx, dy = x[:, :, None] - x[:, None, :], y[:, :, None] - y[:, None, :]
     dist = ai.isqrt(dx * dx + dy * dy)  # (B, 10, 10): dist[b, i, k] between slots i and k
     du = dist[:, :SIDE]  # (B, 5, 10) from friendly u to k
