@@ -2,7 +2,7 @@
 
 A policy is a callable ``policy(state, X, mask, uniforms) -> (actions, logp)``:
 
-* ``state``: the :class:`~critique.battle.engine.BattleState` of ``B`` battles,
+* ``state``: the :class:`~critique.battle.state.BattleState` of ``B`` battles,
 * ``X`` ``(B, 5, 10, 27)`` features and ``mask`` ``(B, 5, 10)`` legal targets,
 * ``uniforms`` ``(B, 5)`` floats in [0, 1), one per friendly slot, drawn from each
   battle's own stream (so a battle's actions never depend on the other battles),
