@@ -32,9 +32,11 @@ occupancy after the deaths of step 1; a tile vacated in this cycle is still take
 when several units pick the same free tile the lowest slot gets it, the others are
 blocked.
 
-Cycles in which no unit is ready and no hit is due change nothing, so the loop
-jumps from one such event cycle to the next; ``tests/battle`` checks this against
-an independent cycle-by-cycle reference implementation.
+Cycles in which no unit is ready and no hit is due change nothing, so each battle
+jumps from one of its event cycles to the next; one pass of the loop handles the
+next event cycle of every battle at once (battles are independent and need not
+be at the same cycle). ``tests/battle`` checks this against an independent
+cycle-by-cycle reference implementation.
 
 Orders at the start of a step: a legal order (living target, not itself) replaces
 the unit's target; an idle unit acts on it in that cycle, a busy one (mid-swing,
@@ -183,28 +185,28 @@ def step(state: BattleState, actions: np.ndarray, *, kill_bonus: float = KILL_BO
 def advance(state: BattleState, cycles: int) -> None:
     """Run ``cycles`` game cycles without new orders, in place (ended battles stay put).
 
-    Jumps from one cycle with an event (a unit ready or a hit due) to the next;
-    nothing changes in the cycles between.
+    Each pass handles, in every battle at once, that battle's own next event cycle
+    (a unit ready or a hit due); battles are independent, so they need not be in
+    the same cycle, and nothing changes in a battle between its event cycles.
     """
     s = state
     for name in ("hp", "alive", "target", "mode", "ready", "hit_at", "swing_target", "pos",
                  "grid"):
         setattr(s, name, np.ascontiguousarray(getattr(s, name)))  # the flat views below
     v = _Flat(s)
-    running = ~s.done
-    t0 = s.cycle[:, None]
+    end = s.cycle + np.where(s.done, 0, cycles)
     while True:
-        o = (np.minimum(s.ready, s.hit_at) - t0).min()
-        if o >= cycles:
+        now = np.minimum(s.ready, s.hit_at).min(1)  # (B,) next event cycle of each battle
+        now = np.where(now < end, now, -1)  # -1: no more events in this call
+        if (now < 0).all():
             break
-        now = t0 + o
-        due = np.flatnonzero(s.hit_at == now)
+        due = np.flatnonzero(s.hit_at == now[:, None])
         if len(due):
-            _land_hits(s, v, due, o)
-        acting = np.flatnonzero(s.ready == now)
+            _land_hits(s, v, due, now)
+        acting = np.flatnonzero(s.ready == now[:, None])
         if len(acting):
-            _act(s, v, acting, o)
-    s.cycle += np.where(running, cycles, 0)
+            _act(s, v, acting, now)
+    s.cycle[:] = end
 
 
 class _Flat:
@@ -226,7 +228,7 @@ class _Flat:
         return b * self.tiles + (p[:, 1] + 1) * self.row + p[:, 0] + 1
 
 
-def _land_hits(s: BattleState, v: _Flat, i: np.ndarray, o: int) -> None:
+def _land_hits(s: BattleState, v: _Flat, i: np.ndarray, now: np.ndarray) -> None:
     b = i // UNITS
     ik = b * UNITS + v.swing_target[i]
     v.hit_at[i] = NEVER
@@ -249,7 +251,7 @@ def _land_hits(s: BattleState, v: _Flat, i: np.ndarray, o: int) -> None:
         if rv.any():
             victims, first = np.unique(rk[rv], return_index=True)
             v.target[victims] = ri[rv][first] % UNITS
-            v.ready[victims] = s.cycle[victims // UNITS] + o
+            v.ready[victims] = now[victims // UNITS]
     dead = hp <= 0  # the victims were alive before this cycle's hits
     if not dead.any():
         return
@@ -270,7 +272,7 @@ def _land_hits(s: BattleState, v: _Flat, i: np.ndarray, o: int) -> None:
         s.hit_at[over] = NEVER
 
 
-def _act(s: BattleState, v: _Flat, i: np.ndarray, o: int) -> None:
+def _act(s: BattleState, v: _Flat, i: np.ndarray, now: np.ndarray) -> None:
     b = i // UNITS
     k = v.target[i]
     lost = (k < 0) | ~v.alive[b * UNITS + np.maximum(k, 0)]
@@ -279,7 +281,7 @@ def _act(s: BattleState, v: _Flat, i: np.ndarray, o: int) -> None:
         k[lost] = ai.nearest_opponent(s.pos, s.hp, s.alive, bl, ul,
                                       np.where(ul < SIDE, ai.REACT_FRIEND, ai.REACT_ENEMY))
         v.target[i[lost]] = k[lost]
-    t = s.cycle[b] + o
+    t = now[b]
     idle = k < 0
     if idle.any():
         v.mode[i[idle]] = IDLE
