@@ -8,7 +8,7 @@ from scipy import stats
 
 from critique.battle import ai, engine, get_map, load_map
 from critique.battle.engine import advance, order, start, step
-from critique.battle.state import NEVER, SWING, WAIT
+from critique.battle.state import IDLE, NEVER, SWING, WAIT
 
 NO_ORDERS = np.full((1, 5), -1)
 
@@ -200,6 +200,21 @@ def test_enemy_reacts_within_6_and_keeps_its_target_until_it_dies():
     for _ in range(3):
         step(s, NO_ORDERS)
         assert s.target[0, 5] == 1
+
+
+@pytest.mark.parametrize("second_enemy, expected", [(8, 6), (16, -1)])
+def test_friend_whose_target_died_takes_nearest_enemy_within_4_else_holds(second_enemy, expected):
+    m = load_map({"width": 20, "height": 3, "friends": [[5, 1]],
+                  "enemies": [[6, 1], [second_enemy, 1]]})
+    s = start(m, [np.random.default_rng(0)])
+    s.hp[0, 5] = 1  # dies to the first hit, at cycle 10
+    order(s, np.array([[5, -1, -1, -1, -1]]))
+    advance(s, 26)  # the friend is ready again at cycle 25
+    assert not s.alive[0, 5]
+    assert s.target[0, 0] == expected
+    if expected < 0:
+        assert s.mode[0, 0] == IDLE and s.ready[0, 0] == 25 + 15, "rescans in 15"
+        assert (s.pos[0, 0] == [5, 1]).all(), "holds its ground"
 
 
 @pytest.mark.parametrize("bad", [np.zeros((1, 5)), np.zeros((1, 4), dtype=int)])
