@@ -144,6 +144,17 @@ class _Saveable:
         except ValueError as exc:
             raise ValueError(f"{path}: {exc}") from exc
 
+    @classmethod
+    def _trusted(cls, **arrays: np.ndarray) -> Self:
+        """Build from arrays derived from valid sets (concatenations, prefixes), unchecked."""
+        obj = object.__new__(cls)
+        for name in cls._fields:
+            arr = np.ascontiguousarray(arrays[name])
+            if arr.flags.writeable:
+                arr.setflags(write=False)  # fresh arrays from concatenate or a read-only view
+            object.__setattr__(obj, name, arr)
+        return obj
+
     def __eq__(self, other: object) -> bool:
         if type(other) is not type(self):
             return NotImplemented
@@ -215,8 +226,9 @@ class CritiqueSet(_Saveable):
         """States of all ``sets`` back to back (at least one set, equal ``A`` and ``d``)."""
         if not sets:
             raise ValueError("concat needs at least one CritiqueSet")
-        return CritiqueSet(*(np.concatenate([getattr(s, n) for s in sets])
-                             for n in CritiqueSet._fields))
+        _same_shape(sets)
+        return CritiqueSet._trusted(**{n: np.concatenate([getattr(s, n) for s in sets])
+                                       for n in CritiqueSet._fields})
 
 
 @dataclass(frozen=True, eq=False)
@@ -343,9 +355,20 @@ class TrajectorySet(_Saveable):
                 raise ValueError("concat needs at least one TrajectorySet (or like=)")
             return TrajectorySet.empty(like.features.shape[1], like.features.shape[2])
         starts = np.cumsum([0] + [s.n_decisions for s in sets[:-1]])
+        _same_shape(sets)
         shifted = [s.offsets[1:] + st for s, st in zip(sets, starts, strict=True)]
-        offsets = np.concatenate([[0], *shifted])
+        offsets = np.concatenate([np.zeros(1, np.int64), *shifted])
         cat = {n: np.concatenate([getattr(s, n) for s in sets])
                for n in ("features", "mask", "actions", "behaviour_logp", "returns")}
-        return TrajectorySet(offsets=offsets, **cat)
+        return TrajectorySet._trusted(offsets=offsets, **cat)
 
+
+
+def _same_shape(sets: list) -> None:
+    kind = type(sets[0]).__name__
+    for i, s in enumerate(sets):
+        if not isinstance(s, type(sets[0])):
+            raise ValueError(f"concat: item {i} is a {type(s).__name__}, not a {kind}")
+        if s.features.shape[1:] != sets[0].features.shape[1:]:
+            raise ValueError(f"concat: {kind} {i} has (A, d) = {s.features.shape[1:]}; "
+                             f"the first has {sets[0].features.shape[1:]}")

@@ -40,7 +40,7 @@ from critique.data import CritiqueSet
 from critique.profiles import PARTICIPANTS, TABLE1_USERS, get_profile
 from critique.results import bootstrap_ci
 from critique.runner import Task, run_tasks
-from critique.teach import LAMBDA_GRID, TeachingSession, TeachSettings, evaluate_policy
+from critique.teach import LAMBDA_GRID, TeachingSession, TeachSettings, evaluate_policies
 
 __all__ = ["LEVELS", "PERCENTS", "PRACTICE_SECONDS", "UPDATE_SECONDS", "ExperimentSettings",
            "critique_segments", "table1", "table2"]
@@ -118,7 +118,8 @@ class _BestTracker:
         best = self.session.best_theta
         if best is not None and (self.theta is None or not np.array_equal(best, self.theta)):
             self.theta = best
-            self.value = evaluate_policy(best, self.session.settings.map, self.n_test, self.seed)
+            self.value = float(evaluate_policies(best, self.session.settings.map, self.n_test,
+                                                 self.seed)[0])
         return self.value
 
 

@@ -21,6 +21,10 @@ current policy with probability ``1 - explore_prob`` (0.8); otherwise from
 ``theta / c`` with ``c ~ Uniform(explore_divisor)`` = ``Uniform(1, 5)`` by default,
 a policy up to five times hotter.
 
+Fitting (line 8): the lambdas are fitted in order, each fit warm-started where the
+previous one ended (the first from the current ``theta``), so that neighbouring
+lambdas, whose optima are close, cost few iterations.
+
 Validation (line 9): every candidate ``theta_i`` is scored by the mean battle score
 of ``n_eval`` battles. All candidates of a stage play the same ``n_eval`` battle
 seeds (common random numbers), so the choice of lambda compares policies, not luck.
@@ -41,9 +45,9 @@ from critique.optimize import fit
 from critique.usermodel import PAPER_USER_MODEL, UserModel
 
 __all__ = ["LAMBDA_GRID", "SYSTEMS", "Critic", "TeachSettings", "TeachingSession",
-           "evaluate_policy"]
+           "evaluate_policies"]
 
-LAMBDA_GRID: tuple[float, ...] = tuple(float(x) for x in np.linspace(0.0, 1.0, 11))
+LAMBDA_GRID: tuple[float, ...] = tuple(round(float(x), 10) for x in np.linspace(0.0, 1.0, 11))
 SYSTEMS = ("combined", "supervised", "rl")
 N_ACTIONS = 10
 
@@ -61,10 +65,19 @@ class Critic(Protocol):
         ...
 
 
-def evaluate_policy(theta: np.ndarray, map: str, battles: int, seed: int) -> float:
-    """Mean score of ``pi_theta`` over ``battles`` battles on ``map`` drawn from ``seed``."""
-    result = simulate(theta, map, battles, np.random.default_rng(seed), record=False)
-    return float(result.scores.mean())
+def evaluate_policies(thetas: np.ndarray, map: str, battles: int, seed: int) -> np.ndarray:
+    """Mean scores ``(K,)`` of the policies ``thetas`` ``(K, 27)`` on ``map``.
+
+    Every policy plays the same ``battles`` battles (common random numbers: the
+    same placements and damage streams), drawn from ``seed``; all ``K x battles``
+    battles run as one batch.
+    """
+    thetas = np.atleast_2d(np.asarray(thetas, dtype=np.float64))
+    children = np.random.SeedSequence(seed).spawn(battles)
+    rngs = [np.random.default_rng(c) for _ in range(len(thetas)) for c in children]
+    result = simulate(np.repeat(thetas, battles, axis=0), map, len(rngs), None, record=False,
+                      rngs=rngs)
+    return result.scores.reshape(len(thetas), battles).mean(axis=1)
 
 
 @dataclass(frozen=True)
@@ -92,7 +105,10 @@ class TeachSettings:
     """L2 regularisation of every fit (keeps ``theta`` finite when the data can be fitted
     perfectly)."""
     fit_max_iter: int = 100
-    """Iteration limit of each L-BFGS-B fit (warm-started from the current ``theta``)."""
+    """Iteration limit of each L-BFGS-B fit."""
+    fit_ftol: float = 1e-7
+    """Relative decrease of ``-J`` at which a fit stops. 1e-7 changes ``J`` by about 1e-3
+    against 1e-10 and needs half the evaluations (measured on 60 battles of User 2)."""
 
     def __post_init__(self) -> None:
         if self.system not in SYSTEMS:
@@ -164,25 +180,26 @@ class TeachingSession:
         """Line 5: ``practice_episodes`` battles, some by the hotter policy; they join ``T``."""
         s = self.settings
         explore = self.rng.random(s.practice_episodes) < s.explore_prob
-        temperatures = [float(self.rng.uniform(*s.explore_divisor)) for _ in range(explore.sum())]
-        # the greedy trajectories play as one batch, each exploring one alone
-        runs = [(1.0, int((~explore).sum()))] + [(t, 1) for t in temperatures]
-        new = [simulate(self.theta, s.map, n, self.rng, temperature=t).trajectories
-               for t, n in runs if n > 0]
+        temperature = np.ones(s.practice_episodes)
+        temperature[explore] = self.rng.uniform(*s.explore_divisor, size=int(explore.sum()))
+        thetas = np.repeat(self.theta[None], s.practice_episodes, axis=0)
+        new = [simulate(thetas, s.map, s.practice_episodes, self.rng,
+                        temperature=temperature).trajectories]
         batch = TrajectorySet.concat(new)
         self.trajectories = TrajectorySet.concat([self.trajectories, batch])
         return batch
 
-    def evaluate(self, theta: np.ndarray, seed: int) -> float:
-        """Mean score of ``pi_theta`` over ``n_eval`` battles drawn from ``seed``."""
-        return evaluate_policy(theta, self.settings.map, self.settings.n_eval, seed)
+    def evaluate(self, thetas: np.ndarray, seed: int) -> np.ndarray:
+        """Mean scores ``(K,)`` of the policies ``thetas`` ``(K, 27)``, each over the same
+        ``n_eval`` battles drawn from ``seed`` (simulated as one batch)."""
+        return evaluate_policies(thetas, self.settings.map, self.settings.n_eval, seed)
 
     def baseline(self) -> float:
         """Score the current ``theta`` on ``n_eval`` battles and keep it as the best so far.
 
         The ``|T| = 0`` point of a pure-RL learning curve (the initial policy).
         """
-        value = self.evaluate(self.theta, int(self.rng.integers(2**63)))
+        value = float(self.evaluate(self.theta[None], int(self.rng.integers(2**63)))[0])
         if value > self.best_value:
             self.best_value, self.best_theta = value, self.theta.copy()
         return value
@@ -195,13 +212,15 @@ class TeachingSession:
         """
         s = self.settings
         seed = int(self.rng.integers(2**63))  # the same battles for every candidate
-        values, thetas, iterations = [], [], 0
-        for lam in s.grid:
-            res = fit(lam, self.trajectories, self.critiques, s.user_model, theta0=self.theta,
-                      l2=s.l2, max_iter=s.fit_max_iter)
+        thetas, iterations = [], 0
+        start = self.theta
+        for lam in s.grid:  # continuation: each fit starts where the previous lambda's ended
+            res = fit(lam, self.trajectories, self.critiques, s.user_model, theta0=start,
+                      l2=s.l2, max_iter=s.fit_max_iter, ftol=s.fit_ftol)
+            start = res.theta
             thetas.append(res.theta)
-            values.append(self.evaluate(res.theta, seed))
             iterations += res.iterations
+        values = self.evaluate(np.array(thetas), seed).tolist()
         best = int(np.argmax(values))
         self.theta = thetas[best]
         if values[best] > self.best_value:

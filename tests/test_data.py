@@ -141,3 +141,10 @@ def test_failed_save_leaves_disk_untouched(rng, tmp_path, monkeypatch):
         random_critiques(rng).save(path)
     assert path.read_bytes() == before
     assert os.listdir(tmp_path) == ["c.npz"]
+
+
+def test_concat_rejects_mismatched_sets(rng):
+    with pytest.raises(ValueError, match=r"concat: CritiqueSet 1 has \(A, d\)"):
+        CritiqueSet.concat([random_critiques(rng, A=6), random_critiques(rng, A=5)])
+    with pytest.raises(ValueError, match="item 1 is a CritiqueSet, not a TrajectorySet"):
+        TrajectorySet.concat([random_trajectories(rng), random_critiques(rng)])

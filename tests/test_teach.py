@@ -33,11 +33,15 @@ def test_the_chosen_theta_is_the_fit_at_the_chosen_lambda():
     s = _session("combined", seed=4)
     s.critique_stage()
     s.practice_stage()
-    theta0 = s.theta.copy()
+    start = s.theta.copy()
     row = s.select()
-    expect = fit(row["lambda"], s.trajectories, s.critiques, s.settings.user_model,
-                 theta0=theta0, l2=s.settings.l2, max_iter=s.settings.fit_max_iter)
-    np.testing.assert_array_equal(s.theta, expect.theta)
+    for lam in s.settings.grid:  # the fits are chained from the current theta
+        expect = fit(lam, s.trajectories, s.critiques, s.settings.user_model, theta0=start,
+                     l2=s.settings.l2, max_iter=s.settings.fit_max_iter,
+                     ftol=s.settings.fit_ftol)
+        start = expect.theta
+        if lam == row["lambda"]:
+            np.testing.assert_array_equal(s.theta, expect.theta)
 
 
 def test_pure_systems_are_special_cases():

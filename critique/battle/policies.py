@@ -37,7 +37,7 @@ import numpy as np
 
 from critique.battle import ai
 from critique.battle.state import SIDE, BattleState
-from critique.policy import log_probs
+from critique.policy import log_probs, log_softmax
 
 __all__ = ["Policy", "builtin", "focus_fire", "focus_fire_actions", "focus_fire_naive",
            "log_linear"]
@@ -48,24 +48,33 @@ Policy = Callable[[BattleState, np.ndarray, np.ndarray, np.ndarray],
                   tuple[np.ndarray, np.ndarray]]
 
 
-def log_linear(theta: np.ndarray, temperature: float = 1.0) -> Policy:
+def log_linear(theta: np.ndarray, temperature: float | np.ndarray = 1.0) -> Policy:
     """The paper's shared log-linear policy ``pi(k | s, u) ∝ exp(f(s, u, k) . theta / T)``.
 
     Every living friendly unit draws its target by inverse CDF on its uniform,
-    the same rule as :func:`critique.policy.sample`, from
-    :func:`critique.policy.log_probs` at ``theta / temperature``.
+    the same rule as :func:`critique.policy.sample`, from the log-softmax of the
+    masked logits at ``theta / temperature``.
 
     Args:
-        theta: ``(27,)`` parameters.
-        temperature: positive; the logits are divided by it.
+        theta: ``(27,)`` parameters shared by every battle, or ``(B, 27)``: one row
+            per battle of the batch the policy is called on (``B`` must then be
+            that batch).
+        temperature: positive; the logits are divided by it (a scalar, or ``(B,)``
+            with a 2-d ``theta``).
 
     Returns:
         A :data:`Policy`.
     """
     theta = np.asarray(theta, dtype=np.float64)
-    if not (np.isfinite(temperature) and temperature > 0):
-        raise ValueError(f"temperature must be a positive finite number; got {temperature}")
-    scaled = theta / temperature
+    temperature = np.asarray(temperature, dtype=np.float64)
+    if not (np.isfinite(temperature).all() and (temperature > 0).all()):
+        raise ValueError(f"temperature must be positive and finite; got {temperature}")
+    if theta.ndim == 2:
+        scaled = theta / temperature.reshape(-1, 1) if temperature.ndim else theta / temperature
+    elif temperature.ndim == 0:
+        scaled = theta / temperature
+    else:
+        raise ValueError("a temperature per battle needs a theta per battle (B, 27)")
 
     def policy(state: BattleState, X: np.ndarray, mask: np.ndarray, uniforms: np.ndarray,
                ) -> tuple[np.ndarray, np.ndarray]:
@@ -74,7 +83,13 @@ def log_linear(theta: np.ndarray, temperature: float = 1.0) -> Policy:
         logp = np.zeros((B, S))
         rows = mask.any(-1)
         if rows.any():
-            lp = log_probs(scaled, X[rows], mask[rows])
+            if scaled.ndim == 1:
+                lp = log_probs(scaled, X[rows], mask[rows])
+            else:
+                if len(scaled) != B:
+                    raise ValueError(f"theta has {len(scaled)} rows for a batch of {B} battles")
+                z = np.einsum("nad,nd->na", X[rows], scaled[np.nonzero(rows)[0]])
+                lp = log_softmax(np.where(mask[rows], z, -np.inf))
             cdf = np.cumsum(np.exp(lp), axis=1)
             a = (cdf <= (uniforms[rows] * cdf[:, -1])[:, None]).sum(1)
             last_legal = A - 1 - np.argmax(mask[rows][:, ::-1], axis=1)

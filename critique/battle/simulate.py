@@ -154,15 +154,31 @@ def simulate(
     map: MapSpec,
     episodes: int,
     rng: np.random.Generator,
-    temperature: float = 1.0,
+    temperature: float | np.ndarray = 1.0,
     record: bool = True,
     **kwargs: Any,
 ) -> SimulationResult:
-    """Battles of the shared log-linear policy ``theta`` (``(27,)``) at ``temperature``.
+    """Battles of the shared log-linear policy ``theta`` at ``temperature``.
+
+    Args:
+        theta: ``(27,)`` for every battle, or ``(episodes, 27)``: battle ``j`` plays
+            ``theta[j]`` (all battles then run as one batch), so that several
+            policies are scored together, on the same seeds if ``rngs`` repeats them.
+        map: as in :func:`run`.
+        episodes: number of battles.
+        rng: source of the battles' seeds (unused if ``rngs`` is given).
+        temperature: a scalar, or ``(episodes,)`` with a 2-d ``theta``.
+        record: keep trajectories and states.
+        **kwargs: passed to :func:`run`.
 
     The recorded ``behaviour_logp`` is the log-probability of each action under
-    ``theta / temperature``. Other keyword arguments go to :func:`run`.
+    ``theta / temperature``.
     """
+    theta = np.asarray(theta, dtype=np.float64)
+    if theta.ndim == 2:
+        if len(theta) != episodes:
+            raise ValueError(f"theta has {len(theta)} rows for {episodes} episodes")
+        kwargs["batch_size"] = max(episodes, 1)
     return run(log_linear(theta, temperature), map, episodes, rng, record=record, **kwargs)
 
 
