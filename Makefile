@@ -6,7 +6,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 KERNEL := critique
 
-.PHONY: test reproduce bench lab lock lint clean-venv
+.PHONY: test reproduce bench bench-full lab lock lint clean-venv
 
 $(STAMP): requirements.lock pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -26,6 +26,10 @@ reproduce: $(STAMP)
 
 bench: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/python benchmarks/run.py
+
+# make bench plus the full Table 1 (about 15 minutes on 2 cores)
+bench-full: $(STAMP)
+	BENCH_FULL=1 MPLBACKEND=Agg $(BIN)/python benchmarks/run.py
 
 lab: $(STAMP)
 	$(BIN)/jupyter lab notebooks/

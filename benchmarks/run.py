@@ -22,7 +22,7 @@ import numpy as np  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
-SUITES = ("bench_core", "bench_battle")
+SUITES = ("bench_core", "bench_battle", "bench_experiments")
 
 
 def _atomic_write(path: Path, text: str) -> None:
@@ -43,8 +43,9 @@ def main() -> None:
     _atomic_write(HERE / "results.json", json.dumps(results, indent=2) + "\n")
     for name in SUITES:
         for key, value in results.get(name, {}).items():
-            if isinstance(value, float):
-                print(f"{name:13s} {key:34s} {value:12.4g}")
+            for sub, v in (value.items() if isinstance(value, dict) else [("", value)]):
+                if isinstance(v, float):
+                    print(f"{name:17s} {key + (' ' + sub if sub else ''):40s} {v:12.4g}")
     print(f"written {HERE / 'results.json'}")
 
 

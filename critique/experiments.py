@@ -143,16 +143,17 @@ def practice_task(map: str, critiques: CritiqueSet | None, stages: int,
     kwargs = {} if critiques is None else {"critiques": critiques}
     session = TeachingSession(settings.teach(system, map), None, rng=rng, **kwargs)
     tracker = _BestTracker(session, settings.n_test, rng)
-    rows = []
     if critiques is None:  # |T| = 0: the initial (uniform random) policy
         session.baseline()
+        first = {"lambda": np.nan, "fits": 0}
     else:  # |T| = 0: pure supervised, lambda chosen among the candidates without practice
-        session.select()
-    rows.append({"episodes": 0, "value": tracker.update(), "lambda": np.nan})
+        first = session.select()
+    rows = [{"episodes": 0, "value": tracker.update(), "lambda": first["lambda"],
+             "fits": first["fits"]}]
     for _ in range(stages):
         row = session.run_stage()
         rows.append({"episodes": row["episodes"], "value": tracker.update(),
-                     "lambda": row["lambda"]})
+                     "lambda": row["lambda"], "fits": row["fits"]})
     return pd.DataFrame(rows)
 
 
@@ -190,10 +191,11 @@ def table1(settings: ExperimentSettings, seed: int = 0, executor=None, cache_dir
     """Table 1 with simulated users.
 
     Returns:
-        ``{"table": ..., "runs": ..., "cells": ..., "rl_long": ..., "collection": ...}``:
-        the table in the paper's layout (rows ``(map, user, percent)``, columns ``|T|``),
-        the long per-run results, the cells with bootstrap 95% CIs, the long pure-RL
-        curve, and the label totals collected.
+        ``{"table", "runs", "cells", "rl_long", "collection", "work"}``: the table in
+        the paper's layout (rows ``(map, user, percent)``, columns ``|T|``), the long
+        per-run results, the cells with bootstrap 95% CIs, the long pure-RL curve, the
+        labels of each cut of the collected critiques, and the number of tasks and
+        fits of each phase.
     """
     users = list(TABLE1_USERS)
     maps = sorted({TABLE1_USERS[u].map for u in users})
@@ -202,8 +204,8 @@ def table1(settings: ExperimentSettings, seed: int = 0, executor=None, cache_dir
           for mi, m in enumerate(maps) for r in range(settings.runs)]
     rl_long = [Task(practice_task, (m, None, settings.rl_long_stages, settings), (3, mi, r), seed)
                for mi, m in enumerate(maps) for r in range(settings.runs)]
-    first = run_tasks(collect + rl + rl_long, executor, cache_dir, "table1 collect+RL", progress)
-    collected = first[: len(collect)]
+    # the practice runs need the collected critiques; everything else runs beside them
+    collected = run_tasks(collect, executor, cache_dir, "table1 collect", progress)
     practice, labels = [], []
     for i, (u, c) in enumerate(zip(users, collected, strict=True)):
         for k, seg in enumerate(critique_segments(c["critiques"])):
@@ -212,25 +214,32 @@ def table1(settings: ExperimentSettings, seed: int = 0, executor=None, cache_dir
             practice += [Task(practice_task, (TABLE1_USERS[u].map, seg, settings.stages,
                                               settings), (4, i, k, r), seed)
                          for r in range(settings.runs)]
-    second = run_tasks(practice, executor, cache_dir, "table1 practice", progress)
+    done = run_tasks(rl_long + rl + practice, executor, cache_dir, "table1 practice", progress)
+    long_frames, second = done[: len(rl_long)], done[len(rl_long):]
     long_rows = []
-    for t, frame in zip(rl + practice, first[len(collect): len(collect) + len(rl)] + second,
-                        strict=True):
+    for t, frame in zip(rl + practice, second, strict=True):
         map, crit = t.args[0], t.args[1]
         user = "RL" if crit is None else users[t.key[1]]
         pct = 0 if crit is None else PERCENTS[t.key[2]]
         long_rows.append(frame.assign(map=map, user=user, percent=pct, run=t.key[-1]))
     runs = pd.concat(long_rows, ignore_index=True)[
-        ["map", "user", "percent", "run", "episodes", "lambda", "value"]]
+        ["map", "user", "percent", "run", "episodes", "lambda", "fits", "value"]]
     cells = _cells(runs, ["map", "user", "percent", "episodes"], seed)
     table = cells.pivot_table(index=["map", "user", "percent"], columns="episodes",
                               values="mean", sort=False)
     table = table.reindex(sorted(table.index, key=lambda k: (k[0], k[1] != "RL", k[1], k[2])))
     long = pd.concat([f.assign(map=t.args[0], run=t.key[-1])
-                      for t, f in zip(rl_long, first[len(collect) + len(rl):], strict=True)])
+                      for t, f in zip(rl_long, long_frames, strict=True)])
     rl_long_cells = _cells(long, ["map", "episodes"], seed)
+    work = pd.DataFrame([
+        {"phase": "collect", "tasks": len(collect),
+         "fits": int(sum(c["history"]["fits"].sum() for c in collected))},
+        {"phase": "rl", "tasks": len(rl), "fits": int(runs[runs.user == "RL"]["fits"].sum())},
+        {"phase": "rl_long", "tasks": len(rl_long), "fits": int(long["fits"].sum())},
+        {"phase": "practice", "tasks": len(practice),
+         "fits": int(runs[runs.user != "RL"]["fits"].sum())}])
     return {"table": table, "runs": runs, "cells": cells, "rl_long": rl_long_cells,
-            "collection": pd.DataFrame(labels)}
+            "collection": pd.DataFrame(labels), "work": work}
 
 
 def _cells(frame: pd.DataFrame, by: list[str], seed: int) -> pd.DataFrame:

@@ -8,13 +8,15 @@ whichever worker runs it, in whatever order, on one process, many, or a dask
 cluster.
 
 A finished task is written to ``cache_dir/<name>-<hash>.pkl``, where the hash
-covers the function, its arguments, the key, the seed and the package version;
+covers the function, its arguments, the key, the seed, the package version and
+the source code of the package (so no result of older code is ever reused);
 an interrupted experiment run again only computes what is missing. A cache file
 that cannot be read is reported on stderr and recomputed (and rewritten).
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import multiprocessing
 import os
@@ -61,11 +63,20 @@ class Task:
         """A hash of everything that determines the result."""
         h = hashlib.sha256()
         for part in (self.fn.__module__, self.fn.__qualname__, critique.__version__,
-                     repr(self.key), repr(self.seed)):
+                     _code_digest(), repr(self.key), repr(self.seed)):
             h.update(part.encode())
         for arg in self.args:
             h.update(_fingerprint(arg))
         return h.hexdigest()[:20]
+
+
+@functools.cache
+def _code_digest() -> str:
+    """A hash of every source file of the package."""
+    h = hashlib.sha256()
+    for path in sorted(Path(critique.__file__).parent.rglob("*.py")):
+        h.update(path.read_bytes())
+    return h.hexdigest()
 
 
 def _fingerprint(arg: Any) -> bytes:

@@ -229,7 +229,8 @@ class TeachingSession:
         row = {"stage": len(self.history) + 1, "critique_states": len(self.critiques),
                "labels": self.critiques.n_labels, "episodes": len(self.trajectories),
                "lambda": s.grid[best], "value": values[best], "best_value": self.best_value,
-               "fit_iterations": iterations, "wall_time_s": now - self._stage_start}
+               "fits": len(s.grid), "fit_iterations": iterations,
+               "wall_time_s": now - self._stage_start}
         row.update({f"U[{lam:.1f}]": v for lam, v in zip(s.grid, values, strict=True)})
         self._stage_start = now
         self.history.append(row)
@@ -255,5 +256,6 @@ class TeachingSession:
     def frame(self) -> pd.DataFrame:
         """The history as a DataFrame: one row per stage with the critique states and
         labels so far, ``|T|`` (episodes), every ``U_i`` (columns ``U[lambda]``), the
-        chosen lambda, its value, the best value so far, fit iterations and wall time."""
+        chosen lambda, its value, the best value so far, the number of fits and their
+        iterations, and the wall time."""
         return pd.DataFrame(self.history)

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-CSV = ("table", "runs", "cells", "rl_long", "collection")
+CSV = ("table", "runs", "cells", "rl_long", "collection", "work")
 
 
 def _cli(*args, **kw):
@@ -73,7 +73,7 @@ def test_one_worker_killed_half_way_and_resumed_gives_identical_csvs(reference, 
     assert not (tmp_path / "table1_quick_table.csv").exists() and 12 <= done < 24
     r = _cli("table1", "--quick", "--workers", "1", "--out", str(tmp_path))
     assert r.returncode == 0, r.stderr
-    assert f"{done}/8" in r.stderr or f"{done - 8}/16" in r.stderr  # resumed, not redone
+    assert f"{done - 4}/20" in r.stderr  # resumed: the cached tasks are not run again
     assert _tables(tmp_path) == reference
 
 

@@ -1,0 +1,57 @@
+"""Wall time of the Table 1 experiment (quick always; full when BENCH_FULL=1) and of the
+500-episode pure-RL reference, with fits per second.
+
+``python -m critique table1`` runs in a subprocess on 2 local workers with a fresh
+cache, as a user would run it on this 2-core machine.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+
+def _table1(quick: bool) -> dict:
+    with tempfile.TemporaryDirectory() as out:
+        cmd = [sys.executable, "-m", "critique", "table1", "--workers", "2", "--out", out]
+        cmd += ["--quick"] if quick else []
+        start = time.perf_counter()
+        subprocess.run(cmd, check=True, capture_output=True)
+        seconds = time.perf_counter() - start
+        work = pd.read_csv(Path(out) / f"table1{'_quick' if quick else ''}_work.csv")
+    fits = int(work["fits"].sum())
+    return {"wall_s": seconds, "tasks": int(work["tasks"].sum()), "fits": fits,
+            "fits_per_s": fits / seconds}
+
+
+def _rl_500() -> dict:
+    from critique.experiments import ExperimentSettings, practice_task
+
+    settings = ExperimentSettings()
+    start = time.perf_counter()
+    frame = practice_task("map1", None, settings.rl_long_stages, settings,
+                          rng=np.random.default_rng(0))
+    seconds = time.perf_counter() - start
+    return {"wall_s": seconds, "episodes": int(frame["episodes"].iloc[-1]),
+            "fits": int(frame["fits"].sum()), "fits_per_s": frame["fits"].sum() / seconds}
+
+
+def run() -> dict:
+    """Measure; the full Table 1 only when the environment sets BENCH_FULL=1."""
+    results = {"table1_quick": _table1(quick=True), "rl_500_episodes_one_core": _rl_500()}
+    if os.environ.get("BENCH_FULL") == "1":
+        results["table1_full"] = _table1(quick=False)
+    results["targets"] = {"table1_full_s": 900, "table1_quick_s": 60}
+    return results
+
+
+if __name__ == "__main__":
+    for name, value in run().items():
+        print(name, value)
