@@ -43,7 +43,7 @@ from critique.runner import Task, run_tasks
 from critique.teach import LAMBDA_GRID, TeachingSession, TeachSettings, evaluate_policies
 
 __all__ = ["LEVELS", "PERCENTS", "PRACTICE_SECONDS", "UPDATE_SECONDS", "ExperimentSettings",
-           "critique_segments", "table1", "table2"]
+           "critique_segments", "table1", "table1_findings", "table2"]
 
 PERCENTS = (25, 50, 75, 100)
 LEVELS = (-50, 0, 50, 80, 100)
@@ -274,3 +274,43 @@ def table2(settings: ExperimentSettings, seed: int = 0, executor=None, cache_dir
                 f"{int((sel.best_value >= level).sum())}/{len(sel)}" for level in LEVELS]
     table = pd.DataFrame(columns, index=pd.Index(LEVELS, name="performance level"))
     return {"table": table, "participants": per}
+
+
+def table1_findings(table: pd.DataFrame, share: float = 0.75) -> pd.DataFrame:
+    """The paper's five findings of Section 6.1, checked on a Table 1 (``table1()["table"]``).
+
+    A finding stated "in almost all cases" holds when at least ``share`` of its
+    comparisons go the paper's way; each row says how many did.
+
+    Returns:
+        One row per finding: ``finding``, ``holds`` (bool) and ``evidence`` (text).
+    """
+    cols = list(table.columns)
+    users = table[table.index.get_level_values("user") != "RL"]
+    rl = table[table.index.get_level_values("user") == "RL"]
+    rows = []
+    best_rl = rl.max(axis=1)
+    rows.append(("pure RL finds no winning policy within 100 episodes on either map",
+                 bool((best_rl <= 0).all()),
+                 "; ".join(f"{m}: best {v:.1f}" for (m, _, _), v in best_rl.items())))
+    up = total = 0
+    for _, g in users.groupby(level=["map", "user"], sort=False):
+        g = g.sort_index(level="percent")
+        diffs = np.diff(g.to_numpy(), axis=0)
+        up, total = up + int((diffs > 0).sum()), total + diffs.size
+    rows.append(("at a fixed |T|, more critique data does better", up >= share * total,
+                 f"{up} of {total} steps from one share of the data to the next improve"))
+    better = users[cols[-1]] > users[cols[0]]
+    rows.append(("for fixed critique data, practice improves the value",
+                 bool(better.mean() >= share),
+                 f"{int(better.sum())} of {len(better)} rows end above where they start"))
+    full = users.xs(100, level="percent")[cols[0]]
+    rows.append(("with 100% of the critiques, pure supervised (|T| = 0) wins for most users",
+                 bool((full > 0).sum() > len(full) / 2),
+                 "; ".join(f"{u}: {v:.1f}" for (_, u), v in full.items())))
+    upto75 = users[users.index.get_level_values("percent") <= 75].max(axis=1)
+    per_user = upto75.groupby(level="user").max()
+    rows.append(("every user reaches a winning policy with at most 75% of its critiques",
+                 bool((per_user > 0).all()),
+                 "; ".join(f"{u}: best {v:.1f}" for u, v in per_user.items())))
+    return pd.DataFrame(rows, columns=["finding", "holds", "evidence"])

@@ -58,3 +58,17 @@ def test_critique_segments_are_ordered_prefixes(rng):
         assert s.n_labels <= C.n_labels * p / 100 < s.n_labels + C.plus.sum(1).max() + \
             C.minus.sum(1).max() + 1
         assert s == C.prefix(len(s))
+
+
+def test_findings_hold_on_the_papers_table_and_fail_when_broken():
+    from critique import paper
+    from critique.experiments import table1_findings
+
+    t = paper.table1()
+    assert table1_findings(t)["holds"].all()
+    broken = t.copy()
+    broken.loc[("map2", "RL", 0), 100] = 5.0  # pure RL wins
+    broken.loc[("map1", "User 3"), :] = -50.0  # a user that never wins and never improves
+    got = table1_findings(broken).set_index("finding")["holds"]
+    assert list(got) == [False, False, True, True, False]  # 3 of 4 users still improve
+    assert "map2: best 5.0" in table1_findings(broken)["evidence"][0]

@@ -1,0 +1,93 @@
+"""Figures: the one function that writes them (``save_figure``) and the plots of the notebooks.
+
+``save_figure`` writes ``<name>.png`` and ``<name>.svg`` into ``figures/`` (or a
+given folder), atomically, without time stamps, so that the same figure gives
+the same files.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import matplotlib as mpl
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+
+__all__ = ["FIGURES", "plot_learning_curves", "plot_levels", "save_figure"]
+
+FIGURES = Path(__file__).resolve().parent.parent / "figures"
+
+
+def save_figure(fig: plt.Figure, name: str, out_dir: str | Path | None = None) -> list[Path]:
+    """Write ``fig`` as ``<out_dir>/<name>.png`` and ``.svg`` (default ``figures/``).
+
+    Raises:
+        ValueError: if ``name`` is not a plain file stem (letters, digits, ``_``, ``-``).
+    """
+    if not name or not all(c.isalnum() or c in "_-" for c in name):
+        raise ValueError(f"figure name must be a plain file stem; got {name!r}")
+    out = Path(out_dir) if out_dir is not None else FIGURES
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    with mpl.rc_context({"svg.hashsalt": name}):
+        for ext, meta in (("png", {"Software": None}), ("svg", {"Date": None})):
+            path = out / f"{name}.{ext}"
+            fd, tmp = tempfile.mkstemp(dir=out, prefix=f".{name}.", suffix=f".{ext}")
+            os.close(fd)
+            try:
+                fig.savefig(tmp, format=ext, dpi=110, bbox_inches="tight", metadata=meta)
+                os.replace(tmp, path)
+            except BaseException:
+                Path(tmp).unlink(missing_ok=True)
+                raise
+            paths.append(path)
+    return paths
+
+
+def plot_learning_curves(cells: pd.DataFrame, map: str, ax: plt.Axes | None = None,
+                         paper: pd.DataFrame | None = None) -> plt.Axes:
+    """Table 1 as curves: value against ``|T|`` per (user, percent), with 95% CI bands.
+
+    Args:
+        cells: ``table1(...)["cells"]`` (columns map, user, percent, episodes, mean,
+            ci_low, ci_high).
+        map: which map.
+        ax: where to draw.
+        paper: the paper's table (``critique.paper.table1()``), drawn dashed.
+    """
+    ax = ax or plt.subplots(figsize=(6, 4))[1]
+    sel = cells[cells["map"] == map]
+    groups = list(sel.groupby(["user", "percent"], sort=True))
+    colours = plt.cm.viridis(np.linspace(0, 0.9, len(groups)))
+    for colour, ((user, pct), g) in zip(colours, groups, strict=True):
+        label = "pure RL" if user == "RL" else f"{user}, {pct}%"
+        colour = "k" if user == "RL" else colour
+        ax.plot(g["episodes"], g["mean"], color=colour, label=label)
+        if g["ci_low"].notna().any():
+            ax.fill_between(g["episodes"], g["ci_low"], g["ci_high"], color=colour, alpha=0.15)
+        if paper is not None and (map, user, pct) in paper.index:
+            row = paper.loc[(map, user, pct)]
+            ax.plot(row.index, row.to_numpy(), color=colour, ls="--", lw=0.8)
+    ax.axhline(0, color="grey", lw=0.5)
+    ax.set(xlabel="practice episodes |T|", ylabel="value of the best policy so far",
+           title=f"{map}" + (" (dashed: the paper)" if paper is not None else ""))
+    ax.legend(fontsize=7, ncol=2)
+    return ax
+
+
+def plot_levels(participants: pd.DataFrame, levels, ax: plt.Axes | None = None) -> plt.Axes:
+    """Table 2 as bars: the share of participants reaching each level, per map and system."""
+    ax = ax or plt.subplots(figsize=(6, 3.5))[1]
+    keys = [(m, s) for m in ("map1", "map2") for s in ("supervised", "combined")]
+    width = 0.8 / len(keys)
+    for i, (m, s) in enumerate(keys):
+        sel = participants[(participants["map"] == m) & (participants["system"] == s)]
+        share = [(sel["best_value"] >= lv).mean() if len(sel) else np.nan for lv in levels]
+        ax.bar(np.arange(len(levels)) + i * width, share, width, label=f"{m}, {s}")
+    ax.set_xticks(np.arange(len(levels)) + 0.4 - width / 2, [str(lv) for lv in levels])
+    ax.set(xlabel="performance level", ylabel="share of participants", ylim=(0, 1.05))
+    ax.legend(fontsize=7)
+    return ax
