@@ -196,19 +196,10 @@ class SimulatedUser:
         if self.budget is not None and self.budget < 0:
             raise ValueError(f"SimulatedUser.budget must be >= 0 or None; got {self.budget}")
 
-    def _setup(self, recording: SimulationResult, rng: np.random.Generator | None):
-        states, units, rows = decision_states(recording)
-        T = recording.trajectories
-        mask, actions = T.mask[rows], T.actions[rows]
-        good = self.oracle.good_actions(states, units, rng) & mask
-        wrong = ~good[np.arange(len(rows)), actions]
-        look = np.minimum(1.0, self.look_rate * np.where(wrong, self.mistake_bias, 1.0))
-        return rows, mask, actions, good, wrong, look
-
     def critique(self, recording: SimulationResult, *, rng: np.random.Generator,
                  labels_so_far: int = 0, sample: bool = True
                  ) -> CritiqueSet | LabelProbabilities:
-        """Critique one recorded battle.
+        """Critique one recorded battle: the oracle's ``O(s)``, then :meth:`label`.
 
         Args:
             recording: ``simulate(..., episodes=1, record=True)``.
@@ -220,25 +211,54 @@ class SimulatedUser:
         """
         if sample and not isinstance(rng, np.random.Generator):
             raise ValueError("SimulatedUser.critique needs an explicit rng=np.random.Generator")
-        rows, mask, actions, good, wrong, look = self._setup(recording, rng)
+        states, units, rows = decision_states(recording)
+        T = recording.trajectories
+        mask = T.mask[rows]
+        good = self.oracle.good_actions(states, units, rng) & mask
+        out = self.label(T.features[rows], mask, T.actions[rows], good, rng=rng,
+                         labels_so_far=labels_so_far, sample=sample)
+        return LabelProbabilities(rows, good, out.plus, out.minus) if not sample else out
+
+    def label(self, features: np.ndarray, mask: np.ndarray, actions: np.ndarray,
+              good: np.ndarray, *, rng: np.random.Generator | None, labels_so_far: int = 0,
+              sample: bool = True) -> CritiqueSet | LabelProbabilities:
+        """Label decisions whose ``O(s)`` is known (the labelling model of the module docstring).
+
+        Args:
+            features: ``(n, A, d)`` the decisions' features, in scroll order.
+            mask: ``(n, A)`` legal actions.
+            actions: ``(n,)`` the agent's actions.
+            good: ``(n, A)`` bool ``O(s)`` (inside ``mask``).
+            rng: the random generator (required when ``sample``).
+            labels_so_far: labels already given in this session.
+            sample: as in :meth:`critique`.
+
+        Returns:
+            A ``CritiqueSet`` of the labelled decisions or, if not ``sample``,
+            ``LabelProbabilities`` with ``rows = arange(n)``.
+        """
+        n = len(actions)
+        wrong = ~good[np.arange(n), actions]
+        look = np.minimum(1.0, self.look_rate * np.where(wrong, self.mistake_bias, 1.0))
         if not sample:
             plus, minus = self._probabilities(mask, actions, good, wrong, look)
-            return LabelProbabilities(rows, good, plus, minus)
+            return LabelProbabilities(np.arange(n), good, plus, minus)
+        if not isinstance(rng, np.random.Generator):
+            raise ValueError("SimulatedUser.label needs an explicit rng=np.random.Generator")
         left = math.inf if self.budget is None else max(self.budget - labels_so_far, 0)
         plus, minus = np.zeros_like(mask), np.zeros_like(mask)
-        for n in range(len(rows)):
+        for i in range(n):
             if left <= 0:
                 break
-            if rng.random() >= look[n]:
+            if rng.random() >= look[i]:
                 continue
-            p, m = self._label(mask[n], actions[n], good[n], wrong[n], rng)
+            p, m = self._label(mask[i], actions[i], good[i], wrong[i], rng)
             for labels, target in ((m, minus), (p, plus)):  # bad label first
                 take = labels[: max(int(min(left, len(labels))), 0)]
-                target[n, take] = True
+                target[i, take] = True
                 left -= len(take)
         keep = (plus | minus).any(1)
-        T = recording.trajectories
-        return CritiqueSet(T.features[rows][keep], mask[keep], plus[keep], minus[keep])
+        return CritiqueSet(features[keep], mask[keep], plus[keep], minus[keep])
 
     def _label(self, mask, a, good, wrong, rng) -> tuple[list[int], list[int]]:
         """Draw the (good, bad) labels of one looked-at decision."""

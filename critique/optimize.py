@@ -14,17 +14,17 @@
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.optimize
 
 from critique.data import CritiqueSet, TrajectorySet
-from critique.objectives import combined_objective, expected_all_loss
+from critique.objectives import combined_objective, expected_all_loss, naive_loss
 from critique.policy import log_softmax, masked_logits
 from critique.usermodel import PAPER_USER_MODEL, UserModel
 
-__all__ = ["FitResult", "fit", "fit_ccp"]
+__all__ = ["CRITIQUE_LOSSES", "FitResult", "fit", "fit_ccp", "fit_critiques"]
 
 
 @dataclass(frozen=True)
@@ -94,10 +94,54 @@ def fit(
         value, grad = combined_objective(theta, lam, trajectories, critiques, user_model, l2=l2)
         return -value, -grad
 
-    res = scipy.optimize.minimize(
-        negative, x0, jac=True, method="L-BFGS-B",
-        options={"maxiter": max_iter, "ftol": ftol, "gtol": gtol})
-    return FitResult(theta=res.x, value=float(-res.fun), iterations=int(res.nit),
+    res = _lbfgs(negative, x0, max_iter, ftol, gtol)
+    return replace(res, value=-res.value)
+
+
+CRITIQUE_LOSSES = ("expected_all", "naive", "naive_negatives")
+
+
+def fit_critiques(
+    critiques: CritiqueSet,
+    loss: str = "expected_all",
+    user_model: UserModel = PAPER_USER_MODEL,
+    *,
+    theta0: np.ndarray | None = None,
+    l2: float = 0.0,
+    max_iter: int = 200,
+    ftol: float = 1e-10,
+    gtol: float = 1e-6,
+) -> FitResult:
+    """Minimise one critique loss by L-BFGS-B (pure supervised learning from ``C``).
+
+    Args:
+        critiques: the critique data.
+        loss: ``"expected_all"`` (Theorem 1 under ``user_model``), ``"naive"`` (``c+``
+            taken as ``O(s)``) or ``"naive_negatives"`` (plus ``-log(1 - pi(c-))``).
+        user_model: the user model of ``"expected_all"``.
+        theta0, l2, max_iter, ftol, gtol: as in :func:`fit`.
+
+    Returns:
+        A ``FitResult`` with ``value`` the loss (including the L2 term).
+    """
+    if loss not in CRITIQUE_LOSSES:
+        raise ValueError(f"loss must be one of {CRITIQUE_LOSSES}; got {loss!r}")
+    d = critiques.features.shape[2]
+    x0 = np.zeros(d) if theta0 is None else np.array(theta0, dtype=np.float64)
+    if loss == "expected_all":
+        def f(theta):
+            return expected_all_loss(theta, critiques, user_model, l2=l2)
+    else:
+        def f(theta):
+            return naive_loss(theta, critiques, negatives=loss == "naive_negatives", l2=l2)
+    return _lbfgs(f, x0, max_iter, ftol, gtol)
+
+
+def _lbfgs(f, x0: np.ndarray, max_iter: int, ftol: float, gtol: float) -> FitResult:
+    """Minimise ``f(theta) -> (value, grad)`` with scipy's L-BFGS-B."""
+    res = scipy.optimize.minimize(f, x0, jac=True, method="L-BFGS-B",
+                                  options={"maxiter": max_iter, "ftol": ftol, "gtol": gtol})
+    return FitResult(theta=res.x, value=float(res.fun), iterations=int(res.nit),
                      evaluations=int(res.nfev), converged=bool(res.success),
                      message=str(res.message))
 

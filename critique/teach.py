@@ -41,6 +41,7 @@ import pandas as pd
 
 from critique.battle import N_FEATURES, SimulationResult, simulate
 from critique.data import CritiqueSet, TrajectorySet
+from critique.objectives import expected_all_loss
 from critique.optimize import fit
 from critique.usermodel import PAPER_USER_MODEL, UserModel
 
@@ -222,6 +223,7 @@ class TeachingSession:
             iterations += res.iterations
         values = self.evaluate(np.array(thetas), seed).tolist()
         best = int(np.argmax(values))
+        before, after = (self.critique_loss(t) for t in (self.theta, thetas[best]))
         self.theta = thetas[best]
         if values[best] > self.best_value:
             self.best_value, self.best_theta = values[best], thetas[best]
@@ -229,12 +231,21 @@ class TeachingSession:
         row = {"stage": len(self.history) + 1, "critique_states": len(self.critiques),
                "labels": self.critiques.n_labels, "episodes": len(self.trajectories),
                "lambda": s.grid[best], "value": values[best], "best_value": self.best_value,
+               "critique_loss_before": before, "critique_loss_after": after,
                "fits": len(s.grid), "fit_iterations": iterations,
                "wall_time_s": now - self._stage_start}
         row.update({f"U[{lam:.1f}]": v for lam, v in zip(s.grid, values, strict=True)})
         self._stage_start = now
         self.history.append(row)
         return row
+
+    def critique_loss(self, theta: np.ndarray) -> float:
+        """Mean expected-ALL loss per critiqued state of ``theta`` on all critiques so far
+        (``nan`` without critiques): how much a policy disagrees with the user."""
+        if not len(self.critiques):
+            return float("nan")
+        return expected_all_loss(theta, self.critiques, self.settings.user_model)[0] / len(
+            self.critiques)
 
     def run_stage(self) -> dict[str, Any]:
         """One loop of Algorithm 1 for this system; returns the history row.
@@ -256,6 +267,8 @@ class TeachingSession:
     def frame(self) -> pd.DataFrame:
         """The history as a DataFrame: one row per stage with the critique states and
         labels so far, ``|T|`` (episodes), every ``U_i`` (columns ``U[lambda]``), the
-        chosen lambda, its value, the best value so far, the number of fits and their
-        iterations, and the wall time."""
+        chosen lambda, its value, the best value so far, the critique loss per state of
+        the policy before and after the stage (``critique_loss_before`` / ``_after``, on
+        the critiques of this stage), the number of fits and their iterations, and the
+        wall time."""
         return pd.DataFrame(self.history)

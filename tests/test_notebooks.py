@@ -1,0 +1,89 @@
+"""Every notebook executes in QUICK mode (parameters injected as papermill does, outputs
+to a temporary folder) without an error or anything on stderr; the committed notebooks
+carry a complete run; and the values the notebooks computed are checked."""
+
+from pathlib import Path
+
+import nbformat
+import pandas as pd
+import pytest
+
+from critique.reproduce import execute_notebook
+
+ROOT = Path(__file__).resolve().parent.parent
+NOTEBOOKS = sorted((ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
+
+
+@pytest.fixture(scope="module")
+def quick_runs(tmp_path_factory):
+    """Execute every notebook once in QUICK mode; their outputs land in one folder."""
+    out = tmp_path_factory.mktemp("quick")
+    executed = {}
+    for path in NOTEBOOKS:
+        target = out / path.name
+        execute_notebook(path, target, {"QUICK": True, "SEED": 0, "OUT_DIR": str(out)},
+                         timeout=600)
+        executed[path.stem] = nbformat.read(target, as_version=4)
+    return out, executed
+
+
+def test_there_are_six_notebooks():
+    assert [p.stem[:2] for p in NOTEBOOKS] == ["01", "02", "03", "04", "05", "06"]
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
+def test_quick_run_has_no_stderr(quick_runs, path):
+    _, executed = quick_runs
+    for i, cell in enumerate(executed[path.stem].cells):
+        for output in cell.get("outputs", []):
+            assert output.get("name") != "stderr", f"cell {i} wrote to stderr: {output['text']}"
+            assert output.get("output_type") != "error", f"cell {i} failed"
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
+def test_committed_notebook_is_a_complete_run(path):
+    nb = nbformat.read(path, as_version=4)
+    assert path.stat().st_size < 5_000_000
+    assert "parameters" in nb.cells[1].metadata.get("tags", [])
+    counts = [c.execution_count for c in nb.cells if c.cell_type == "code"]
+    assert None not in counts, "a code cell was not executed"
+    assert counts == sorted(counts) and len(set(counts)) == len(counts), counts
+    injected = [c for c in nb.cells if "injected-parameters" in c.metadata.get("tags", [])]
+    assert injected and "QUICK = False" in injected[0].source, "not a full run"
+    for cell in nb.cells:
+        assert all(o.get("output_type") != "error" for o in cell.get("outputs", []))
+
+
+def test_quick_table1_keeps_the_papers_layout_and_checks_every_finding(quick_runs):
+    out, _ = quick_runs
+    table = pd.read_csv(out / "data/results/table1_quick_table.csv", index_col=[0, 1, 2])
+    assert list(table.columns) == [str(e) for e in range(0, 101, 10)]
+    from critique import paper
+
+    assert sorted(table.index) == sorted(paper.table1().index)
+    findings = pd.read_csv(out / "data/results/table1_quick_findings.csv")
+    assert len(findings) == 5 and findings["holds"].isin([True, False]).all()
+    assert findings["evidence"].str.len().gt(0).all()
+
+
+def test_quick_table2_has_the_papers_layout(quick_runs):
+    out, _ = quick_runs
+    from critique import paper
+
+    for tag in ("table2", "table2_not_captive"):
+        table = pd.read_csv(out / f"data/results/{tag}_quick_table.csv", header=[0, 1],
+                            index_col=0)
+        assert list(table.columns) == list(paper.table2().columns)
+        assert list(table.index) == list(paper.table2().index)
+        fractions = table.stack([0, 1]).str.split("/", expand=True).astype(int)
+        assert (fractions[0] <= fractions[1]).all()
+
+
+def test_quick_figures_written(quick_runs):
+    out, _ = quick_runs
+    names = {p.stem for p in (out / "figures").glob("*.png")}
+    assert {"battle_maps", "reference_scores", "user_model_loss", "misspecification",
+            "naive_vs_all_synthetic", "table1_learning_curves", "table2_levels",
+            "lambda_choice", "stability"} <= names
+    for p in (out / "figures").glob("*.png"):
+        assert (out / "figures" / f"{p.stem}.svg").exists()
