@@ -269,9 +269,9 @@ def table2(settings: ExperimentSettings, seed: int = 0, executor=None, cache_dir
     columns = {}
     for map in ("map1", "map2", "both maps"):
         for system in ("supervised", "combined"):
-            sel = per[(per.system == system) & ((per.map == map) | (map == "both maps"))]
+            sel = per[(per["system"] == system) & ((per["map"] == map) | (map == "both maps"))]
             columns[(map, system.capitalize())] = [
-                f"{int((sel.best_value >= level).sum())}/{len(sel)}" for level in LEVELS]
+                f"{int((sel['best_value'] >= level).sum())}/{len(sel)}" for level in LEVELS]
     table = pd.DataFrame(columns, index=pd.Index(LEVELS, name="performance level"))
     return {"table": table, "participants": per}
 

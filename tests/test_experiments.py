@@ -72,3 +72,19 @@ def test_findings_hold_on_the_papers_table_and_fail_when_broken():
     got = table1_findings(broken).set_index("finding")["holds"]
     assert list(got) == [False, False, True, True, False]  # 3 of 4 users still improve
     assert "map2: best 5.0" in table1_findings(broken)["evidence"][0]
+
+
+def test_table2_counts_participants_per_map_and_system(monkeypatch):
+    import critique.experiments as experiments
+
+    cases = [("supervised", "map1", 60.0), ("supervised", "map1", -10.0),
+             ("combined", "map2", 85.0), ("supervised", "map2", 0.0)]
+    rows = [{"user": f"P{i:02d}", "system": s, "map": m, "best_value": v}
+            for i, (s, m, v) in enumerate(cases)]
+    monkeypatch.setattr(experiments, "run_tasks", lambda tasks, *a, **k: rows)
+    table = experiments.table2(CHEAP)["table"]
+    assert table.loc[50, ("map1", "Supervised")] == "1/2"
+    assert table.loc[0, ("map2", "Supervised")] == "1/1"
+    assert table.loc[80, ("map2", "Combined")] == "1/1"
+    assert table.loc[-50, ("both maps", "Supervised")] == "3/3"
+    assert table.loc[100, ("both maps", "Combined")] == "0/1"

@@ -77,6 +77,10 @@ def test_quick_table2_has_the_papers_layout(quick_runs):
         assert list(table.index) == list(paper.table2().index)
         fractions = table.stack([0, 1]).str.split("/", expand=True).astype(int)
         assert (fractions[0] <= fractions[1]).all()
+        n = table.loc[-50].str.split("/").str[1].astype(int)  # participants per column
+        assert n[("map1", "Supervised")] == 6 and n[("map2", "Supervised")] == 4
+        assert n[("map1", "Combined")] == 4 and n[("map2", "Combined")] == 6
+        assert (n.xs("both maps", level=0) == 10).all()
 
 
 def test_quick_figures_written(quick_runs):
