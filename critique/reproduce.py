@@ -39,7 +39,7 @@ def inject_parameters(nb, parameters: dict) -> None:
     nb.cells.insert(tagged[0] + 1, cell)
 
 
-def execute_notebook(path: Path, out: Path, parameters: dict, timeout: int = 1800) -> float:
+def execute_notebook(path: Path, out: Path, parameters: dict, timeout: int = 3600) -> float:
     """Execute ``path`` with ``parameters`` and write the executed notebook to ``out`` atomically.
 
     Returns:
