@@ -22,7 +22,7 @@ test: $(STAMP) lint
 	MPLBACKEND=Agg $(BIN)/python -m pytest
 
 reproduce: $(STAMP)
-	MPLBACKEND=Agg $(BIN)/python -m critique.reproduce
+	$(BIN)/python -m critique.reproduce
 
 bench: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/python benchmarks/run.py
