@@ -184,9 +184,8 @@ class TeachingSession:
         temperature = np.ones(s.practice_episodes)
         temperature[explore] = self.rng.uniform(*s.explore_divisor, size=int(explore.sum()))
         thetas = np.repeat(self.theta[None], s.practice_episodes, axis=0)
-        new = [simulate(thetas, s.map, s.practice_episodes, self.rng,
-                        temperature=temperature).trajectories]
-        batch = TrajectorySet.concat(new)
+        batch = simulate(thetas, s.map, s.practice_episodes, self.rng,
+                         temperature=temperature).trajectories
         self.trajectories = TrajectorySet.concat([self.trajectories, batch])
         return batch
 
