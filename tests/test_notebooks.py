@@ -75,7 +75,7 @@ def test_quick_table2_has_the_papers_layout(quick_runs):
                             index_col=0)
         assert list(table.columns) == list(paper.table2().columns)
         assert list(table.index) == list(paper.table2().index)
-        fractions = table.stack([0, 1]).str.split("/", expand=True).astype(int)
+        fractions = table.stack([0, 1], future_stack=True).str.split("/", expand=True).astype(int)
         assert (fractions[0] <= fractions[1]).all()
         n = table.loc[-50].str.split("/").str[1].astype(int)  # participants per column
         assert n[("map1", "Supervised")] == 6 and n[("map2", "Supervised")] == 4
