@@ -23,6 +23,7 @@ __all__ = [
     "LogLinearPolicy",
     "expected_features",
     "grad_log_prob",
+    "inverse_cdf",
     "log_probs",
     "logits",
     "probs",
@@ -148,11 +149,23 @@ def sample(
         raise ValueError(f"temperature must be a positive finite number; got {temperature}")
     theta, X, mask = _check(theta, X, mask)
     p = np.exp(log_softmax(masked_logits(theta / temperature, X, mask)))
+    return inverse_cdf(p, mask, rng.random(len(p)))
+
+
+def inverse_cdf(p: np.ndarray, mask: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """The action of each row whose cumulative probability first exceeds ``u``.
+
+    Args:
+        p: ``(N, A)`` probabilities, 0 on masked actions.
+        mask: ``(N, A)`` bool legal actions.
+        u: ``(N,)`` uniforms in ``[0, 1)``.
+
+    Returns:
+        ``(N,)`` int64 actions, always legal (masked actions add no mass, so they
+        are never the first to exceed ``u``).
+    """
     cdf = np.cumsum(p, axis=1)
-    u = rng.random(len(p)) * cdf[:, -1]
-    # First action whose cumulative mass exceeds u; masked actions add no mass,
-    # so they can never be the first to exceed it.
-    actions = (cdf <= u[:, None]).sum(axis=1)
+    actions = (cdf <= (u * cdf[:, -1])[:, None]).sum(axis=1)
     # Guard against u landing exactly on the top of the cdf (measure zero).
     last_legal = mask.shape[1] - 1 - np.argmax(mask[:, ::-1], axis=1)
     return np.minimum(actions, last_legal).astype(np.int64)

@@ -37,7 +37,7 @@ import numpy as np
 
 from critique.battle import ai
 from critique.battle.state import SIDE, BattleState
-from critique.policy import log_probs, log_softmax
+from critique.policy import inverse_cdf, log_probs, log_softmax
 
 __all__ = ["Policy", "builtin", "focus_fire", "focus_fire_actions", "focus_fire_naive",
            "log_linear"]
@@ -78,7 +78,7 @@ def log_linear(theta: np.ndarray, temperature: float | np.ndarray = 1.0) -> Poli
 
     def policy(state: BattleState, X: np.ndarray, mask: np.ndarray, uniforms: np.ndarray,
                ) -> tuple[np.ndarray, np.ndarray]:
-        B, S, A, _ = X.shape
+        B, S = X.shape[:2]
         actions = np.zeros((B, S), dtype=np.int64)
         logp = np.zeros((B, S))
         rows = mask.any(-1)
@@ -90,10 +90,7 @@ def log_linear(theta: np.ndarray, temperature: float | np.ndarray = 1.0) -> Poli
                     raise ValueError(f"theta has {len(scaled)} rows for a batch of {B} battles")
                 z = np.einsum("nad,nd->na", X[rows], scaled[np.nonzero(rows)[0]])
                 lp = log_softmax(np.where(mask[rows], z, -np.inf))
-            cdf = np.cumsum(np.exp(lp), axis=1)
-            a = (cdf <= (uniforms[rows] * cdf[:, -1])[:, None]).sum(1)
-            last_legal = A - 1 - np.argmax(mask[rows][:, ::-1], axis=1)
-            a = np.minimum(a, last_legal)
+            a = inverse_cdf(np.exp(lp), mask[rows], uniforms[rows])
             actions[rows] = a
             logp[rows] = lp[np.arange(len(a)), a]
         return actions, logp
