@@ -17,16 +17,22 @@ always pulls towards ``theta = 0`` (the uniform policy).
 
 The gradients use ``d log pi(a|s) / d theta = f(s, a) - E_pi[f(s, .)]``: each
 objective builds an ``(N, A)`` matrix of coefficients ``G`` on the logits and
-returns ``G.ravel() @ X.reshape(N*A, d)``, so one evaluation reads the features twice
-(once for the logits, once for the gradient).
+returns ``sum_na G_na X_na``, so one evaluation reads the features twice (once for
+the logits, once for the gradient; both passes are the compiled loops of
+``critique.kernels``). In the utility, trajectories whose gradient term is below
+``1e-17 / J`` of the largest one (importance weights that have collapsed) are
+dropped from the gradient pass: they change it by less than rounding.
 """
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from critique.data import CritiqueSet, TrajectorySet
-from critique.policy import log_softmax, masked_logits, softmax_parts
+from critique.kernels import row_dots, weighted_row_sum
+from critique.policy import log_softmax, masked_logits
 from critique.usermodel import PAPER_USER_MODEL, UserModel
 
 __all__ = [
@@ -36,6 +42,9 @@ __all__ = [
     "naive_loss",
     "trajectory_utility",
 ]
+
+_NEGLIGIBLE = 1e-17  # relative size below which a trajectory's gradient term is dropped
+
 
 def _theta(theta: np.ndarray, d: int) -> np.ndarray:
     theta = np.asarray(theta, dtype=np.float64)
@@ -50,11 +59,6 @@ def _l2(l2: float) -> float:
     if not (np.isfinite(l2) and l2 >= 0):
         raise ValueError(f"l2 must be a finite number >= 0; got {l2}")
     return float(l2)
-
-
-def _flat(X: np.ndarray) -> np.ndarray:
-    N, A, d = X.shape
-    return X.reshape(N * A, d)
 
 
 def _log_weighted_mass(
@@ -114,7 +118,7 @@ def expected_all_loss(
     logq = user_model.log_membership(critiques.plus, critiques.minus)
     logmass, G = _log_weighted_mass(
         z, logq, f"expected ALL likelihood is 0 under {user_model}: every legal action has q = 0")
-    return float(value - logmass.sum()), grad - G.ravel() @ _flat(critiques.features)
+    return float(value - logmass.sum()), grad - weighted_row_sum(G, critiques.features)
 
 
 def naive_loss(
@@ -147,7 +151,7 @@ def naive_loss(
         logmass, Gr = _log_weighted_mass(z[rows], logw, what, np.flatnonzero(rows))
         value -= logmass.sum()
         G[rows] += Gr
-    return float(value), grad - G.ravel() @ _flat(critiques.features)
+    return float(value), grad - weighted_row_sum(G, critiques.features)
 
 
 def importance_weights(theta: np.ndarray, trajectories: TrajectorySet) -> np.ndarray:
@@ -162,15 +166,23 @@ def importance_weights(theta: np.ndarray, trajectories: TrajectorySet) -> np.nda
 
 def _utility_parts(
     theta: np.ndarray, T: TrajectorySet
-) -> tuple[np.ndarray, np.ndarray]:
-    """``log wbar (J,)`` and the policy's probabilities ``(N, A)`` at every decision."""
-    N, A = T.mask.shape
-    z = (_flat(T.features) @ theta).reshape(N, A)
-    lse, p = softmax_parts(z, T.mask)
-    logp = np.bincount(T.trajectory_index, z[np.arange(N), T.actions] - lse, minlength=len(T))
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``log wbar (J,)``, and ``e (N, A)``, ``total (N,)`` with ``pi = e / total``.
+
+    ``e`` is ``exp(z - max z)`` over the legal actions of each decision and exactly 0
+    on the masked ones. The ``(N, A)`` work is done in place on one array.
+    """
+    e = row_dots(T.features, theta)
+    taken = e[np.arange(T.n_decisions), T.actions]
+    e += T.log_mask
+    top = functools.reduce(np.maximum, e.T)  # row maxima, column by column (A is small)
+    e -= top[:, None]
+    np.exp(e, out=e)
+    total = e @ np.ones(e.shape[1])
+    logp = np.bincount(T.trajectory_index, taken - top - np.log(total), minlength=len(T))
     lw = logp - T.behaviour_logp_total
-    top = lw.max()
-    return lw - (top + np.log(np.exp(lw - top).sum())), p
+    lw_top = lw.max()
+    return lw - (lw_top + np.log(np.exp(lw - lw_top).sum())), e, total
 
 
 def trajectory_utility(
@@ -200,14 +212,17 @@ def trajectory_utility(
     if len(trajectories) == 0:
         return (float(value), grad, 0.0) if return_ess else (float(value), grad)
     T = trajectories
-    log_wbar, p = _utility_parts(theta, T)
+    log_wbar, G, total = _utility_parts(theta, T)
     wbar = np.exp(log_wbar)
     U = float(wbar @ T.returns)
-    c = (wbar * (T.returns - U))[T.trajectory_index]  # (N,) coefficient of each decision
-    G = p
-    G *= -c[:, None]
+    c = wbar * (T.returns - U)
+    # Trajectories whose term is below rounding of the largest add nothing measurable;
+    # zeroing them lets the gradient pass skip their decisions.
+    c[np.abs(c) < _NEGLIGIBLE / len(c) * np.abs(c).max()] = 0.0
+    c = c[T.trajectory_index]  # (N,) coefficient of each decision
+    G *= (-c / total)[:, None]  # -c pi(a|s)
     G[np.arange(T.n_decisions), T.actions] += c
-    value, grad = value + U, grad + G.ravel() @ _flat(T.features)
+    value, grad = value + U, grad + weighted_row_sum(G, T.features)
     if return_ess:
         return float(value), grad, float(1.0 / (wbar @ wbar))
     return float(value), grad

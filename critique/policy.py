@@ -19,6 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from critique.kernels import row_dots
+
 __all__ = [
     "LogLinearPolicy",
     "expected_features",
@@ -60,9 +62,7 @@ def masked_logits(theta: np.ndarray, X: np.ndarray, mask: np.ndarray) -> np.ndar
     Returns:
         ``(N, A)`` logits.
     """
-    N, A, d = X.shape
-    z = (X.reshape(N * A, d) @ theta).reshape(N, A)
-    return np.where(mask, z, -np.inf)
+    return np.where(mask, row_dots(X, theta), -np.inf)
 
 
 def log_softmax(z: np.ndarray) -> np.ndarray:

@@ -1,0 +1,66 @@
+"""The compiled feature passes agree with numpy and are deterministic."""
+
+import numpy as np
+import pytest
+
+from critique.kernels import row_dots, weighted_row_sum
+from critique.objectives import trajectory_utility
+from tests.conftest import random_trajectories
+
+
+@pytest.mark.parametrize("shape", [(0, 4, 3), (1, 1, 1), (7, 10, 27), (50, 6, 5)])
+def test_row_dots_equal_numpy(shape):
+    rng = np.random.default_rng(1)
+    X, theta = rng.normal(size=shape), rng.normal(size=shape[-1])
+    np.testing.assert_allclose(row_dots(X, theta), X @ theta, rtol=1e-13, atol=1e-13)
+    assert row_dots(X, theta).shape == shape[:-1]
+
+
+def test_row_dots_accept_views_and_ints():
+    rng = np.random.default_rng(2)
+    X = rng.normal(size=(6, 8, 5))[:, ::2]  # not contiguous
+    np.testing.assert_allclose(row_dots(X, np.arange(5)), X @ np.arange(5), rtol=1e-13)
+
+
+def test_weighted_row_sum_equal_numpy_and_skip_zeros():
+    rng = np.random.default_rng(3)
+    X = rng.normal(size=(40, 10, 27))
+    G = rng.normal(size=(40, 10)) * (rng.random((40, 10)) < 0.5)
+    np.testing.assert_allclose(weighted_row_sum(G, X), G.ravel() @ X.reshape(-1, 27),
+                               rtol=1e-12, atol=1e-12)
+    X[G == 0] = np.nan  # rows with a zero coefficient are never read
+    assert np.isfinite(weighted_row_sum(G, X)).all()
+
+
+def test_weighted_row_sum_names_a_shape_mismatch():
+    with pytest.raises(ValueError, match="G has shape"):
+        weighted_row_sum(np.ones((3, 4)), np.ones((3, 5, 2)))
+
+
+def test_utility_is_bit_identical_across_calls():
+    rng = np.random.default_rng(4)
+    T = random_trajectories(rng, J=30, A=10, d=27, max_len=40)
+    theta = rng.normal(size=27)
+    first = trajectory_utility(theta, T)
+    for _ in range(3):
+        again = trajectory_utility(theta.copy(), T)
+        assert again[0] == first[0] and np.array_equal(again[1], first[1])
+
+
+def test_utility_matches_a_plain_numpy_formula():
+    rng = np.random.default_rng(5)
+    T = random_trajectories(rng, J=25, A=10, d=27, max_len=30)
+    theta = rng.normal(size=27) * 0.5
+    z = np.where(T.mask, T.features @ theta, -np.inf)
+    logpi = z - np.log(np.exp(z).sum(axis=1, keepdims=True))
+    rows = np.arange(T.n_decisions)
+    lw = np.bincount(T.trajectory_index, logpi[rows, T.actions] - T.behaviour_logp)
+    w = np.exp(lw - lw.max())
+    w /= w.sum()
+    U = w @ T.returns
+    score = T.features[rows, T.actions] - np.einsum("na,nad->nd", np.exp(logpi), T.features)
+    per_traj = np.zeros((len(T), 27))
+    np.add.at(per_traj, T.trajectory_index, score)
+    value, grad = trajectory_utility(theta, T)
+    np.testing.assert_allclose(value, U, rtol=1e-12)
+    np.testing.assert_allclose(grad, (w * (T.returns - U)) @ per_traj, rtol=1e-9, atol=1e-12)
