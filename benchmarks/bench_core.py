@@ -12,6 +12,7 @@ import time
 import numpy as np
 
 from critique import CritiqueSet, TrajectorySet, UserModel, fit
+from critique.kernels import row_dots
 from critique.objectives import combined_objective
 from critique.policy import log_probs, sample
 
@@ -68,13 +69,15 @@ def run(repeats: int = 7) -> dict:
     t_cold = _median_time(lambda: fit(0.5, T, C, model, l2=1e-2), repeats)
     t_sweep = _median_time(lambda: sweep(T, C, model, theta), repeats)
     X = T.features
-    t_pass = _median_time(lambda: X.reshape(-1, X.shape[2]) @ theta, repeats * 3)
+    t_pass = _median_time(lambda: row_dots(X, theta, T.mask), repeats * 3)
+    t_blas = _median_time(lambda: X.reshape(-1, X.shape[2]) @ theta, repeats * 3)
     return {
         "workload": {"trajectories": len(T), "decisions": T.n_decisions, "actions": 10,
                      "features": 27, "critique_states": len(C),
                      "feature_bytes": int(X.nbytes)},
         "value_and_grad_s": vg,
         "one_feature_pass_s": t_pass,
+        "one_feature_pass_blas_s": t_blas,
         "value_and_grad_in_feature_passes": vg / t_pass,
         "cold_fit_s": t_cold,
         "cold_fit_iterations": cold.iterations,

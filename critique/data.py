@@ -320,11 +320,6 @@ class TrajectorySet(_Saveable):
         return np.repeat(np.arange(len(self)), self.lengths)
 
     @cached_property
-    def log_mask(self) -> np.ndarray:
-        """``(N, A)`` 0 on legal actions, ``-inf`` on masked ones (added to logits)."""
-        return np.where(self.mask, 0.0, -np.inf)
-
-    @cached_property
     def behaviour_logp_total(self) -> np.ndarray:
         """``(J,)`` ``log p_theta_j(T_j)``: the behaviour log-probability of each trajectory."""
         return np.bincount(self.trajectory_index, self.behaviour_logp, minlength=len(self))

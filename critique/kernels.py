@@ -6,7 +6,8 @@ logits ``z = X . theta`` and once for the gradient ``sum_{n,a} G_na X_na`` (see
 (``N * A`` rows of ``d = 27``) these loops run at memory speed, faster than the
 BLAS matrix-vector product, and the gradient pass skips the rows whose
 coefficient is exactly 0 (masked actions, and trajectories whose importance
-weight underflows). Everything between the passes is numpy.
+weight has collapsed); the logit pass does not read masked actions either (their
+logit is ``-inf``). Everything between the passes is numpy.
 
 Floating point: ``row_dots`` lets the compiler reorder each 27-term dot product
 (``fastmath`` reassociation, so that it can use SIMD); ``weighted_row_sum`` adds
@@ -26,10 +27,13 @@ __all__ = ["row_dots", "weighted_row_sum"]
 
 
 @numba.njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
-def _row_dots(X, theta):  # pragma: no cover - compiled
+def _row_dots(X, theta, mask):  # pragma: no cover - compiled
     R, d = X.shape
     z = np.empty(R)
     for r in range(R):
+        if not mask[r]:
+            z[r] = -np.inf
+            continue
         acc = 0.0
         for k in range(d):
             acc += X[r, k] * theta[k]
@@ -54,14 +58,21 @@ def _rows(X: np.ndarray) -> np.ndarray:
     return X.reshape(-1, X.shape[-1])
 
 
-def row_dots(X: np.ndarray, theta: np.ndarray) -> np.ndarray:
-    """``X @ theta`` over the last axis: ``(..., d) -> (...)``.
+def row_dots(X: np.ndarray, theta: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
+    """``X @ theta`` over the last axis, ``-inf`` where ``mask`` is False: ``(..., d) -> (...)``.
 
     Args:
         X: features of any leading shape, last axis ``d``.
         theta: ``(d,)`` parameters.
+        mask: bool of ``X``'s leading shape (default all True); the rows it masks
+            are not read.
     """
-    z = _row_dots(_rows(X), np.ascontiguousarray(theta, dtype=np.float64))
+    if mask is None:
+        mask = np.ones(X.shape[:-1], dtype=bool)
+    elif mask.shape != X.shape[:-1]:
+        raise ValueError(f"mask has shape {mask.shape}; expected {X.shape[:-1]} to match X")
+    z = _row_dots(_rows(X), np.ascontiguousarray(theta, dtype=np.float64),
+                  np.ascontiguousarray(mask, dtype=bool).ravel())
     return z.reshape(X.shape[:-1])
 
 

@@ -172,9 +172,8 @@ def _utility_parts(
     ``e`` is ``exp(z - max z)`` over the legal actions of each decision and exactly 0
     on the masked ones. The ``(N, A)`` work is done in place on one array.
     """
-    e = row_dots(T.features, theta)
+    e = row_dots(T.features, theta, T.mask)  # -inf on masked actions
     taken = e[np.arange(T.n_decisions), T.actions]
-    e += T.log_mask
     top = functools.reduce(np.maximum, e.T)  # row maxima, column by column (A is small)
     e -= top[:, None]
     np.exp(e, out=e)

@@ -14,7 +14,6 @@ underflow to NaN.
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -62,7 +61,7 @@ def masked_logits(theta: np.ndarray, X: np.ndarray, mask: np.ndarray) -> np.ndar
     Returns:
         ``(N, A)`` logits.
     """
-    return np.where(mask, row_dots(X, theta), -np.inf)
+    return row_dots(X, theta, mask)
 
 
 def log_softmax(z: np.ndarray) -> np.ndarray:
@@ -70,27 +69,6 @@ def log_softmax(z: np.ndarray) -> np.ndarray:
     zmax = z.max(axis=1, keepdims=True)
     shifted = z - zmax
     return shifted - np.log(np.exp(shifted).sum(axis=1, keepdims=True))
-
-
-def softmax_parts(z: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Masked log-normaliser and probabilities of raw ``(N, A)`` logits; no validation.
-
-    The hot path of the objectives: one exponential per entry, no exponentials of
-    ``-inf`` (which numpy evaluates slowly), row sums by a matrix product.
-
-    Args:
-        z: ``(N, A)`` raw logits (any finite values on masked actions).
-        mask: ``(N, A)`` bool legal actions, at least one per row.
-
-    Returns:
-        ``lse (N,)`` = ``log sum_{a legal} exp(z_a)`` and ``p (N, A)``, exactly 0 where masked.
-    """
-    zmax = functools.reduce(np.maximum, np.where(mask, z, -np.inf).T)
-    e = np.exp(np.where(mask, z - zmax[:, None], 0.0))
-    e *= mask
-    total = e @ np.ones(z.shape[1])
-    e /= total[:, None]
-    return zmax + np.log(total), e
 
 
 def logits(theta: np.ndarray, X: np.ndarray, mask: np.ndarray) -> np.ndarray:

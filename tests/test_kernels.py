@@ -64,3 +64,14 @@ def test_utility_matches_a_plain_numpy_formula():
     value, grad = trajectory_utility(theta, T)
     np.testing.assert_allclose(value, U, rtol=1e-12)
     np.testing.assert_allclose(grad, (w * (T.returns - U)) @ per_traj, rtol=1e-9, atol=1e-12)
+
+
+def test_row_dots_put_minus_inf_on_masked_rows_without_reading_them():
+    rng = np.random.default_rng(6)
+    X = rng.normal(size=(20, 10, 27))
+    mask = rng.random((20, 10)) < 0.7
+    X[~mask] = np.nan
+    z = row_dots(X, rng.normal(size=27), mask)
+    assert np.isneginf(z[~mask]).all() and np.isfinite(z[mask]).all()
+    with pytest.raises(ValueError, match="mask has shape"):
+        row_dots(X, np.ones(27), mask[:, :5])
