@@ -43,14 +43,19 @@ depend on the target (u's own HP, say) would cancel in the softmax, so u's own
 state enters only through interactions (rows 12, 23, 24). The action mask is
 ``(B, 5, 10)``: u and k alive, k != u, battle not over. A dead friendly unit has
 no decision (its mask row is all False). Features of masked entries are 0.
+
+The features are computed battle by battle in one compiled loop (numba), about
+four times faster than whole-array numpy; ``tests/battle/features_reference.py``
+keeps the numpy formulation and the tests check that both agree bit for bit.
 """
 
 from __future__ import annotations
 
+import math
+
+import numba
 import numpy as np
 
-from critique.battle import ai
-from critique.battle.engine import legal_targets
 from critique.battle.state import IDLE, MAX_HP, SIDE, SWING, UNITS, BattleState
 
 __all__ = ["FEATURE_NAMES", "N_FEATURES", "features"]
@@ -65,10 +70,7 @@ FEATURE_NAMES: tuple[str, ...] = (
     "weakest_enemy_within_4", "weak_target_in_range",
 )
 N_FEATURES = len(FEATURE_NAMES)
-N_TARGET = 12  # features 0-11 depend on the target only
-_BIG = 30_000  # above any distance or HP, fits int16
-_IS_ENEMY = np.arange(UNITS) >= SIDE
-_SELF = np.arange(SIDE)
+_BIG = 30_000  # above any distance or HP
 
 
 def features(state: BattleState, out: np.ndarray | None = None,
@@ -87,71 +89,117 @@ def features(state: BattleState, out: np.ndarray | None = None,
     B = state.batch
     if out is None:
         out = np.empty((B, SIDE, UNITS, N_FEATURES))
-    elif out.shape != (B, SIDE, UNITS, N_FEATURES) or out.dtype != np.float64:
-        raise ValueError(f"out must be a ({B}, 5, 10, 27) float64 array; got {out.shape} "
-                         f"{out.dtype}")
-    alive, hp = state.alive, state.hp
-    mask = legal_targets(state)
-    small = np.int16 if max(state.width, state.height) <= 128 else np.int32  # no overflow
-    x, y = state.pos[..., 0].astype(small), state.pos[..., 1].astype(small)
-    dx, dy = x[:, :, None] - x[:, None, :], y[:, :, None] - y[:, None, :]
-    dist = ai.isqrt(dx * dx + dy * dy)  # (B, 10, 10): dist[b, i, k] between slots i and k
-    du = dist[:, :SIDE]  # (B, 5, 10) from friendly u to k
-    tgt = state.target
-    live_t = (tgt >= 0) & np.take_along_axis(alive, np.maximum(tgt, 0), 1) & alive  # (B, 10)
-    aims = live_t[:, :, None] & (tgt[:, :, None] == np.arange(UNITS))  # (B, i, k): i targets k
-    f_att = aims[:, :SIDE].sum(1)  # (B, 10) friends targeting k
-    near2 = (dist <= 2) & alive[:, :, None] & alive[:, None, :]
-    near2[:, np.arange(UNITS), np.arange(UNITS)] = False
-    ehp = np.where(alive[:, SIDE:], hp[:, SIDE:], _BIG)
-    hpf = hp / MAX_HP
-
-    # Target block (B, 10, 12), broadcast over u.
-    weakest = np.zeros((B, UNITS), dtype=bool)
-    weakest[:, SIDE:] = alive[:, SIDE:] & (ehp == ehp.min(1, keepdims=True))
-    target_cols = (
-        np.broadcast_to(_IS_ENEMY, (B, UNITS)), np.broadcast_to(~_IS_ENEMY, (B, UNITS)), hpf,
-        np.ceil(hp / 5.5) / 11, hp <= 7, state.mode == SWING, (state.mode == IDLE) & ~live_t,
-        weakest, aims[:, SIDE:].sum(1) / 5, near2[:, SIDE:].sum(1) / 5,
-        (f_att == f_att.max(1, keepdims=True)) & (f_att > 0), _IS_ENEMY & live_t & (tgt < SIDE),
-    )
-    Z = np.stack(target_cols, axis=-1, dtype=np.float64)
-    Z *= (alive & ~state.done[:, None])[..., None]
-    out[..., :N_TARGET] = Z[:, None]
-    out[:, _SELF, _SELF, :N_TARGET] = 0.0
-    no_decision = ~mask.any(-1) & ~state.done[:, None]  # dead units of running battles
-    if no_decision.any():
-        out[no_decision, :, :N_TARGET] = 0.0
-
-    # Pair block (B, 15, 5, 10), filled plane by plane, then transposed into place.
-    de = np.where(alive[:, None, SIDE:], du[:, :, SIDE:], _BIG)  # (B, 5, 5)
-    nearest = np.zeros((B, SIDE, UNITS), dtype=bool)
-    nearest[:, :, SIDE:] = de == de.min(2, keepdims=True)
-    in4 = np.where(de <= 4, ehp[:, None, :], _BIG)
-    weak4 = np.zeros((B, SIDE, UNITS), dtype=bool)
-    weak4[:, :, SIDE:] = (de <= 4) & (in4 == in4.min(2, keepdims=True))
-    dfk = np.where(alive[:, :SIDE, None], du, _BIG)  # (B, 5 friends, 10)
-    dfk[:, _SELF, _SELF] = _BIG  # k itself does not count
-    mine = aims[:, :SIDE]  # (B, 5, 10): u targets k
-    diag = max(int(ai.isqrt(np.array((state.width - 1) ** 2 + (state.height - 1) ** 2))), 1)
-    P = np.empty((B, N_FEATURES - N_TARGET, SIDE, UNITS))  # pair planes, filled in place
-    np.multiply(_IS_ENEMY, hpf[:, :SIDE, None], out=P[:, 0])
-    np.minimum(du / diag, 1.0, out=P[:, 1])
-    np.less_equal(du, 1, out=P[:, 2])
-    np.logical_and(du >= 2, du <= 4, out=P[:, 3])
-    np.logical_and(du >= 5, du <= 8, out=P[:, 4])
-    np.greater(du, 8, out=P[:, 5])
-    P[:, 6] = mine
-    P[:, 7] = aims[:, :, :SIDE].transpose(0, 2, 1)
-    P[:, 8] = nearest
-    np.subtract(f_att[:, None, :], mine, out=P[:, 9])
-    P[:, 9] /= 4
-    np.subtract(near2[:, :SIDE].sum(1)[:, None, :], near2[:, :SIDE], out=P[:, 10])
-    P[:, 10] /= 4
-    np.less_equal(du, dfk.min(1)[:, None, :], out=P[:, 11])
-    np.less(hp[:, None, :], hp[:, :SIDE, None], out=P[:, 12])
-    P[:, 13] = weak4
-    np.multiply(P[:, 2], 1 - hpf[:, None, :], out=P[:, 14])
-    P *= mask[:, None]
-    out[..., N_TARGET:] = P.transpose(0, 2, 3, 1)
+    elif (out.shape != (B, SIDE, UNITS, N_FEATURES) or out.dtype != np.float64
+          or not out.flags.c_contiguous):
+        raise ValueError(f"out must be a C-contiguous ({B}, 5, 10, 27) float64 array; got "
+                         f"{out.shape} {out.dtype}")
+    mask = np.empty((B, SIDE, UNITS), dtype=bool)
+    diag = max(math.isqrt((state.width - 1) ** 2 + (state.height - 1) ** 2), 1)
+    _fill(state.pos, state.hp, state.alive, state.target, state.mode, state.done,
+          float(diag), out, mask)
     return out, mask
+
+
+@numba.njit(cache=True, nogil=True)
+def _fill(pos, hp, alive, target, mode, done, diag, out, mask):  # pragma: no cover - compiled
+    B = hp.shape[0]
+    dist = np.empty((UNITS, UNITS), dtype=np.int64)
+    live_t = np.empty(UNITS, dtype=np.bool_)
+    f_att = np.empty(UNITS, dtype=np.int64)  # friends whose live target is k
+    e_att = np.empty(UNITS, dtype=np.int64)  # enemies whose live target is k
+    f_near = np.empty(UNITS, dtype=np.int64)  # friends i != k within 2 of k
+    e_near = np.empty(UNITS, dtype=np.int64)  # enemies i != k within 2 of k
+    nearest_f = np.empty(UNITS, dtype=np.int64)  # smallest distance of a friend i != k to k
+    Z = np.empty((UNITS, 12))
+    de = np.empty(SIDE, dtype=np.int64)
+    for b in range(B):
+        running = not done[b]
+        for i in range(UNITS):
+            for k in range(UNITS):
+                dx = pos[b, i, 0] - pos[b, k, 0]
+                dy = pos[b, i, 1] - pos[b, k, 1]
+                dist[i, k] = int(math.sqrt(dx * dx + dy * dy))
+        for i in range(UNITS):
+            t = target[b, i]
+            live_t[i] = t >= 0 and alive[b, i] and alive[b, t]
+        for k in range(UNITS):
+            f_att[k] = 0
+            e_att[k] = 0
+            f_near[k] = 0
+            e_near[k] = 0
+            nearest_f[k] = _BIG
+            for i in range(UNITS):
+                if live_t[i] and target[b, i] == k:
+                    if i < SIDE:
+                        f_att[k] += 1
+                    else:
+                        e_att[k] += 1
+                if i != k and alive[b, i] and alive[b, k] and dist[i, k] <= 2:
+                    if i < SIDE:
+                        f_near[k] += 1
+                    else:
+                        e_near[k] += 1
+                if i < SIDE and i != k and alive[b, i] and dist[i, k] < nearest_f[k]:
+                    nearest_f[k] = dist[i, k]
+        weakest_hp = _BIG
+        max_f_att = 0
+        for k in range(UNITS):
+            if k >= SIDE and alive[b, k] and hp[b, k] < weakest_hp:
+                weakest_hp = hp[b, k]
+            if f_att[k] > max_f_att:
+                max_f_att = f_att[k]
+        # features 0-11: the target alone
+        for k in range(UNITS):
+            on = alive[b, k] and running
+            enemy = k >= SIDE
+            h = hp[b, k]
+            Z[k, 0] = 1.0 if on and enemy else 0.0
+            Z[k, 1] = 1.0 if on and not enemy else 0.0
+            Z[k, 2] = h / MAX_HP if on else 0.0
+            Z[k, 3] = math.ceil(h / 5.5) / 11 if on else 0.0
+            Z[k, 4] = 1.0 if on and h <= 7 else 0.0
+            Z[k, 5] = 1.0 if on and mode[b, k] == SWING else 0.0
+            Z[k, 6] = 1.0 if on and mode[b, k] == IDLE and not live_t[k] else 0.0
+            Z[k, 7] = 1.0 if on and enemy and h == weakest_hp else 0.0
+            Z[k, 8] = e_att[k] / 5 if on else 0.0
+            Z[k, 9] = e_near[k] / 5 if on else 0.0
+            Z[k, 10] = 1.0 if on and f_att[k] == max_f_att and f_att[k] > 0 else 0.0
+            Z[k, 11] = 1.0 if on and enemy and live_t[k] and target[b, k] < SIDE else 0.0
+        # features 12-26: the pair (u, k)
+        for u in range(SIDE):
+            nearest_e = _BIG
+            weakest4 = _BIG
+            for e in range(SIDE):
+                de[e] = dist[u, SIDE + e] if alive[b, SIDE + e] else _BIG
+                if de[e] < nearest_e:
+                    nearest_e = de[e]
+                if de[e] <= 4 and hp[b, SIDE + e] < weakest4:
+                    weakest4 = hp[b, SIDE + e]
+            for k in range(UNITS):
+                legal = running and alive[b, u] and alive[b, k] and k != u
+                mask[b, u, k] = legal
+                x = out[b, u, k]
+                if not legal:
+                    x[:] = 0.0
+                    continue
+                for f in range(12):
+                    x[f] = Z[k, f]
+                enemy = k >= SIDE
+                d = dist[u, k]
+                mine = live_t[u] and target[b, u] == k
+                x[12] = hp[b, u] / MAX_HP if enemy else 0.0
+                x[13] = min(d / diag, 1.0)
+                x[14] = 1.0 if d <= 1 else 0.0
+                x[15] = 1.0 if 2 <= d <= 4 else 0.0
+                x[16] = 1.0 if 5 <= d <= 8 else 0.0
+                x[17] = 1.0 if d > 8 else 0.0
+                x[18] = 1.0 if mine else 0.0
+                x[19] = 1.0 if live_t[k] and target[b, k] == u else 0.0
+                x[20] = 1.0 if enemy and de[k - SIDE] == nearest_e else 0.0
+                x[21] = (f_att[k] - (1 if mine else 0)) / 4
+                u_near = 1 if alive[b, u] and alive[b, k] and d <= 2 else 0
+                x[22] = (f_near[k] - u_near) / 4
+                x[23] = 1.0 if d <= nearest_f[k] else 0.0
+                x[24] = 1.0 if hp[b, k] < hp[b, u] else 0.0
+                x[25] = 1.0 if enemy and de[k - SIDE] <= 4 and hp[b, k] == weakest4 else 0.0
+                x[26] = x[14] * (1 - hp[b, k] / MAX_HP)

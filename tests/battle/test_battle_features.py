@@ -7,6 +7,7 @@ import numpy as np
 import critique.battle as cb
 from critique.battle import engine
 from critique.battle.features import FEATURE_NAMES, features
+from tests.battle.features_reference import reference_features
 
 F = {name: i for i, name in enumerate(FEATURE_NAMES)}
 
@@ -67,3 +68,36 @@ def test_hand_checked_values():
     assert x[0, 5, F["target_engaged_with_friend"]] == 1
     assert x[0, 6, F["target_engaged_with_friend"]] == 0
     assert x[0, 5, F["weak_target_in_range"]] == 1 - 12 / 60
+
+
+def _recorded_states():
+    """States of real battles (several policies, both maps and random maps), incl. ended ones."""
+    parts = []
+    plays = [(cb.focus_fire, "map1"), (cb.builtin, "map2"),
+             (cb.log_linear(np.zeros(27)), "random"), (cb.focus_fire_naive, "map2")]
+    for i, (policy, map) in enumerate(plays):
+        r = cb.run(policy, map, 6, np.random.default_rng(10 + i), record=True)
+        parts.append(r.states)
+    states = cb.BattleState.concat(parts)
+    ended = states.take(np.arange(0, states.batch, 17))
+    ended.done[:] = True
+    return cb.BattleState.concat([states, ended])
+
+
+def test_compiled_features_equal_the_numpy_formulation_bit_for_bit():
+    s = _recorded_states()
+    X, mask = features(s)
+    X_ref, mask_ref = reference_features(s)
+    np.testing.assert_array_equal(mask, mask_ref)
+    bad = np.argwhere(X != X_ref)
+    assert len(bad) == 0, (f"{len(bad)} entries differ, first (b, u, k, feature) = {bad[0]}: "
+                           f"{FEATURE_NAMES[bad[0][3]]} {X[tuple(bad[0])]} vs "
+                           f"{X_ref[tuple(bad[0])]}")
+
+
+def test_compiled_features_on_the_hand_made_state_and_with_a_buffer():
+    s = small_state()
+    out = np.full((1, 5, 10, 27), np.nan)
+    X, _ = features(s, out=out)
+    assert X is out
+    np.testing.assert_array_equal(X, reference_features(s)[0])
