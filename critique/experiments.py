@@ -38,7 +38,7 @@ import pandas as pd
 
 from critique.data import CritiqueSet
 from critique.profiles import PARTICIPANTS, TABLE1_USERS, get_profile
-from critique.results import bootstrap_ci
+from critique.results import group_means
 from critique.runner import Task, run_tasks
 from critique.teach import LAMBDA_GRID, TeachingSession, TeachSettings, evaluate_policies
 
@@ -224,13 +224,13 @@ def table1(settings: ExperimentSettings, seed: int = 0, executor=None, cache_dir
         long_rows.append(frame.assign(map=map, user=user, percent=pct, run=t.key[-1]))
     runs = pd.concat(long_rows, ignore_index=True)[
         ["map", "user", "percent", "run", "episodes", "lambda", "fits", "value"]]
-    cells = _cells(runs, ["map", "user", "percent", "episodes"], seed)
+    cells = group_means(runs, ["map", "user", "percent", "episodes"], "value", seed)
     table = cells.pivot_table(index=["map", "user", "percent"], columns="episodes",
                               values="mean", sort=False)
     table = table.reindex(sorted(table.index, key=lambda k: (k[0], k[1] != "RL", k[1], k[2])))
     long = pd.concat([f.assign(map=t.args[0], run=t.key[-1])
                       for t, f in zip(rl_long, long_frames, strict=True)])
-    rl_long_cells = _cells(long, ["map", "episodes"], seed)
+    rl_long_cells = group_means(long, ["map", "episodes"], "value", seed)
     work = pd.DataFrame([
         {"phase": "collect", "tasks": len(collect),
          "fits": int(sum(c["history"]["fits"].sum() for c in collected))},
@@ -240,17 +240,6 @@ def table1(settings: ExperimentSettings, seed: int = 0, executor=None, cache_dir
          "fits": int(runs[runs.user != "RL"]["fits"].sum())}])
     return {"table": table, "runs": runs, "cells": cells, "rl_long": rl_long_cells,
             "collection": pd.DataFrame(labels), "work": work}
-
-
-def _cells(frame: pd.DataFrame, by: list[str], seed: int) -> pd.DataFrame:
-    """Mean, bootstrap 95% CI and count of ``value`` per group (seeded, order-free)."""
-    rows = []
-    for i, (keys, group) in enumerate(frame.groupby(by, sort=True)):
-        low, high = bootstrap_ci(group["value"].to_numpy(),
-                                 rng=np.random.default_rng([seed, 7, i]))
-        rows.append({**dict(zip(by, keys, strict=True)), "mean": group["value"].mean(),
-                     "ci_low": low, "ci_high": high, "n": len(group)})
-    return pd.DataFrame(rows)
 
 
 def table2(settings: ExperimentSettings, seed: int = 0, executor=None, cache_dir=None,

@@ -21,9 +21,9 @@ import pandas as pd
 
 import critique
 
-__all__ = ["bootstrap_ci", "provenance", "write_table"]
+__all__ = ["bootstrap_ci", "group_means", "provenance", "write_table"]
 
-_PACKAGES = ("numpy", "scipy", "pandas", "cvxpy", "gymnasium", "matplotlib", "dask")
+_PACKAGES = ("numpy", "scipy", "pandas", "cvxpy", "gymnasium", "matplotlib", "dask", "numba")
 
 
 def bootstrap_ci(values: np.ndarray, *, rng: np.random.Generator, n_boot: int = 2000,
@@ -39,6 +39,27 @@ def bootstrap_ci(values: np.ndarray, *, rng: np.random.Generator, n_boot: int = 
     alpha = (1 - level) / 2
     low, high = np.quantile(means, [alpha, 1 - alpha])
     return float(low), float(high)
+
+
+def group_means(frame: pd.DataFrame, by: list[str], value: str = "value", seed: int = 0
+                ) -> pd.DataFrame:
+    """Mean, bootstrap 95% CI and count of ``frame[value]`` per group of ``by``.
+
+    Groups are visited in sorted order and group ``i`` draws its resamples from
+    ``default_rng([seed, 7, i])``, so the result does not depend on row order.
+
+    Returns:
+        One row per group: the ``by`` columns, ``mean``, ``ci_low``, ``ci_high``, ``n``.
+    """
+    missing = [c for c in [*by, value] if c not in frame.columns]
+    if missing:
+        raise ValueError(f"group_means: no column(s) {missing} in the frame")
+    rows = []
+    for i, (keys, group) in enumerate(frame.groupby(by, sort=True)):
+        low, high = bootstrap_ci(group[value].to_numpy(), rng=np.random.default_rng([seed, 7, i]))
+        rows.append({**dict(zip(by, keys, strict=True)), "mean": group[value].mean(),
+                     "ci_low": low, "ci_high": high, "n": len(group)})
+    return pd.DataFrame(rows)
 
 
 def _git_commit() -> str | None:

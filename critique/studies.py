@@ -5,11 +5,17 @@ Every study is a function of explicit settings and a seed; each returns a long
 DataFrame (one row per measured quantity), which the notebooks summarise and plot.
 Battle scores are means over ``n_test`` battles drawn from a seed shared by all
 the policies compared in one call (common random numbers).
+
+A battle study is repeated over fresh critique collections with
+``repeated_study``: one task per (user, repeat) on any executor, cached like the
+tables (``critique.runner``), so that a reader sees how much a result moves with
+the critiques a user happens to give, not one draw of it.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -18,11 +24,13 @@ from critique.critics import SimulatedUser
 from critique.data import CritiqueSet
 from critique.optimize import CRITIQUE_LOSSES, fit_critiques
 from critique.policy import probs
+from critique.runner import Task, run_tasks
 from critique.teach import TeachingSession, TeachSettings, evaluate_policies
 from critique.usermodel import PAPER_USER_MODEL, UserModel
 
-__all__ = ["any_label_problem", "collect_critiques", "loss_comparison", "mass_on_good",
-           "naive_vs_expected_all", "score_user_models", "stability_study"]
+__all__ = ["any_label_problem", "collect_critiques", "loss_comparison", "loss_task",
+           "mass_on_good", "naive_vs_expected_all", "repeated_study", "score_user_models",
+           "stability_study", "user_model_task"]
 
 L2 = 1e-2
 
@@ -128,6 +136,54 @@ def loss_comparison(critiques: CritiqueSet, map: str, n_test: int, seed: int,
     fits = _fit_all(critiques, matched)
     scores = evaluate_policies(np.array(list(fits.values())), map, n_test, seed)
     return pd.DataFrame({"method": list(fits), "score": scores})
+
+
+def user_model_task(user: SimulatedUser, map: str, stages: int,
+                    models: Mapping[str, UserModel], n_test: int, *,
+                    rng: np.random.Generator) -> pd.DataFrame:
+    """One repeat: ``user``'s critiques of ``stages`` supervised stages, fitted under
+    every assumed model in ``models`` and scored on the same ``n_test`` fresh battles
+    (``score_user_models``); the rows also carry the critiques' ``labels``."""
+    critiques = collect_critiques(user, map, stages, rng=rng)
+    frame = score_user_models(critiques, models, map, n_test, int(rng.integers(2**63)))
+    return frame.assign(labels=critiques.n_labels)
+
+
+def loss_task(user: SimulatedUser, map: str, stages: int, n_test: int, *,
+              rng: np.random.Generator) -> pd.DataFrame:
+    """One repeat: ``user``'s critiques fitted by every critique loss (``loss_comparison``;
+    "matched" assumes the user's true noise rates) and scored on the same fresh battles."""
+    critiques = collect_critiques(user, map, stages, rng=rng)
+    matched = UserModel(user.eps_plus_true, user.eps_minus_true, 0.5)
+    frame = loss_comparison(critiques, map, n_test, int(rng.integers(2**63)), matched=matched)
+    return frame.assign(labels=critiques.n_labels)
+
+
+def repeated_study(task: Callable[..., pd.DataFrame], users: Mapping[Any, SimulatedUser],
+                   args: tuple, repeats: int, seed: int = 0, executor=None, cache_dir=None,
+                   progress: bool = False) -> pd.DataFrame:
+    """``task(user, *args, rng=...)`` for every user and ``repeats`` fresh collections.
+
+    Args:
+        task: ``user_model_task`` or ``loss_task`` (a module-level function).
+        users: the simulated users, by a label that becomes the ``user`` column.
+        args: the task's arguments after the user.
+        repeats: critique collections per user.
+        seed: the study's seed; task ``(i, r)`` (user ``i``, repeat ``r``) draws from
+            ``SeedSequence(seed, spawn_key=(i, r))``.
+        executor, cache_dir, progress: as in ``critique.runner.run_tasks``.
+
+    Returns:
+        The tasks' rows with the columns ``user`` and ``repeat`` added.
+    """
+    if repeats < 1:
+        raise ValueError(f"repeats must be >= 1; got {repeats}")
+    keys = list(users)
+    tasks = [Task(task, (users[k], *args), (i, r), seed)
+             for i, k in enumerate(keys) for r in range(repeats)]
+    done = run_tasks(tasks, executor, cache_dir, task.__name__, progress)
+    return pd.concat([frame.assign(user=keys[t.key[0]], repeat=t.key[1])
+                      for t, frame in zip(tasks, done, strict=True)], ignore_index=True)
 
 
 def stability_study(users: Mapping[str, SimulatedUser], stages: int, settings: TeachSettings,

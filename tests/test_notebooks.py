@@ -87,7 +87,20 @@ def test_quick_figures_written(quick_runs):
     out, _ = quick_runs
     names = {p.stem for p in (out / "figures").glob("*.png")}
     assert {"battle_maps", "reference_scores", "user_model_loss", "misspecification",
-            "naive_vs_all_synthetic", "table1_learning_curves", "table2_levels",
+            "naive_vs_all_synthetic", "naive_vs_all_battle", "user_model_variants",
+            "table1_learning_curves", "table2_levels",
             "lambda_choice", "stability"} <= names
     for p in (out / "figures").glob("*.png"):
         assert (out / "figures" / f"{p.stem}.svg").exists()
+
+
+def test_quick_battle_studies_are_repeated_over_collections(quick_runs):
+    out, _ = quick_runs
+    battle = pd.read_csv(out / "data/results/naive_vs_all_battle.csv")
+    per = battle.groupby(["noise", "repeat"]).method.nunique()
+    assert (per == 4).all() and battle.groupby("noise").repeat.nunique().eq(2).all()
+    paired = pd.read_csv(out / "data/results/naive_vs_all_battle_paired.csv")
+    assert set(paired.method) == {"naive", "naive_negatives", "expected_all_matched"}
+    assert (paired.ci_low <= paired["mean"]).all() and (paired["mean"] <= paired.ci_high).all()
+    mis = pd.read_csv(out / "data/results/misspecification.csv")
+    assert mis.groupby(["true_noise", "model"]).repeat.nunique().eq(2).all()
