@@ -20,25 +20,10 @@ _IS_ENEMY = np.arange(UNITS) >= SIDE
 _SELF = np.arange(SIDE)
 
 
-def reference_features(state: BattleState, out: np.ndarray | None = None,
-             ) -> tuple[np.ndarray, np.ndarray]:
-    """Features and action mask of every friendly unit's decision.
-
-    Args:
-        state: a batch of ``B`` battles.
-        out: optional C-contiguous ``(B, 5, 10, 27)`` float64 array to fill and
-            return (reusing one buffer saves the first-touch cost of 11 kB per battle).
-
-    Returns:
-        ``X`` ``(B, 5, 10, 27)`` float64 (columns in ``FEATURE_NAMES`` order) and
-        ``mask`` ``(B, 5, 10)`` bool legal targets.
-    """
+def reference_features(state: BattleState) -> tuple[np.ndarray, np.ndarray]:
+    """``X (B, 5, 10, 27)`` and ``mask (B, 5, 10)``, as ``critique.battle.features``."""
     B = state.batch
-    if out is None:
-        out = np.empty((B, SIDE, UNITS, N_FEATURES))
-    elif out.shape != (B, SIDE, UNITS, N_FEATURES) or out.dtype != np.float64:
-        raise ValueError(f"out must be a ({B}, 5, 10, 27) float64 array; got {out.shape} "
-                         f"{out.dtype}")
+    out = np.empty((B, SIDE, UNITS, N_FEATURES))
     alive, hp = state.alive, state.hp
     mask = legal_targets(state)
     small = np.int16 if max(state.width, state.height) <= 128 else np.int32  # no overflow
