@@ -57,6 +57,15 @@ def _n_features(theta0: np.ndarray | None, *sets: CritiqueSet | TrajectorySet | 
     return len(theta0)
 
 
+def _start(theta0: np.ndarray | None, d: int) -> np.ndarray:
+    """A float copy of the starting point ``theta0`` ``(d,)``; zeros (the uniform policy)
+    when it is ``None``."""
+    x0 = np.zeros(d) if theta0 is None else np.array(theta0, dtype=np.float64)
+    if x0.shape != (d,):
+        raise ValueError(f"theta0 must have shape ({d},); got {x0.shape}")
+    return x0
+
+
 def fit(
     lam: float,
     trajectories: TrajectorySet | None,
@@ -86,9 +95,7 @@ def fit(
         A ``FitResult`` with ``value = J_lambda(theta)``.
     """
     d = _n_features(theta0, trajectories, critiques)
-    x0 = np.zeros(d) if theta0 is None else np.array(theta0, dtype=np.float64)
-    if x0.shape != (d,):
-        raise ValueError(f"theta0 must have shape ({d},); got {x0.shape}")
+    x0 = _start(theta0, d)
 
     def negative(theta: np.ndarray) -> tuple[float, np.ndarray]:
         value, grad = combined_objective(theta, lam, trajectories, critiques, user_model, l2=l2)
@@ -127,7 +134,7 @@ def fit_critiques(
     if loss not in CRITIQUE_LOSSES:
         raise ValueError(f"loss must be one of {CRITIQUE_LOSSES}; got {loss!r}")
     d = critiques.features.shape[2]
-    x0 = np.zeros(d) if theta0 is None else np.array(theta0, dtype=np.float64)
+    x0 = _start(theta0, d)
     if loss == "expected_all":
         def f(theta):
             return expected_all_loss(theta, critiques, user_model, l2=l2)
@@ -187,7 +194,7 @@ def fit_ccp(
         raise ValueError("fit_ccp needs at least one critiqued state")
     X, mask = critiques.features, critiques.mask
     d = X.shape[2]
-    theta = np.zeros(d) if theta0 is None else np.array(theta0, dtype=np.float64)
+    theta = _start(theta0, d)
     logq = user_model.log_membership(critiques.plus, critiques.minus)
 
     var, g = cp.Variable(d), cp.Parameter(d)
