@@ -3,6 +3,11 @@
 Workload (fixed seed): 100 trajectories x 200 decisions (N = 20,000, A = 10,
 d = 27, about 20% of actions masked) and 115 critique states. Returns depend
 on the actions taken, so the fits have something to find.
+
+``value_and_grad_s`` is measured at ``theta = 0``, the behaviour policy, where
+every importance weight is equal and the gradient pass reads every trajectory
+(the slowest case); ``value_and_grad_at_cold_fit_optimum_s`` where the weights
+have collapsed (effective sample size about 1), as in most of a fit's evaluations.
 """
 
 from __future__ import annotations
@@ -66,6 +71,7 @@ def run(repeats: int = 7) -> dict:
     theta = np.zeros(T.features.shape[2])
     vg = _median_time(lambda: combined_objective(theta, 0.5, T, C, model), repeats * 3)
     cold = fit(0.5, T, C, model, l2=1e-2)
+    vg_opt = _median_time(lambda: combined_objective(cold.theta, 0.5, T, C, model), repeats * 3)
     t_cold = _median_time(lambda: fit(0.5, T, C, model, l2=1e-2), repeats)
     t_sweep = _median_time(lambda: sweep(T, C, model, theta), repeats)
     X = T.features
@@ -76,6 +82,7 @@ def run(repeats: int = 7) -> dict:
                      "features": 27, "critique_states": len(C),
                      "feature_bytes": int(X.nbytes)},
         "value_and_grad_s": vg,
+        "value_and_grad_at_cold_fit_optimum_s": vg_opt,
         "one_feature_pass_s": t_pass,
         "one_feature_pass_blas_s": t_blas,
         "value_and_grad_in_feature_passes": vg / t_pass,

@@ -16,9 +16,10 @@ Regularisation: every function takes ``l2 >= 0`` (default 0, off). A loss gets
 always pulls towards ``theta = 0`` (the uniform policy).
 
 The gradients use ``d log pi(a|s) / d theta = f(s, a) - E_pi[f(s, .)]``: each
-objective builds an ``(N, A)`` matrix of coefficients ``G`` on the logits and
-returns ``sum_na G_na X_na``, so one evaluation reads the features twice (once for
-the logits, once for the gradient; both passes are the compiled loops of
+gradient is ``sum_na G_na X_na`` for coefficients ``G`` on the logits (in the
+utility ``G_na = c_j (1[a = a_n] - pi(a|s_n))`` for decision ``n`` of trajectory
+``j``, formed inside the compiled loop), so one evaluation reads the features
+twice: once for the logits, once for the gradient (the compiled loops of
 ``critique.kernels``). In the utility, trajectories whose gradient term is below
 ``1e-17 / J`` of the largest one (importance weights that have collapsed) are
 dropped from the gradient pass: they change it by less than rounding.
@@ -26,12 +27,10 @@ dropped from the gradient pass: they change it by less than rounding.
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 
 from critique.data import CritiqueSet, TrajectorySet
-from critique.kernels import row_dots, weighted_row_sum
+from critique.kernels import score_sum, shifted_logits, weighted_row_sum
 from critique.policy import log_softmax, masked_logits
 from critique.usermodel import PAPER_USER_MODEL, UserModel
 
@@ -172,13 +171,11 @@ def _utility_parts(
     ``e`` is ``exp(z - max z)`` over the legal actions of each decision and exactly 0
     on the masked ones. The ``(N, A)`` work is done in place on one array.
     """
-    e = row_dots(T.features, theta, T.mask)  # -inf on masked actions
+    e, _ = shifted_logits(T.features, theta, T.mask)  # z - max z, -inf on masked actions
     taken = e[np.arange(T.n_decisions), T.actions]
-    top = functools.reduce(np.maximum, e.T)  # row maxima, column by column (A is small)
-    e -= top[:, None]
     np.exp(e, out=e)
     total = e @ np.ones(e.shape[1])
-    logp = np.bincount(T.trajectory_index, taken - top - np.log(total), minlength=len(T))
+    logp = np.bincount(T.trajectory_index, taken - np.log(total), minlength=len(T))
     lw = logp - T.behaviour_logp_total
     lw_top = lw.max()
     return lw - (lw_top + np.log(np.exp(lw - lw_top).sum())), e, total
@@ -211,17 +208,15 @@ def trajectory_utility(
     if len(trajectories) == 0:
         return (float(value), grad, 0.0) if return_ess else (float(value), grad)
     T = trajectories
-    log_wbar, G, total = _utility_parts(theta, T)
+    log_wbar, e, total = _utility_parts(theta, T)
     wbar = np.exp(log_wbar)
     U = float(wbar @ T.returns)
     c = wbar * (T.returns - U)
     # Trajectories whose term is below rounding of the largest add nothing measurable;
     # zeroing them lets the gradient pass skip their decisions.
     c[np.abs(c) < _NEGLIGIBLE / len(c) * np.abs(c).max()] = 0.0
-    c = c[T.trajectory_index]  # (N,) coefficient of each decision
-    G *= (-c / total)[:, None]  # -c pi(a|s)
-    G[np.arange(T.n_decisions), T.actions] += c
-    value, grad = value + U, grad + weighted_row_sum(G, T.features)
+    value = value + U
+    grad = grad + score_sum(T.features, e, total, T.actions, T.offsets, c)
     if return_ess:
         return float(value), grad, float(1.0 / (wbar @ wbar))
     return float(value), grad

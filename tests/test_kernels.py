@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from critique.kernels import row_dots, weighted_row_sum
+from critique.kernels import row_dots, score_sum, shifted_logits, weighted_row_sum
 from critique.objectives import trajectory_utility
 from tests.conftest import random_trajectories
 
@@ -75,3 +75,40 @@ def test_row_dots_put_minus_inf_on_masked_rows_without_reading_them():
     assert np.isneginf(z[~mask]).all() and np.isfinite(z[mask]).all()
     with pytest.raises(ValueError, match="mask has shape"):
         row_dots(X, np.ones(27), mask[:, :5])
+
+
+def test_shifted_logits_equal_numpy_and_skip_masked_features():
+    rng = np.random.default_rng(7)
+    X, theta = rng.normal(size=(30, 10, 27)), rng.normal(size=27)
+    mask = rng.random((30, 10)) < 0.7
+    mask[:, 3] = True
+    z = np.where(mask, X @ theta, -np.inf)
+    X[~mask] = np.nan  # masked features are never read
+    shifted, top = shifted_logits(X, theta, mask)
+    np.testing.assert_allclose(top, z.max(axis=1), rtol=1e-13)
+    np.testing.assert_allclose(shifted[mask], (z - z.max(axis=1, keepdims=True))[mask],
+                               rtol=1e-12, atol=1e-12)
+    assert np.isneginf(shifted[~mask]).all() and (shifted.max(axis=1) == 0).all()
+    with pytest.raises(ValueError, match="mask has shape"):
+        shifted_logits(X, theta, mask[:, :5])
+
+
+def test_score_sum_equals_per_trajectory_scores_and_skips_zero_coefficients():
+    rng = np.random.default_rng(8)
+    T = random_trajectories(rng, J=12, A=10, d=27, max_len=15)
+    theta = rng.normal(size=27)
+    z = np.where(T.mask, T.features @ theta, -np.inf)
+    e = np.exp(z - z.max(axis=1, keepdims=True))
+    total = e.sum(axis=1)
+    pi = e / total[:, None]
+    rows = np.arange(T.n_decisions)
+    score = T.features[rows, T.actions] - np.einsum("na,nad->nd", pi, T.features)
+    per_traj = np.zeros((len(T), 27))
+    np.add.at(per_traj, T.trajectory_index, score)
+    c = rng.normal(size=len(T)) * (np.arange(len(T)) % 3 != 0)
+    X = T.features.copy()
+    X[np.isin(T.trajectory_index, np.flatnonzero(c == 0))] = np.nan  # never read
+    got = score_sum(X, e, total, T.actions, T.offsets, c)
+    np.testing.assert_allclose(got, c @ per_traj, rtol=1e-10, atol=1e-10)
+    with pytest.raises(ValueError, match="c has shape"):
+        score_sum(X, e, total, T.actions, T.offsets, c[:-1])
