@@ -23,6 +23,27 @@ def random_critiques(
     return CritiqueSet(X, mask, plus, minus)
 
 
+def consistent_critiques(
+    rng: np.random.Generator, M: int = 25, A: int = 6, d: int = 4, p_mask: float = 0.25,
+) -> CritiqueSet:
+    """A random critique set whose labels agree with a hidden linear scorer ``w``:
+    per state, up to 2 of the best legal actions under ``w`` are in c+ and up to 2
+    of the worst in c- (as a consistent teacher would label them)."""
+    X = rng.normal(size=(M, A, d))
+    mask = rng.random((M, A)) > p_mask
+    mask[np.arange(M), rng.integers(0, A, M)] = True
+    w = rng.normal(size=d)
+    plus, minus = np.zeros((M, A), bool), np.zeros((M, A), bool)
+    for i in range(M):
+        legal = np.flatnonzero(mask[i])
+        order = legal[np.argsort(-(X[i, legal] @ w))]  # best first
+        n_plus = min(int(rng.integers(0, 3)), max(len(order) - 1, 1))
+        n_minus = min(int(rng.integers(0, 3)), len(order) - max(n_plus, 1))  # one not in c-
+        plus[i, order[:n_plus]] = True
+        minus[i, order[len(order) - n_minus:]] = n_minus > 0
+    return CritiqueSet(X, mask, plus, minus)
+
+
 def random_trajectories(
     rng: np.random.Generator, J: int = 8, A: int = 6, d: int = 5, max_len: int = 7,
     behaviour: np.ndarray | None = None, p_mask: float = 0.25,

@@ -3,7 +3,7 @@ import pytest
 
 from critique import UserModel, fit, fit_ccp
 from critique.objectives import combined_objective, expected_all_loss
-from tests.conftest import random_critiques, random_trajectories
+from tests.conftest import consistent_critiques, random_critiques, random_trajectories
 
 L2 = 0.05
 
@@ -30,10 +30,26 @@ def test_fit_and_ccp_agree_on_convex_instances(seed):
     _agree(-a.value, b.value)
 
 
+@pytest.mark.parametrize("seed", range(8))
+def test_fit_and_ccp_agree_on_consistent_random_critiques(seed):
+    """Random critique sets labelled by a hidden linear scorer (up to 2 good and 2 bad
+    actions per state): from theta = 0 both methods nearly always reach the same loss
+    (measured: 199 of 200 such sets, seeds 0-99 with both models; in the other, seed
+    75, CCP found a lower local minimum). On unstructured labels see the next test."""
+    rng = np.random.default_rng(100 + seed)
+    C = consistent_critiques(rng)
+    model = [UserModel(), UserModel(0.1, 0.2, 0.3)][seed % 2]
+    a = fit(0.0, None, C, model, l2=L2, ftol=1e-14, gtol=1e-9)
+    b = fit_ccp(C, model, l2=L2, tol=1e-12, max_iter=2000)
+    assert a.converged and b.converged
+    _agree(-a.value, b.value)
+
+
 @pytest.mark.parametrize("seed", range(4))
 def test_fit_and_ccp_share_their_optima(seed):
     """The loss is not convex in general: from theta = 0 the two methods can end in
-    different local minima (in 4 of 40 random sets CCP found the lower one). Each must
+    different local minima (4 of 80 random sets with random labels: CCP lower in 2, fit
+    lower in 2). Each must
     still confirm the other's point: warm-started there, it stays at the same loss."""
     rng = np.random.default_rng(seed)
     C = random_critiques(rng, M=25, A=6, d=4)
