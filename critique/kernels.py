@@ -145,7 +145,9 @@ def shifted_logits(
         ``(N, A)`` shifted logits (``-inf`` on masked actions, 0 at each maximum),
         and ``(N,)`` the maxima.
     """
-    if mask.shape != X.shape[:-1] or X.ndim != 3:
+    if X.ndim != 3:
+        raise ValueError(f"X must be (N, A, d); got shape {X.shape}")
+    if mask.shape != X.shape[:-1]:
         raise ValueError(f"mask has shape {mask.shape}; expected {X.shape[:-1]} to match X")
     return _shifted_logits(np.ascontiguousarray(X, dtype=np.float64),
                            np.ascontiguousarray(theta, dtype=np.float64),

@@ -91,6 +91,8 @@ def test_shifted_logits_equal_numpy_and_skip_masked_features():
     assert np.isneginf(shifted[~mask]).all() and (shifted.max(axis=1) == 0).all()
     with pytest.raises(ValueError, match="mask has shape"):
         shifted_logits(X, theta, mask[:, :5])
+    with pytest.raises(ValueError, match=r"X must be \(N, A, d\)"):
+        shifted_logits(X[0], theta, mask[0])
 
 
 def test_score_sum_equals_per_trajectory_scores_and_skips_zero_coefficients():
