@@ -38,7 +38,6 @@ from __future__ import annotations
 import json
 import os
 import tempfile
-import zipfile
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -67,10 +66,19 @@ def _float_field(name: str, value: Any) -> np.ndarray:
     return arr.astype(np.float64, copy=False)
 
 
+def _read_only(arr: np.ndarray) -> bool:
+    """Whether nobody can write ``arr``'s memory through it or any array it views."""
+    while isinstance(arr, np.ndarray):
+        if arr.flags.writeable:
+            return False
+        arr = arr.base
+    return arr is None or isinstance(arr, bytes)
+
+
 def _freeze(obj: Any, **arrays: np.ndarray) -> None:
     for name, arr in arrays.items():
         arr = np.ascontiguousarray(arr)
-        if arr.flags.writeable:  # never freeze (or share) an array the caller can still write
+        if not _read_only(arr):  # never freeze (or share) memory the caller can still write
             arr = arr.copy()
             arr.setflags(write=False)
         object.__setattr__(obj, name, arr)
@@ -78,7 +86,8 @@ def _freeze(obj: Any, **arrays: np.ndarray) -> None:
 
 def _check_features(kind: str, row: str, X: np.ndarray, mask: np.ndarray) -> None:
     if X.ndim != 3:
-        raise ValueError(f"{kind}: field 'features' must have shape ({row[0].upper()}, A, d); "
+        raise ValueError(f"{kind}: field 'features' must have shape "
+                         f"({'N' if row == 'decision' else 'M'}, A, d); "
                          f"got {X.shape}")
     if mask.shape != X.shape[:2]:
         raise ValueError(f"{kind}: field 'mask' has shape {mask.shape}; expected {X.shape[:2]}")
@@ -124,12 +133,17 @@ class _Saveable:
         """
         path = Path(path)
         try:
-            with np.load(path, allow_pickle=False) as npz:
+            npz = np.load(path, allow_pickle=False)
+            if not isinstance(npz, np.lib.npyio.NpzFile):
+                raise ValueError(f"a {type(npz).__name__}, not an .npz archive")
+            with npz:
                 meta = json.loads(str(npz["__schema__"]))
                 arrays = {name: npz[name] for name in npz.files if name != "__schema__"}
+            if not isinstance(meta, dict):
+                raise ValueError(f"__schema__ holds a {type(meta).__name__}, not an object")
         except FileNotFoundError:
             raise
-        except (zipfile.BadZipFile, EOFError, OSError, KeyError, ValueError) as exc:
+        except Exception as exc:  # any damage to the archive or its members
             raise ValueError(f"{path}: not a readable {cls.__name__} file ({exc})") from exc
         if meta.get("kind") != cls.__name__:
             raise ValueError(f"{path}: holds a {meta.get('kind')!r}, not a {cls.__name__}")
@@ -268,7 +282,10 @@ class TrajectorySet(_Saveable):
             if arr.shape != shape:
                 raise ValueError(f"TrajectorySet: field {name!r} has shape {arr.shape}; "
                                  f"expected {shape}")
-        if offsets.ndim != 1 or offsets.size < 1 or offsets[0] != 0 or offsets[-1] != N:
+        if offsets.ndim != 1:
+            raise ValueError(f"TrajectorySet: field 'offsets' must be 1-d; got shape "
+                             f"{offsets.shape}")
+        if offsets.size < 1 or offsets[0] != 0 or offsets[-1] != N:
             raise ValueError(f"TrajectorySet: field 'offsets' must be 1-d, start at 0 and end "
                              f"at N = {N}; got {offsets[:3]}...{offsets[-3:]}")
         if (np.diff(offsets) < 0).any():

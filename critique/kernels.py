@@ -107,6 +107,11 @@ def _score_sum(X, e, total, actions, offsets, c):  # pragma: no cover - compiled
     return acc
 
 
+def _check_theta(X: np.ndarray, theta: np.ndarray) -> None:
+    if np.shape(theta) != X.shape[-1:]:
+        raise ValueError(f"theta has shape {np.shape(theta)}; expected {X.shape[-1:]} to match X")
+
+
 def _rows(X: np.ndarray) -> np.ndarray:
     X = np.ascontiguousarray(X, dtype=np.float64)
     return X.reshape(-1, X.shape[-1])
@@ -121,6 +126,7 @@ def row_dots(X: np.ndarray, theta: np.ndarray, mask: np.ndarray | None = None) -
         mask: bool of ``X``'s leading shape (default all True); the rows it masks
             are not read.
     """
+    _check_theta(X, theta)
     if mask is None:
         mask = np.ones(X.shape[:-1], dtype=bool)
     elif mask.shape != X.shape[:-1]:
@@ -147,6 +153,7 @@ def shifted_logits(
     """
     if X.ndim != 3:
         raise ValueError(f"X must be (N, A, d); got shape {X.shape}")
+    _check_theta(X, theta)
     if mask.shape != X.shape[:-1]:
         raise ValueError(f"mask has shape {mask.shape}; expected {X.shape[:-1]} to match X")
     return _shifted_logits(np.ascontiguousarray(X, dtype=np.float64),
@@ -172,12 +179,18 @@ def score_sum(
         offsets: ``(J + 1,)`` trajectory ``j`` is decisions ``offsets[j]:offsets[j+1]``.
         c: ``(J,)`` the coefficient of each trajectory.
     """
-    N = X.shape[0]
+    N, actions, offsets = X.shape[0], np.asarray(actions), np.asarray(offsets)
     if e.shape != X.shape[:-1] or total.shape != (N,) or actions.shape != (N,):
         raise ValueError(f"e {e.shape}, total {total.shape} and actions {actions.shape} "
                          f"must match X {X.shape}")
+    if offsets.ndim != 1 or offsets.size < 1 or offsets[0] != 0 or offsets[-1] != N or (
+            np.diff(offsets) < 0).any():
+        raise ValueError(f"offsets must rise from 0 to N = {N}; got {offsets}")
     if c.shape != (offsets.size - 1,):
         raise ValueError(f"c has shape {c.shape}; expected ({offsets.size - 1},) from offsets")
+    if N and not (0 <= actions.min() and actions.max() < X.shape[1]):
+        raise ValueError(f"actions must be in [0, {X.shape[1]}); got "
+                         f"{actions.min()}..{actions.max()}")
     return _score_sum(np.ascontiguousarray(X, dtype=np.float64), np.ascontiguousarray(e),
                       np.ascontiguousarray(total), np.ascontiguousarray(actions, dtype=np.int64),
                       np.ascontiguousarray(offsets, dtype=np.int64), np.ascontiguousarray(c))

@@ -20,9 +20,11 @@ gradient is ``sum_na G_na X_na`` for coefficients ``G`` on the logits (in the
 utility ``G_na = c_j (1[a = a_n] - pi(a|s_n))`` for decision ``n`` of trajectory
 ``j``, formed inside the compiled loop), so one evaluation reads the features
 twice: once for the logits, once for the gradient (the compiled loops of
-``critique.kernels``). In the utility, trajectories whose gradient term is below
-``1e-17 / J`` of the largest one (importance weights that have collapsed) are
-dropped from the gradient pass: they change it by less than rounding.
+``critique.kernels``). In the utility, trajectories whose coefficient
+``|c_j| = wbar_j |R_j - U|`` is below ``1e-17 / J`` of the largest one (importance
+weights that have collapsed) are dropped from the gradient pass: their share of
+the gradient is below rounding unless their score ``grad log p(T_j)`` is 1e16
+times larger than the others'.
 """
 
 from __future__ import annotations
@@ -212,7 +214,7 @@ def trajectory_utility(
     wbar = np.exp(log_wbar)
     U = float(wbar @ T.returns)
     c = wbar * (T.returns - U)
-    # Trajectories whose term is below rounding of the largest add nothing measurable;
+    # Trajectories whose coefficient is below rounding of the largest add nothing measurable;
     # zeroing them lets the gradient pass skip their decisions.
     c[np.abs(c) < _NEGLIGIBLE / len(c) * np.abs(c).max()] = 0.0
     value = value + U
@@ -248,7 +250,8 @@ def combined_objective(
     """
     if not (0.0 <= lam <= 1.0):
         raise ValueError(f"lam must be in [0, 1]; got {lam}")
-    theta = np.asarray(theta, dtype=np.float64)
+    d = next((s.features.shape[2] for s in (trajectories, critiques) if s is not None), None)
+    theta = _theta(theta, len(np.atleast_1d(theta)) if d is None else d)
     l2 = _l2(l2)
     value, grad = -0.5 * l2 * float(theta @ theta), -l2 * theta
     if lam > 0 and trajectories is not None and len(trajectories):

@@ -106,6 +106,7 @@ def fit(
 
 
 CRITIQUE_LOSSES = ("expected_all", "naive", "naive_negatives")
+_SOLVER_ACCURACY = 1e-8  # relative: a CCP step that raises the loss by less is solver noise
 
 
 def fit_critiques(
@@ -167,7 +168,9 @@ def fit_ccp(
 
     Step ``k`` solves ``min_theta sum_i logsumexp(z_i) - g_k . theta + l2/2 ||theta||^2``
     with ``g_k = sum_i E_{a ~ pi q}[f(s_i, a)]`` at ``theta_k`` (the gradient of the
-    subtracted part), until the loss decreases by less than ``tol`` relative.
+    subtracted part), until the loss decreases by less than ``tol`` relative. A step
+    that raises the loss (the conic solver's inaccuracy) ends the procedure at the
+    better point; it counts as converged if the rise is below 1e-8 relative.
 
     When the critiques can be fitted perfectly the infimum lies at infinity and
     a subproblem is unbounded; give ``l2 > 0`` then.
@@ -222,10 +225,14 @@ def fit_ccp(
                                "(give l2 > 0 if the critiques can be fitted perfectly)")
         new_theta = np.asarray(var.value, dtype=np.float64)
         new_loss = expected_all_loss(new_theta, critiques, user_model, l2=l2)[0]
-        if new_loss <= loss:
-            theta, decrease, loss = new_theta, loss - new_loss, new_loss
-        else:  # solver inaccuracy: keep the better point and stop
-            decrease = 0.0
+        if new_loss > loss:  # solver inaccuracy: keep the better point and stop
+            rise = new_loss - loss
+            converged = rise <= _SOLVER_ACCURACY * max(1.0, abs(loss))
+            message = (f"a convex step raised the loss by {rise:.3g}, "
+                       + ("within the solver's accuracy" if converged else "far more than "
+                          "the solver's accuracy: not converged"))
+            break
+        theta, decrease, loss = new_theta, loss - new_loss, new_loss
         if decrease <= tol * max(1.0, abs(loss)):
             converged, message = True, "relative decrease below tol"
             break

@@ -44,10 +44,28 @@ def _check(theta: np.ndarray, X: np.ndarray, mask: np.ndarray) -> tuple[np.ndarr
         raise ValueError(f"mask must have shape {X.shape[:2]} to match X; got {mask.shape}")
     if mask.dtype != np.bool_:
         raise ValueError(f"mask must be boolean; got dtype {mask.dtype}")
+    if not np.isfinite(theta).all():
+        raise ValueError(f"theta is not finite at component {int(np.argmax(~np.isfinite(theta)))}")
     empty = ~mask.any(axis=1)
     if empty.any():
         raise ValueError(f"state {int(np.argmax(empty))} has no legal action (mask is all False)")
     return theta, X, mask
+
+
+def _checked_logits(theta: np.ndarray, X: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """``masked_logits`` of validated inputs, which also checks that every legal logit is
+    finite: a feature that is NaN or infinite on a legal action is an error naming the
+    state, action and feature (masked features are not read, so they may be anything)."""
+    z = masked_logits(theta, X, mask)
+    bad = mask & ~np.isfinite(z)
+    if bad.any():
+        n, a = (int(v) for v in np.argwhere(bad)[0])
+        k = np.flatnonzero(~np.isfinite(X[n, a]))
+        if k.size:
+            raise ValueError(f"state {n}, action {a}: feature {int(k[0])} is not finite "
+                             f"({X[n, a, k[0]]})")
+        raise ValueError(f"state {n}, action {a}: the logit theta . f overflows ({z[n, a]})")
+    return z
 
 
 def masked_logits(theta: np.ndarray, X: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -72,8 +90,13 @@ def log_softmax(z: np.ndarray) -> np.ndarray:
 
 
 def logits(theta: np.ndarray, X: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """Validated logits ``f(s, a) . theta``, ``-inf`` on masked actions, shape ``(N, A)``."""
-    return masked_logits(*_check(theta, X, mask))
+    """Validated logits ``f(s, a) . theta``, ``-inf`` on masked actions, shape ``(N, A)``.
+
+    Raises:
+        ValueError: on mismatched shapes, a non-finite ``theta``, a state with no
+            legal action, or a non-finite feature of a legal action.
+    """
+    return _checked_logits(*_check(theta, X, mask))
 
 
 def log_probs(theta: np.ndarray, X: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -88,7 +111,7 @@ def log_probs(theta: np.ndarray, X: np.ndarray, mask: np.ndarray) -> np.ndarray:
         ``(N, A)`` log-probabilities, ``-inf`` exactly on masked actions.
 
     Raises:
-        ValueError: on mismatched shapes or a state with no legal action.
+        ValueError: as :func:`logits`.
     """
     return log_softmax(logits(theta, X, mask))
 
@@ -123,11 +146,21 @@ def sample(
     """
     if not isinstance(rng, np.random.Generator):
         raise ValueError("sample needs an explicit rng=np.random.Generator")
-    if not (np.isfinite(temperature) and temperature > 0):
-        raise ValueError(f"temperature must be a positive finite number; got {temperature}")
+    temperature = _temperature(temperature)
     theta, X, mask = _check(theta, X, mask)
-    p = np.exp(log_softmax(masked_logits(theta / temperature, X, mask)))
+    p = np.exp(log_softmax(_checked_logits(theta / temperature, X, mask)))
     return inverse_cdf(p, mask, rng.random(len(p)))
+
+
+def _temperature(temperature: float) -> float:
+    try:
+        t = float(temperature)
+    except (TypeError, ValueError):
+        raise ValueError(f"temperature must be a positive finite number; got {temperature!r}"
+                         ) from None
+    if not (np.isfinite(t) and t > 0):
+        raise ValueError(f"temperature must be a positive finite number; got {temperature!r}")
+    return t
 
 
 def inverse_cdf(p: np.ndarray, mask: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -152,8 +185,8 @@ def inverse_cdf(p: np.ndarray, mask: np.ndarray, u: np.ndarray) -> np.ndarray:
 def expected_features(theta: np.ndarray, X: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """``E_{a ~ pi_theta(.|s)}[f(s, a)]`` for every decision, shape ``(N, d)``."""
     theta, X, mask = _check(theta, X, mask)
-    p = np.exp(log_softmax(masked_logits(theta, X, mask)))
-    return np.einsum("na,nad->nd", p, X)
+    p = np.exp(log_softmax(_checked_logits(theta, X, mask)))
+    return np.einsum("na,nad->nd", p, _legal(X, mask))
 
 
 def grad_log_prob(
@@ -167,7 +200,8 @@ def grad_log_prob(
     theta, X, mask = _check(theta, X, mask)
     actions = np.asarray(actions)
     if actions.shape != (X.shape[0],) or not np.issubdtype(actions.dtype, np.integer):
-        raise ValueError(f"actions must be ({X.shape[0]},) integers; got {actions.shape}")
+        raise ValueError(f"actions must be ({X.shape[0]},) integers; got shape "
+                         f"{actions.shape}, dtype {actions.dtype}")
     rows = np.arange(len(actions))
     bad = (actions < 0) | (actions >= X.shape[1])
     if bad.any():
@@ -177,8 +211,13 @@ def grad_log_prob(
     if illegal.any():
         n = int(np.argmax(illegal))
         raise ValueError(f"state {n}: action {int(actions[n])} is masked (illegal)")
-    p = np.exp(log_softmax(masked_logits(theta, X, mask)))
-    return X[rows, actions] - np.einsum("na,nad->nd", p, X)
+    p = np.exp(log_softmax(_checked_logits(theta, X, mask)))
+    return X[rows, actions] - np.einsum("na,nad->nd", p, _legal(X, mask))
+
+
+def _legal(X: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """``X`` with the features of masked actions set to 0 (they may hold anything)."""
+    return np.where(mask[..., None], X, 0.0)
 
 
 @dataclass(frozen=True)
@@ -192,6 +231,9 @@ class LogLinearPolicy:
 
     theta: np.ndarray
     temperature: float = 1.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "temperature", _temperature(self.temperature))
 
     def log_probs(self, X: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """``(N, A)`` log-probabilities at this policy's temperature."""

@@ -46,9 +46,17 @@ from critique.optimize import fit
 from critique.usermodel import PAPER_USER_MODEL, UserModel
 
 __all__ = ["LAMBDA_GRID", "SYSTEMS", "Critic", "TeachSettings", "TeachingSession",
-           "evaluate_policies"]
+           "evaluate_policies", "u_column"]
 
 LAMBDA_GRID: tuple[float, ...] = tuple(round(float(x), 10) for x in np.linspace(0.0, 1.0, 11))
+
+
+def u_column(lam: float) -> str:
+    """The history column of the value ``U`` of lambda's candidate: ``U[0.3]`` for a
+    lambda on the 0.1 grid (to 10 decimals), else ten significant digits (``U[0.21]``).
+    ``TeachSettings`` rejects lambdas that would share a column."""
+    lam = round(float(lam), 10)
+    return f"U[{lam:.1f}]" if lam == round(lam, 1) else f"U[{lam:.10g}]"
 SYSTEMS = ("combined", "supervised", "rl")
 N_ACTIONS = 10
 
@@ -121,6 +129,8 @@ class TeachSettings:
             raise ValueError(f"explore_divisor must be 0 < low <= high; got {self.explore_divisor}")
         if not self.lambdas or any(not 0.0 <= lam <= 1.0 for lam in self.lambdas):
             raise ValueError(f"lambdas must be a non-empty tuple in [0, 1]; got {self.lambdas}")
+        if len({u_column(lam) for lam in self.lambdas}) != len(self.lambdas):
+            raise ValueError(f"lambdas must be distinct; got {self.lambdas}")
         for name in ("practice_episodes", "n_eval", "fit_max_iter"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} must be >= 1; got {getattr(self, name)}")
@@ -233,7 +243,7 @@ class TeachingSession:
                "critique_loss_before": before, "critique_loss_after": after,
                "fits": len(s.grid), "fit_iterations": iterations,
                "wall_time_s": now - self._stage_start}
-        row.update({f"U[{lam:.1f}]": v for lam, v in zip(s.grid, values, strict=True)})
+        row.update({u_column(lam): v for lam, v in zip(s.grid, values, strict=True)})
         self._stage_start = now
         self.history.append(row)
         return row
@@ -268,6 +278,6 @@ class TeachingSession:
         labels so far, ``|T|`` (episodes), every ``U_i`` (columns ``U[lambda]``), the
         chosen lambda, its value, the best value so far, the critique loss per state of
         the policy before and after the stage (``critique_loss_before`` / ``_after``, on
-        the critiques of this stage), the number of fits and their iterations, and the
-        wall time."""
+        all critiques given up to the end of the stage), the number of fits and their
+        iterations, and the wall time."""
         return pd.DataFrame(self.history)

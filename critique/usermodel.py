@@ -18,6 +18,7 @@ a policy (masked actions at probability 0).
 from __future__ import annotations
 
 import itertools
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
@@ -64,7 +65,7 @@ class UserModel:
     def __post_init__(self) -> None:
         for name in ("eps_plus", "eps_minus", "delta"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | float | np.floating):
+            if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
                 raise ValueError(f"UserModel.{name} must be a number in [0, 1]; got {value!r}")
             if not (0.0 <= float(value) <= 1.0):
                 raise ValueError(f"UserModel.{name} must be in [0, 1]; got {value!r}")

@@ -27,6 +27,14 @@ def test_caller_arrays_are_not_frozen_or_shared(rng):
     C2 = CritiqueSet(X, C.mask, C.plus, C.minus)
     X[0, 0, 0] = 99.0  # the caller may still write its own array
     assert C2.features[0, 0, 0] != 99.0
+    base = np.array(C.features)
+    view = base.view()
+    view.setflags(write=False)  # read-only, but its base is still writeable
+    C3 = CritiqueSet(view, C.mask, C.plus, C.minus)
+    base[0, 0, 0] = 99.0
+    assert C3.features[0, 0, 0] != 99.0
+    C4 = CritiqueSet(C.features, C.mask, C.plus, C.minus)  # read-only all the way: shared
+    assert C4.features is C.features
 
 
 def test_concat_prefix_subset(rng):
@@ -111,6 +119,9 @@ def test_truncated_or_corrupted_file(rng, tmp_path):
         CritiqueSet.load(tmp_path / "junk.npz")
     with pytest.raises(ValueError, match="holds a 'CritiqueSet', not a TrajectorySet"):
         TrajectorySet.load(path)
+    np.save(tmp_path / "plain.npy", np.zeros(3))  # a single array, not an archive
+    with pytest.raises(ValueError, match=r"plain\.npy: not a readable CritiqueSet .*ndarray"):
+        CritiqueSet.load(tmp_path / "plain.npy")
 
 
 def test_other_schema_version_and_invalid_content(rng, tmp_path):
@@ -125,6 +136,9 @@ def test_other_schema_version_and_invalid_content(rng, tmp_path):
     np.savez(tmp_path / "bad.npz", __schema__=np.array(json.dumps(meta)), **arrays)
     with pytest.raises(ValueError, match=r"bad\.npz: CritiqueSet: state .* in both"):
         CritiqueSet.load(tmp_path / "bad.npz")
+    np.savez(tmp_path / "list.npz", __schema__=np.array("[1]"), **arrays)
+    with pytest.raises(ValueError, match=r"list\.npz: .*__schema__ holds a list"):
+        CritiqueSet.load(tmp_path / "list.npz")
 
 
 def test_failed_save_leaves_disk_untouched(rng, tmp_path, monkeypatch):

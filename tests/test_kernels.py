@@ -37,6 +37,19 @@ def test_weighted_row_sum_names_a_shape_mismatch():
         weighted_row_sum(np.ones((3, 4)), np.ones((3, 5, 2)))
 
 
+def test_kernels_check_theta_offsets_and_actions():
+    X, mask = np.ones((4, 3, 5)), np.ones((4, 3), bool)
+    with pytest.raises(ValueError, match=r"theta has shape \(2,\); expected \(5,\)"):
+        row_dots(X, np.ones(2), mask)
+    with pytest.raises(ValueError, match="theta has shape"):
+        shifted_logits(X, np.ones(6), mask)
+    e, total = np.ones((4, 3)), np.full(4, 3.0)
+    with pytest.raises(ValueError, match="offsets must rise from 0 to N = 4"):
+        score_sum(X, e, total, np.zeros(4, np.int64), np.array([0, 100]), np.ones(1))
+    with pytest.raises(ValueError, match=r"actions must be in \[0, 3\)"):
+        score_sum(X, e, total, np.array([0, 1, 2, 3]), np.array([0, 4]), np.ones(1))
+
+
 def test_utility_is_bit_identical_across_calls():
     rng = np.random.default_rng(4)
     T = random_trajectories(rng, J=30, A=10, d=27, max_len=40)

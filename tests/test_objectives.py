@@ -134,6 +134,11 @@ def test_bad_arguments(rng):
         combined_objective(np.zeros(5), 1.5, None, C)
     with pytest.raises(ValueError, match="l2"):
         naive_loss(np.zeros(5), C, l2=-1.0)
+    # theta is checked even when no term is computed
+    with pytest.raises(ValueError, match="theta must have shape"):
+        combined_objective(np.zeros(4), 1.0, None, C)
+    with pytest.raises(ValueError, match="theta must be finite"):
+        combined_objective(np.full(5, np.nan), 0.5, None, None)
 
 
 def test_empty_sets_and_zero_weights(rng):

@@ -74,3 +74,21 @@ def test_errors_name_the_problem(rng):
     mask[2, 5] = False
     with pytest.raises(ValueError, match="state 2: action 5 is masked"):
         grad_log_prob(theta, X, mask, np.array([3, 0, 5]))
+    with pytest.raises(ValueError, match="theta is not finite at component 1"):
+        log_probs(np.where(np.arange(len(theta)) == 1, np.nan, theta), X, mask)
+    X[0, 2, 1] = np.inf
+    with pytest.raises(ValueError, match=r"state 0, action 2: feature 1 is not finite"):
+        sample(theta, X, mask, rng=rng)
+    with pytest.raises(ValueError, match="temperature must be a positive"):
+        sample(theta, X, mask, rng=rng, temperature="hot")
+    with pytest.raises(ValueError, match="temperature must be a positive"):
+        LogLinearPolicy(theta, temperature=0.0)
+
+
+def test_masked_features_are_never_read(rng):
+    theta, X, mask = _instance(rng, N=4)
+    clean = X.copy()
+    X[~mask] = np.nan
+    np.testing.assert_array_equal(log_probs(theta, X, mask), log_probs(theta, clean, mask))
+    np.testing.assert_array_equal(expected_features(theta, X, mask),
+                                  expected_features(theta, clean, mask))

@@ -3,7 +3,7 @@ import pytest
 
 from critique import fit
 from critique.critics import SimulatedUser
-from critique.teach import TeachingSession, TeachSettings
+from critique.teach import TeachingSession, TeachSettings, u_column
 
 TINY = dict(practice_episodes=3, n_eval=3, fit_max_iter=15, lambdas=(0.0, 0.5, 1.0))
 
@@ -68,6 +68,10 @@ def test_settings_and_session_errors():
         TeachSettings(system="magic")
     with pytest.raises(ValueError, match="lambdas"):
         TeachSettings(lambdas=(0.5, 2.0))
+    with pytest.raises(ValueError, match="lambdas must be distinct"):
+        TeachSettings(lambdas=(0.5, 0.5))
+    assert [u_column(lam) for lam in (0.0, 0.30000000000000004, 0.21, 0.24)] == [
+        "U[0.0]", "U[0.3]", "U[0.21]", "U[0.24]"]
     with pytest.raises(ValueError, match="needs a critic"):
         TeachingSession(TeachSettings(), None, rng=np.random.default_rng(0))
     with pytest.raises(ValueError, match="explicit rng"):

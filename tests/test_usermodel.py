@@ -48,6 +48,12 @@ def test_parameters_outside_unit_interval_are_rejected(field, value):
         UserModel(**{field: value})
 
 
+def test_numpy_scalars_are_numbers():
+    assert UserModel(np.int64(0), np.float32(0.25), np.float64(0.5)) == UserModel(0.0, 0.25, 0.5)
+    with pytest.raises(ValueError, match="eps_plus must be a number"):
+        UserModel(np.bool_(True))
+
+
 def test_frozen():
     with pytest.raises(AttributeError):
         UserModel().delta = 0.1  # type: ignore[misc]
