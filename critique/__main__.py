@@ -23,6 +23,17 @@ def _positive(text: str) -> int:
     return value
 
 
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a seed (an integer >= 0), got {text!r}"
+                                         ) from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a seed (an integer >= 0), got {value}")
+    return value
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m critique",
@@ -40,15 +51,18 @@ def _parser() -> argparse.ArgumentParser:
                        help="where the CSV tables go (default: data/results)")
         p.add_argument("--cache", type=Path, default=None, metavar="DIR",
                        help="task cache (default: DIR/.cache); finished tasks are not rerun")
-        p.add_argument("--seed", type=int, default=0, help="experiment seed (default 0)")
-        p.add_argument("--not-captive", action="store_true",
-                       help="Table 2: the user does not wait through practice stages")
+        p.add_argument("--seed", type=_seed, default=0, help="experiment seed (default 0)")
+        if name == "table2":
+            p.add_argument("--not-captive", action="store_true",
+                           help="the user does not wait through practice stages")
     p = sub.add_parser("teach", help="one teaching session, printed stage by stage")
-    p.add_argument("--user", required=True, help="a profile: 'User 1'..'User 4', 'P01'..'P10'")
+    p.add_argument("--user", default=None,
+                   help="a profile: 'User 1'..'User 4', 'P01'..'P10' (not needed for --system rl)")
     p.add_argument("--system", choices=("combined", "supervised", "rl"), default="combined")
-    p.add_argument("--map", choices=("map1", "map2"), default="map1")
+    p.add_argument("--map", choices=("map1", "map2"), default=None,
+                   help="the map (default: the profile's map; map1 without a profile)")
     p.add_argument("--stages", type=_positive, default=10, help="stages to run (default 10)")
-    p.add_argument("--seed", type=int, default=0, help="session seed (default 0)")
+    p.add_argument("--seed", type=_seed, default=0, help="session seed (default 0)")
     return parser
 
 
@@ -58,7 +72,8 @@ def _tables(args: argparse.Namespace) -> int:
     from critique.runner import make_executor
 
     settings = ExperimentSettings.quick() if args.quick else ExperimentSettings()
-    if args.not_captive:
+    not_captive = getattr(args, "not_captive", False)
+    if not_captive:
         settings = ExperimentSettings(**{**settings.__dict__, "captive": False})
     suffix = "_quick" if args.quick else ""
     cache = args.cache if args.cache is not None else args.out / ".cache"
@@ -67,7 +82,7 @@ def _tables(args: argparse.Namespace) -> int:
         run = table1 if args.command == "table1" else table2
         out = run(settings, seed=args.seed, executor=executor, cache_dir=cache)
     prov = provenance(settings, args.seed, command=" ".join(sys.argv[1:]))
-    tag = args.command + ("_not_captive" if args.not_captive else "")
+    tag = args.command + ("_not_captive" if not_captive else "")
     for name, frame in out.items():
         path = write_table(frame, args.out / f"{tag}{suffix}_{name}.csv", prov,
                            index=name == "table")
@@ -83,9 +98,12 @@ def _teach(args: argparse.Namespace) -> int:
     from critique.profiles import get_profile
     from critique.teach import TeachingSession, TeachSettings
 
-    profile = get_profile(args.user)
-    critic = None if args.system == "rl" else profile.user
-    session = TeachingSession(TeachSettings(system=args.system, map=args.map), critic,
+    if args.user is None and args.system != "rl":
+        raise ValueError(f"--system {args.system} needs a --user to give critiques")
+    profile = None if args.user is None else get_profile(args.user)
+    critic = None if args.system == "rl" or profile is None else profile.user
+    map = args.map or (profile.map if profile is not None else "map1")
+    session = TeachingSession(TeachSettings(system=args.system, map=map), critic,
                               rng=np.random.default_rng(args.seed))
     for _ in range(args.stages):
         row = session.run_stage()

@@ -159,7 +159,10 @@ def practice_task(map: str, critiques: CritiqueSet | None, stages: int,
 
 def participant_task(user: str, system: str, settings: ExperimentSettings, *,
                      rng: np.random.Generator) -> dict[str, Any]:
-    """Table 2: one participant teaches one system on a modelled clock."""
+    """Table 2: one participant teaches one system on a modelled clock.
+
+    ``labels`` counts every label the participant gave, including those of the
+    last critique stage, which ended past the session's time and was not fitted."""
     p = get_profile(user)
     map = p.map if system == "supervised" else p.other_map
     captive = settings.captive or system == "supervised"

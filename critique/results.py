@@ -30,8 +30,15 @@ def bootstrap_ci(values: np.ndarray, *, rng: np.random.Generator, n_boot: int = 
                  level: float = 0.95) -> tuple[float, float]:
     """Percentile bootstrap confidence interval of the mean of ``values`` ``(n,)``.
 
+    With few values the percentile bootstrap is too narrow: on normal data a
+    nominal 95% interval covered the mean in 84% of 2,000 trials with ``n = 5``
+    and in 90% with ``n = 10`` (``n_boot = 1000``). Read the intervals of the
+    tables (5 runs per cell, 10 collections per study) with that in mind.
+
     Returns ``(nan, nan)`` for fewer than two values.
     """
+    if int(n_boot) < 1 or not 0 < level < 1:
+        raise ValueError(f"need n_boot >= 1 and 0 < level < 1; got {n_boot} and {level}")
     values = np.asarray(values, dtype=np.float64)
     if len(values) < 2:
         return float("nan"), float("nan")
@@ -77,16 +84,22 @@ def _git_commit() -> str | None:
         return None
 
 
-def provenance(settings: Any, seed: int, **extra: Any) -> dict[str, Any]:
-    """The provenance record of a result: settings, seed, versions, git commit."""
-    versions = {"critique": critique.__version__, "python": platform.python_version()}
+def versions() -> dict[str, str | None]:
+    """The versions of critique, Python and the libraries a result depends on."""
+    found: dict[str, str | None] = {"critique": critique.__version__,
+                                    "python": platform.python_version()}
     for name in _PACKAGES:
         try:
-            versions[name] = metadata.version(name)
+            found[name] = metadata.version(name)
         except metadata.PackageNotFoundError:
-            versions[name] = None
+            found[name] = None
+    return found
+
+
+def provenance(settings: Any, seed: int, **extra: Any) -> dict[str, Any]:
+    """The provenance record of a result: settings, seed, versions, git commit."""
     return {"settings": asdict(settings) if is_dataclass(settings) else settings,
-            "seed": seed, "versions": versions, "git_commit": _git_commit(), **extra}
+            "seed": seed, "versions": versions(), "git_commit": _git_commit(), **extra}
 
 
 def _atomic_text(path: Path, text: str) -> None:

@@ -5,12 +5,16 @@ tuples of ints and data sets), plus a *key*: a tuple of small ints naming the ta
 inside its experiment. The task's random generator comes from
 ``np.random.SeedSequence(seed, spawn_key=key)``, so a task gives the same result
 whichever worker runs it, in whatever order, on one process, many, or a dask
-cluster.
+cluster (whose workers have the same kind of CPU and the same libraries: the
+compiled kernels' last bits depend on the CPU).
 
 A finished task is written to ``cache_dir/<name>-<hash>.pkl``, where the hash
-covers the function, its arguments, the key, the seed, the package version and
-the source code of the package (so no result of older code is ever reused);
-an interrupted experiment run again only computes what is missing. A cache file
+covers the function, its arguments, the key, the seed, the package version, the
+source code of the package, the versions of Python and of the libraries in the
+provenance records (``critique.results.versions``), and the CPU the compiled
+kernels are built for (so no result of other code, other libraries or another
+kind of machine is reused); an interrupted experiment run again only computes
+what is missing. A cache file
 that cannot be read is reported on stderr and recomputed (and rewritten).
 """
 
@@ -18,9 +22,11 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import json
 import multiprocessing
 import os
 import pickle
+import platform
 import sys
 import tempfile
 from collections.abc import Callable, Iterator, Sequence
@@ -72,10 +78,16 @@ class Task:
 
 @functools.cache
 def _code_digest() -> str:
-    """A hash of every source file of the package."""
+    """A hash of every source file of the package, the library versions and the CPU."""
+    import llvmlite.binding
+
+    from critique.results import versions
+
     h = hashlib.sha256()
     for path in sorted(Path(critique.__file__).parent.rglob("*.py")):
         h.update(path.read_bytes())
+    h.update(json.dumps(versions(), sort_keys=True).encode())
+    h.update(f"{platform.machine()} {llvmlite.binding.get_host_cpu_name()}".encode())
     return h.hexdigest()
 
 
@@ -160,8 +172,13 @@ def run_tasks(tasks: Sequence[Task], executor: Executor | None, cache_dir: str |
                 finish(i, _execute(tasks[i]))
         else:
             futures: dict[Future, int] = {executor.submit(_execute, tasks[i]): i for i in todo}
-            for fut in as_completed(futures):
-                finish(futures[fut], fut.result())
+            try:
+                for fut in as_completed(futures):
+                    finish(futures[fut], fut.result())
+            except BaseException:  # a failed task: do not wait for the queued ones
+                for fut in futures:
+                    fut.cancel()
+                raise
     finally:
         bar.close()
     return results

@@ -83,6 +83,9 @@ def test_one_worker_killed_half_way_and_resumed_gives_identical_csvs(reference, 
     (["teach", "--user", "Nobody"], "unknown user 'Nobody'"),
     (["teach", "--user", "User 1", "--system", "magic"], "invalid choice: 'magic'"),
     (["table3"], "invalid choice: 'table3'"),
+    (["table1", "--seed", "-1"], "argument --seed: expected a seed (an integer >= 0), got -1"),
+    (["table1", "--not-captive"], "unrecognized arguments: --not-captive"),
+    (["teach", "--system", "supervised"], "--system supervised needs a --user"),
 ])
 def test_bad_arguments_fail_clearly(args, message):
     r = _cli(*args)
