@@ -30,6 +30,7 @@ Every task's randomness comes from ``SeedSequence(seed, spawn_key=key)``
 
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass
 from typing import Any
 
@@ -81,6 +82,20 @@ class ExperimentSettings:
     """Table 2: the combined session's length (for a captive user)."""
     captive: bool = True
     """Table 2: the user waits through practice stages (as in the paper's study)."""
+
+    def __post_init__(self) -> None:
+        for name in ("runs", "stages", "practice_episodes", "rl_long_stages",
+                     "collect_max_stages", "n_eval", "n_test", "fit_max_iter"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
+                raise ValueError(f"ExperimentSettings.{name} must be an integer >= 1; "
+                                 f"got {value!r}")
+        for name in ("supervised_minutes", "combined_minutes"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"ExperimentSettings.{name} must be > 0; "
+                                 f"got {getattr(self, name)!r}")
+        if not self.l2 >= 0:
+            raise ValueError(f"ExperimentSettings.l2 must be >= 0; got {self.l2!r}")
 
     @classmethod
     def quick(cls) -> ExperimentSettings:

@@ -54,9 +54,13 @@ def execute_notebook(path: Path, out: Path, parameters: dict, timeout: int = 360
     NotebookClient(nb, timeout=timeout, kernel_name=KERNEL,
                    resources={"metadata": {"path": str(path.parent)}}).execute()
     fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
-    with os.fdopen(fd, "w", encoding="utf-8") as fh:
-        nbformat.write(nb, fh)
-    os.replace(tmp, out)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            nbformat.write(nb, fh)
+        os.replace(tmp, out)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
     return time.perf_counter() - start
 
 

@@ -88,3 +88,10 @@ def test_table2_counts_participants_per_map_and_system(monkeypatch):
     assert table.loc[80, ("map2", "Combined")] == "1/1"
     assert table.loc[-50, ("both maps", "Supervised")] == "3/3"
     assert table.loc[100, ("both maps", "Combined")] == "0/1"
+
+
+@pytest.mark.parametrize(("field", "value"), [("n_test", 0), ("runs", 2.5), ("stages", -1),
+                                              ("supervised_minutes", 0.0), ("l2", -1e-3)])
+def test_settings_are_validated(field, value):
+    with pytest.raises(ValueError, match=f"ExperimentSettings.{field} must be"):
+        ExperimentSettings(**{field: value})
