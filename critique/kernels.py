@@ -8,8 +8,8 @@ matrix-vector product (1.6-1.8 against 2.5 ms for 43 MB of features, ``make
 bench``), and neither reads the features of masked actions.
 
 * ``row_dots``: the logits, ``-inf`` on masked actions (``critique.policy``).
-* ``shifted_logits``: the logits shifted by their maximum per state, and the
-  maxima, for a softmax (the trajectory utility).
+* ``shifted_logits``: the logits shifted by their maximum per state, for a
+  softmax (the trajectory utility).
 * ``weighted_row_sum``: ``sum_i G_i X_i``, skipping rows with ``G_i == 0`` (the
   critique losses).
 * ``score_sum``: ``sum_j c_j grad log p_theta(T_j)`` for trajectories, built from
@@ -69,7 +69,6 @@ def _weighted_row_sum(G, X):  # pragma: no cover - compiled
 def _shifted_logits(X, theta, mask):  # pragma: no cover - compiled
     N, A, d = X.shape
     z = np.empty((N, A))
-    top = np.empty(N)
     for n in range(N):
         t = -np.inf
         for a in range(A):
@@ -83,8 +82,7 @@ def _shifted_logits(X, theta, mask):  # pragma: no cover - compiled
             t = max(t, acc)
         for a in range(A):
             z[n, a] -= t
-        top[n] = t
-    return z, top
+    return z
 
 
 @numba.njit(cache=True, nogil=True)
@@ -136,10 +134,8 @@ def row_dots(X: np.ndarray, theta: np.ndarray, mask: np.ndarray | None = None) -
     return z.reshape(X.shape[:-1])
 
 
-def shifted_logits(
-    X: np.ndarray, theta: np.ndarray, mask: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """The logits of each state shifted by their maximum: ``z - max_a z`` and ``max_a z``.
+def shifted_logits(X: np.ndarray, theta: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """The logits of each state shifted by their maximum: ``z - max_a z``.
 
     Args:
         X: ``(N, A, d)`` features.
@@ -148,8 +144,7 @@ def shifted_logits(
             the data sets check it); masked features are not read.
 
     Returns:
-        ``(N, A)`` shifted logits (``-inf`` on masked actions, 0 at each maximum),
-        and ``(N,)`` the maxima.
+        ``(N, A)`` shifted logits (``-inf`` on masked actions, 0 at each maximum).
     """
     if X.ndim != 3:
         raise ValueError(f"X must be (N, A, d); got shape {X.shape}")

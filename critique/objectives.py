@@ -173,7 +173,7 @@ def _utility_parts(
     ``e`` is ``exp(z - max z)`` over the legal actions of each decision and exactly 0
     on the masked ones. The ``(N, A)`` work is done in place on one array.
     """
-    e, _ = shifted_logits(T.features, theta, T.mask)  # z - max z, -inf on masked actions
+    e = shifted_logits(T.features, theta, T.mask)  # z - max z, -inf on masked actions
     taken = e[np.arange(T.n_decisions), T.actions]
     np.exp(e, out=e)
     total = e @ np.ones(e.shape[1])

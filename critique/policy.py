@@ -184,9 +184,7 @@ def inverse_cdf(p: np.ndarray, mask: np.ndarray, u: np.ndarray) -> np.ndarray:
 
 def expected_features(theta: np.ndarray, X: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """``E_{a ~ pi_theta(.|s)}[f(s, a)]`` for every decision, shape ``(N, d)``."""
-    theta, X, mask = _check(theta, X, mask)
-    p = np.exp(log_softmax(_checked_logits(theta, X, mask)))
-    return np.einsum("na,nad->nd", p, _legal(X, mask))
+    return _expected_features(*_check(theta, X, mask))
 
 
 def grad_log_prob(
@@ -211,13 +209,14 @@ def grad_log_prob(
     if illegal.any():
         n = int(np.argmax(illegal))
         raise ValueError(f"state {n}: action {int(actions[n])} is masked (illegal)")
+    return X[rows, actions] - _expected_features(theta, X, mask)
+
+
+def _expected_features(theta: np.ndarray, X: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """``E_pi[f(s, .)]`` of validated inputs; masked features are set to 0 first (they
+    may hold anything)."""
     p = np.exp(log_softmax(_checked_logits(theta, X, mask)))
-    return X[rows, actions] - np.einsum("na,nad->nd", p, _legal(X, mask))
-
-
-def _legal(X: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """``X`` with the features of masked actions set to 0 (they may hold anything)."""
-    return np.where(mask[..., None], X, 0.0)
+    return np.einsum("na,nad->nd", p, np.where(mask[..., None], X, 0.0))
 
 
 @dataclass(frozen=True)

@@ -68,8 +68,8 @@ class Task:
     def digest(self) -> str:
         """A hash of everything that determines the result."""
         h = hashlib.sha256()
-        for part in (self.fn.__module__, self.fn.__qualname__, critique.__version__,
-                     _code_digest(), repr(self.key), repr(self.seed)):
+        for part in (self.fn.__module__, self.fn.__qualname__, _code_digest(),
+                     repr(self.key), repr(self.seed)):
             h.update(part.encode())
         for arg in self.args:
             h.update(_fingerprint(arg))
@@ -78,7 +78,8 @@ class Task:
 
 @functools.cache
 def _code_digest() -> str:
-    """A hash of every source file of the package, the library versions and the CPU."""
+    """A hash of every source file of the package, the versions (``critique``'s,
+    Python's, the libraries') and the CPU."""
     import llvmlite.binding
 
     from critique.results import versions

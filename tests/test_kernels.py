@@ -97,8 +97,7 @@ def test_shifted_logits_equal_numpy_and_skip_masked_features():
     mask[:, 3] = True
     z = np.where(mask, X @ theta, -np.inf)
     X[~mask] = np.nan  # masked features are never read
-    shifted, top = shifted_logits(X, theta, mask)
-    np.testing.assert_allclose(top, z.max(axis=1), rtol=1e-13)
+    shifted = shifted_logits(X, theta, mask)
     np.testing.assert_allclose(shifted[mask], (z - z.max(axis=1, keepdims=True))[mask],
                                rtol=1e-12, atol=1e-12)
     assert np.isneginf(shifted[~mask]).all() and (shifted.max(axis=1) == 0).all()
