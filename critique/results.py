@@ -69,16 +69,22 @@ def group_means(frame: pd.DataFrame, by: list[str], value: str = "value", seed: 
     return pd.DataFrame(rows)
 
 
-def _git_commit() -> str | None:
+_REPOSITORY = Path(__file__).resolve().parent.parent
+
+
+def _git_commit(root: Path = _REPOSITORY) -> str | None:
+    """The commit of the repository at ``root``, with ``-dirty`` if its source has changed;
+    ``None`` outside a git repository."""
     try:
         out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
-                             cwd=Path(__file__).resolve().parent, timeout=10, check=True)
-        # changes to the generated outputs (notebooks run in place, figures, tables) are
-        # not source changes
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--",
-                                ".", ":!notebooks", ":!figures", ":!data"],
-                               capture_output=True, text=True, timeout=10,
-                               cwd=Path(__file__).resolve().parent.parent).stdout.strip()
+                             cwd=root, timeout=10, check=True)
+        # dirty: a tracked file changed outside the generated outputs (notebooks run in
+        # place, figures, tables), or a file in the package that git does not track
+        dirty = any(subprocess.run(["git", "status", "--porcelain", *args],
+                                   capture_output=True, text=True, timeout=10,
+                                   cwd=root).stdout.strip()
+                    for args in (["--untracked-files=no", "--", ".", ":!notebooks", ":!figures",
+                                  ":!data"], ["--untracked-files=normal", "--", "critique"]))
         return out.stdout.strip() + ("-dirty" if dirty else "")
     except (OSError, subprocess.SubprocessError):
         return None

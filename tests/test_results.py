@@ -1,10 +1,12 @@
 """Group means with bootstrap intervals, and atomic tables with provenance."""
 
+import subprocess
+
 import numpy as np
 import pandas as pd
 import pytest
 
-from critique.results import bootstrap_ci, group_means, write_table
+from critique.results import _git_commit, bootstrap_ci, group_means, write_table
 
 
 def test_group_means_by_hand_and_independent_of_row_order():
@@ -31,3 +33,30 @@ def test_write_table_is_atomic_and_writes_provenance(tmp_path):
     assert path.read_text().splitlines() == ["x", "1", "2"]
     assert (tmp_path / "t.provenance.json").exists()
     assert not list(tmp_path.glob(".*"))  # no temporary file left behind
+
+
+def test_git_commit_is_dirty_for_source_changes_but_not_for_outputs(tmp_path):
+    def git(*args):
+        subprocess.run(["git", *args], cwd=tmp_path, check=True, capture_output=True)
+
+    git("init", "-q")
+    for name in ("critique/a.py", "data/t.csv", "notebooks/n.ipynb"):
+        (tmp_path / name).parent.mkdir(exist_ok=True)
+        (tmp_path / name).write_text("x\n")
+    git("add", ".")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "-m", "c")
+    head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=tmp_path, capture_output=True,
+                          text=True, check=True).stdout.strip()
+    assert _git_commit(tmp_path) == head
+    (tmp_path / "data/t.csv").write_text("y\n")  # a regenerated output
+    (tmp_path / "data/new.csv").write_text("y\n")
+    assert _git_commit(tmp_path) == head
+    (tmp_path / "critique/b.py").write_text("y\n")  # an untracked module
+    assert _git_commit(tmp_path) == head + "-dirty"
+    (tmp_path / "critique/b.py").unlink()
+    (tmp_path / "critique/a.py").write_text("y\n")  # a changed module
+    assert _git_commit(tmp_path) == head + "-dirty"
+
+
+def test_git_commit_is_none_outside_a_repository(tmp_path):
+    assert _git_commit(tmp_path) is None
