@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from critique.battle import engine
-from critique.battle.features import N_FEATURES, features
+from critique.battle.features import FEATURE_NAMES, N_FEATURES, features
 from critique.battle.maps import BattleMap, get_map, random_map
 from critique.battle.policies import Policy, builtin, focus_fire, focus_fire_naive, log_linear
 from critique.battle.state import CYCLE_LIMIT, DECISION_CYCLES, KILL_BONUS, SIDE, BattleState
@@ -184,15 +184,22 @@ def simulate(
 
 def reference_scores(map: MapSpec, episodes: int, rng: np.random.Generator,
                      ) -> dict[str, SimulationResult]:
-    """Play the three reference policies on the same ``episodes`` seeded battles.
+    """Play the reference policies on the same ``episodes`` seeded battles.
 
     Returns:
-        ``{"random": ..., "builtin": ..., "focus_fire": ..., "focus_fire_naive": ...}``;
-        the random policy is the log-linear policy at ``theta = 0``. Summarise with
-        :func:`summarize`.
+        ``{"random": ..., "random_enemies": ..., "builtin": ..., "focus_fire": ...,
+        "focus_fire_naive": ...}``. ``random`` is the log-linear policy at
+        ``theta = 0`` (uniform over the legal targets, friends included);
+        ``random_enemies`` is uniform over the living enemies (``theta`` 50 on
+        ``target_is_enemy``, 0 elsewhere: a friend is chosen with probability below
+        ``e^-50``). Each policy's battles are drawn from the same stream, so adding a
+        policy changes no other's results. Summarise with :func:`summarize`.
     """
     gens_seed = int(rng.integers(0, 2**63))
-    policies = {"random": log_linear(np.zeros(N_FEATURES)), "builtin": builtin,
+    enemies_only = np.zeros(N_FEATURES)
+    enemies_only[FEATURE_NAMES.index("target_is_enemy")] = 50.0
+    policies = {"random": log_linear(np.zeros(N_FEATURES)),
+                "random_enemies": log_linear(enemies_only), "builtin": builtin,
                 "focus_fire": focus_fire, "focus_fire_naive": focus_fire_naive}
     return {name: run(policy, map, episodes, np.random.default_rng(gens_seed))
             for name, policy in policies.items()}

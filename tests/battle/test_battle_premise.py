@@ -32,3 +32,19 @@ def test_scores_follow_the_definition():
     np.testing.assert_allclose(r.returns, [r.step_rewards[r.state_offsets[j]:
                                                          r.state_offsets[j + 1]].sum()
                                            for j in range(20)])
+
+
+def test_reference_scores_play_each_policy_on_the_same_battles():
+    results = cb.reference_scores("map1", 6, np.random.default_rng(5))
+    assert list(results) == ["random", "random_enemies", "builtin", "focus_fire",
+                             "focus_fire_naive"]
+    battles_seed = int(np.random.default_rng(5).integers(0, 2**63))
+    alone = cb.run(cb.focus_fire, "map1", 6, np.random.default_rng(battles_seed))
+    np.testing.assert_array_equal(results["focus_fire"].scores, alone.scores)
+    theta = np.zeros(27)
+    theta[cb.FEATURE_NAMES.index("target_is_enemy")] = 50.0
+    enemies = cb.run(cb.log_linear(theta), "map1", 6, np.random.default_rng(battles_seed),
+                     record=True)
+    np.testing.assert_array_equal(results["random_enemies"].scores, enemies.scores)
+    T = enemies.trajectories
+    assert (T.features[np.arange(T.n_decisions), T.actions, 0] == 1).all(), "a friend was hit"
