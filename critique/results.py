@@ -21,7 +21,7 @@ import pandas as pd
 
 import critique
 
-__all__ = ["bootstrap_ci", "group_means", "provenance", "write_table"]
+__all__ = ["bootstrap_ci", "group_means", "paired_differences", "provenance", "write_table"]
 
 _PACKAGES = ("numpy", "scipy", "pandas", "cvxpy", "gymnasium", "matplotlib", "dask", "numba")
 
@@ -67,6 +67,36 @@ def group_means(frame: pd.DataFrame, by: list[str], value: str = "value", seed: 
         rows.append({**dict(zip(by, keys, strict=True)), "mean": group[value].mean(),
                      "ci_low": low, "ci_high": high, "n": len(group)})
     return pd.DataFrame(rows)
+
+
+def paired_differences(frame: pd.DataFrame, pairs: list[str], column: str, value: str,
+                       baseline: Any) -> pd.DataFrame:
+    """Each level of ``column`` minus ``baseline`` within the rows that share ``pairs``.
+
+    For studies where every method (``column``) is scored on the same data (one row
+    per method and pair, e.g. per noise level and repeat), the paired differences
+    have narrower intervals than the scores; summarise them with :func:`group_means`.
+
+    Returns:
+        The ``pairs`` columns, ``column`` (every level but ``baseline``, sorted) and
+        ``value``: the level's value minus the baseline's in the same pair.
+
+    Raises:
+        ValueError: if a column is missing, ``baseline`` is not a level of ``column``,
+            or a pair has a method twice or lacks one.
+    """
+    missing = [c for c in [*pairs, column, value] if c not in frame.columns]
+    if missing:
+        raise ValueError(f"paired_differences: no column(s) {missing} in the frame")
+    if frame.duplicated([*pairs, column]).any():
+        raise ValueError(f"paired_differences: some {column} occurs twice in a pair of {pairs}")
+    wide = frame.pivot(index=pairs, columns=column, values=value)
+    if baseline not in wide.columns:
+        raise ValueError(f"paired_differences: baseline {baseline!r} is not a level of {column!r}")
+    if wide.isna().any().any():
+        raise ValueError(f"paired_differences: some pair of {pairs} lacks a {column}")
+    return (wide.sub(wide[baseline], axis=0).drop(columns=baseline)
+            .stack().rename(value).reset_index())
 
 
 _REPOSITORY = Path(__file__).resolve().parent.parent

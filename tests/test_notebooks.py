@@ -104,3 +104,8 @@ def test_quick_battle_studies_are_repeated_over_collections(quick_runs):
     assert (paired.ci_low <= paired["mean"]).all() and (paired["mean"] <= paired.ci_high).all()
     mis = pd.read_csv(out / "data/results/misspecification.csv")
     assert mis.groupby(["true_noise", "model"]).repeat.nunique().eq(2).all()
+    mis_paired = pd.read_csv(out / "data/results/misspecification_paired.csv")
+    assert len(mis_paired) == mis.true_noise.nunique() * (mis.model.nunique() - 1)
+    assert "0.0,0.0" not in set(mis_paired.model) and mis_paired.n.eq(2).all()
+    variants = pd.read_csv(out / "data/results/user_model_variants_paired.csv")
+    assert "paper (0, 0, 0.5)" not in set(variants.model) and len(variants) == 4

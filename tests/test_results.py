@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from critique.results import _git_commit, bootstrap_ci, group_means, write_table
+from critique.results import _git_commit, bootstrap_ci, group_means, paired_differences, write_table
 
 
 def test_group_means_by_hand_and_independent_of_row_order():
@@ -60,3 +60,20 @@ def test_git_commit_is_dirty_for_source_changes_but_not_for_outputs(tmp_path):
 
 def test_git_commit_is_none_outside_a_repository(tmp_path):
     assert _git_commit(tmp_path) is None
+
+
+def test_paired_differences_subtract_the_baseline_within_each_pair():
+    frame = pd.DataFrame({"noise": [0, 0, 0, 0, 1, 1], "repeat": [0, 0, 1, 1, 0, 0],
+                          "method": ["a", "b", "b", "a", "a", "b"],
+                          "score": [1.0, 4.0, 7.0, 2.0, 10.0, 9.0], "labels": 3})
+    got = paired_differences(frame, ["noise", "repeat"], "method", "score", "a")
+    assert got.to_dict("list") == {"noise": [0, 0, 1], "repeat": [0, 1, 0],
+                                   "method": ["b", "b", "b"], "score": [3.0, 5.0, -1.0]}
+    with pytest.raises(ValueError, match="baseline 'c'"):
+        paired_differences(frame, ["noise", "repeat"], "method", "score", "c")
+    with pytest.raises(ValueError, match="lacks a method"):
+        paired_differences(frame.iloc[:5], ["noise", "repeat"], "method", "score", "a")
+    with pytest.raises(ValueError, match="twice"):
+        paired_differences(frame, ["noise"], "method", "score", "a")
+    with pytest.raises(ValueError, match="no column"):
+        paired_differences(frame, ["seed"], "method", "score", "a")
