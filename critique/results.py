@@ -74,20 +74,29 @@ def paired_differences(frame: pd.DataFrame, pairs: list[str], column: str, value
     """Each level of ``column`` minus ``baseline`` within the rows that share ``pairs``.
 
     For studies where every method (``column``) is scored on the same data (one row
-    per method and pair, e.g. per noise level and repeat), the paired differences
-    have narrower intervals than the scores; summarise them with :func:`group_means`.
+    per method and pair, e.g. per noise level and repeat). The differences remove
+    the variation the methods share, so their intervals are narrower than the
+    scores' when the methods' scores are positively correlated across pairs (not
+    otherwise); summarise them with :func:`group_means`.
 
     Returns:
         The ``pairs`` columns, ``column`` (every level but ``baseline``, sorted) and
         ``value``: the level's value minus the baseline's in the same pair.
 
     Raises:
-        ValueError: if a column is missing, ``baseline`` is not a level of ``column``,
-            or a pair has a method twice or lacks one.
+        ValueError: if a column is missing, ``pairs`` is empty or contains ``column``,
+            a value is missing (NaN), ``baseline`` is not a level of ``column``, or a
+            pair has a method twice or lacks one.
     """
     missing = [c for c in [*pairs, column, value] if c not in frame.columns]
     if missing:
         raise ValueError(f"paired_differences: no column(s) {missing} in the frame")
+    if not pairs or column in pairs:
+        raise ValueError(f"paired_differences: pairs must be a non-empty list without "
+                         f"{column!r}; got {pairs}")
+    if frame[value].isna().any():
+        row = frame.index[frame[value].isna().to_numpy()][0]
+        raise ValueError(f"paired_differences: {value!r} is missing (NaN) in row {row}")
     if frame.duplicated([*pairs, column]).any():
         raise ValueError(f"paired_differences: some {column} occurs twice in a pair of {pairs}")
     wide = frame.pivot(index=pairs, columns=column, values=value)

@@ -1,5 +1,6 @@
 """Group means with bootstrap intervals, and atomic tables with provenance."""
 
+import shutil
 import subprocess
 
 import numpy as np
@@ -35,6 +36,7 @@ def test_write_table_is_atomic_and_writes_provenance(tmp_path):
     assert not list(tmp_path.glob(".*"))  # no temporary file left behind
 
 
+@pytest.mark.skipif(shutil.which("git") is None, reason="needs git")
 def test_git_commit_is_dirty_for_source_changes_but_not_for_outputs(tmp_path):
     def git(*args):
         subprocess.run(["git", *args], cwd=tmp_path, check=True, capture_output=True)
@@ -50,6 +52,13 @@ def test_git_commit_is_dirty_for_source_changes_but_not_for_outputs(tmp_path):
     assert _git_commit(tmp_path) == head
     (tmp_path / "data/t.csv").write_text("y\n")  # a regenerated output
     (tmp_path / "data/new.csv").write_text("y\n")
+    (tmp_path / ".gitignore").write_text("__pycache__/\n")
+    git("add", ".gitignore")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "-m", "ignore")
+    head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=tmp_path, capture_output=True,
+                          text=True, check=True).stdout.strip()
+    (tmp_path / "critique/__pycache__").mkdir()
+    (tmp_path / "critique/__pycache__/a.pyc").write_text("y\n")  # ignored
     assert _git_commit(tmp_path) == head
     (tmp_path / "critique/b.py").write_text("y\n")  # an untracked module
     assert _git_commit(tmp_path) == head + "-dirty"
@@ -59,6 +68,9 @@ def test_git_commit_is_dirty_for_source_changes_but_not_for_outputs(tmp_path):
 
 
 def test_git_commit_is_none_outside_a_repository(tmp_path):
+    if shutil.which("git") is not None and subprocess.run(
+            ["git", "rev-parse"], cwd=tmp_path, capture_output=True).returncode == 0:
+        pytest.skip(f"{tmp_path} is inside a git work tree")
     assert _git_commit(tmp_path) is None
 
 
@@ -77,3 +89,8 @@ def test_paired_differences_subtract_the_baseline_within_each_pair():
         paired_differences(frame, ["noise"], "method", "score", "a")
     with pytest.raises(ValueError, match="no column"):
         paired_differences(frame, ["seed"], "method", "score", "a")
+    with pytest.raises(ValueError, match="non-empty list"):
+        paired_differences(frame, ["noise", "method"], "method", "score", "a")
+    with pytest.raises(ValueError, match=r"'score' is missing \(NaN\) in row 3"):
+        paired_differences(frame.assign(score=[1, 4, 7, None, 10, 9]), ["noise", "repeat"],
+                           "method", "score", "a")

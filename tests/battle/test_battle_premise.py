@@ -41,10 +41,11 @@ def test_reference_scores_play_each_policy_on_the_same_battles():
     battles_seed = int(np.random.default_rng(5).integers(0, 2**63))
     alone = cb.run(cb.focus_fire, "map1", 6, np.random.default_rng(battles_seed))
     np.testing.assert_array_equal(results["focus_fire"].scores, alone.scores)
-    theta = np.zeros(27)
-    theta[cb.FEATURE_NAMES.index("target_is_enemy")] = 50.0
+    enemy = cb.FEATURE_NAMES.index("target_is_enemy")
+    theta = np.zeros(cb.N_FEATURES)
+    theta[enemy] = 50.0
     enemies = cb.run(cb.log_linear(theta), "map1", 6, np.random.default_rng(battles_seed),
                      record=True)
     np.testing.assert_array_equal(results["random_enemies"].scores, enemies.scores)
     T = enemies.trajectories
-    assert (T.features[np.arange(T.n_decisions), T.actions, 0] == 1).all(), "a friend was hit"
+    assert (T.features[np.arange(T.n_decisions), T.actions, enemy] == 1).all(), "a friend was hit"
