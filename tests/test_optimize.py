@@ -34,8 +34,9 @@ def test_fit_and_ccp_agree_on_convex_instances(seed):
 def test_fit_and_ccp_agree_on_consistent_random_critiques(seed):
     """Random critique sets labelled by a hidden linear scorer (up to 2 good and 2 bad
     actions per state): from theta = 0 both methods nearly always reach the same loss
-    (measured: 199 of 200 such sets, seeds 0-99 with both models; in the other, seed
-    75, CCP found a lower local minimum). On unstructured labels see the next test."""
+    (benchmarks/optimizer_agreement.py: 199 of 200 such sets, seeds 0-99 with both
+    models; in the other, seed 75, CCP found a lower local minimum). On unstructured
+    labels see the next test."""
     rng = np.random.default_rng(100 + seed)
     C = consistent_critiques(rng)
     model = [UserModel(), UserModel(0.1, 0.2, 0.3)][seed % 2]
@@ -48,9 +49,9 @@ def test_fit_and_ccp_agree_on_consistent_random_critiques(seed):
 @pytest.mark.parametrize("seed", range(4))
 def test_fit_and_ccp_share_their_optima(seed):
     """The loss is not convex in general: from theta = 0 the two methods can end in
-    different local minima (4 of 80 random sets with random labels: CCP lower in 2, fit
-    lower in 2). Each must
-    still confirm the other's point: warm-started there, it stays at the same loss."""
+    different local minima (benchmarks/optimizer_agreement.py: 5 of 77 sets with random
+    labels; CCP lower in 4, fit in 1). Each must still confirm the other's point:
+    warm-started there, it stays at the same loss."""
     rng = np.random.default_rng(seed)
     C = random_critiques(rng, M=25, A=6, d=4)
     model = [UserModel(), UserModel(0.1, 0.2, 0.3)][seed % 2]
