@@ -71,8 +71,8 @@ def run(seeds: int = 100, random_sets: int = 80) -> dict:
 
     consistent, random_labels, skipped = [], [], []
     for seed in tqdm(range(seeds), desc="consistent labels"):
+        C = consistent_critiques(np.random.default_rng(seed))
         for model in MODELS:
-            C = consistent_critiques(np.random.default_rng(seed))
             consistent.append({"seed": seed, "model": str(model), **compare(C, model)})
     for seed in tqdm(range(random_sets), desc="random labels"):
         model = MODELS[seed % 2]

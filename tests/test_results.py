@@ -39,24 +39,23 @@ def test_write_table_is_atomic_and_writes_provenance(tmp_path):
 @pytest.mark.skipif(shutil.which("git") is None, reason="needs git")
 def test_git_commit_is_dirty_for_source_changes_but_not_for_outputs(tmp_path):
     def git(*args):
-        subprocess.run(["git", *args], cwd=tmp_path, check=True, capture_output=True)
+        return subprocess.run(["git", "-c", "user.name=t", "-c", "user.email=t@t", *args],
+                              cwd=tmp_path, check=True, capture_output=True,
+                              text=True).stdout.strip()
 
     git("init", "-q")
     for name in ("critique/a.py", "data/t.csv", "notebooks/n.ipynb"):
         (tmp_path / name).parent.mkdir(exist_ok=True)
         (tmp_path / name).write_text("x\n")
     git("add", ".")
-    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "-m", "c")
-    head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=tmp_path, capture_output=True,
-                          text=True, check=True).stdout.strip()
-    assert _git_commit(tmp_path) == head
+    git("commit", "-q", "-m", "c")
+    assert _git_commit(tmp_path) == git("rev-parse", "HEAD")
     (tmp_path / "data/t.csv").write_text("y\n")  # a regenerated output
     (tmp_path / "data/new.csv").write_text("y\n")
     (tmp_path / ".gitignore").write_text("__pycache__/\n")
     git("add", ".gitignore")
-    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "-m", "ignore")
-    head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=tmp_path, capture_output=True,
-                          text=True, check=True).stdout.strip()
+    git("commit", "-q", "-m", "ignore")
+    head = git("rev-parse", "HEAD")
     (tmp_path / "critique/__pycache__").mkdir()
     (tmp_path / "critique/__pycache__/a.pyc").write_text("y\n")  # ignored
     assert _git_commit(tmp_path) == head

@@ -192,8 +192,8 @@ def reference_scores(map: MapSpec, episodes: int, rng: np.random.Generator,
         ``theta = 0`` (uniform over the legal targets, friends included);
         ``random_enemies`` is uniform over the living enemies (``theta`` 50 on
         ``target_is_enemy``, 0 elsewhere: each living friend is ``e^-50`` times as
-        likely as an enemy). Each policy's battles are drawn from the same stream, so adding a
-        policy changes no other's results. Summarise with :func:`summarize`.
+        likely as an enemy). Each policy's battles are drawn from the same stream, so
+        adding a policy changes no other's results. Summarise with :func:`summarize`.
     """
     gens_seed = int(rng.integers(0, 2**63))
     enemies_only = np.zeros(N_FEATURES)
