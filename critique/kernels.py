@@ -9,7 +9,7 @@ bench``), and neither reads the features of masked actions.
 
 * ``row_dots``: the logits, ``-inf`` on masked actions (``critique.policy``).
 * ``shifted_logits``: the logits shifted by their maximum per state, for a
-  softmax (the trajectory utility).
+  softmax (the trajectory utility), with a chosen value on masked actions.
 * ``weighted_row_sum``: ``sum_i G_i X_i``, skipping rows with ``G_i == 0`` (the
   critique losses).
 * ``score_sum``: ``sum_j c_j grad log p_theta(T_j)`` for trajectories, built from
@@ -18,7 +18,9 @@ bench``), and neither reads the features of masked actions.
   effective sample size.
 
 The exponentials are numpy's (vectorised; a compiled loop would call ``exp``
-one value at a time, three times slower).
+one value at a time, three times slower). Numpy's vectorised ``exp`` is itself
+three times slower on blocks that hold ``-inf`` or values that underflow, so
+the utility exponentiates finite values only.
 
 Floating point: the dot products of ``row_dots`` and ``shifted_logits`` let the
 compiler reorder each 27-term sum (``fastmath`` reassociation, so that it can use
@@ -66,14 +68,14 @@ def _weighted_row_sum(G, X):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
-def _shifted_logits(X, theta, mask):  # pragma: no cover - compiled
+def _shifted_logits(X, theta, mask, fill):  # pragma: no cover - compiled
     N, A, d = X.shape
     z = np.empty((N, A))
     for n in range(N):
         t = -np.inf
         for a in range(A):
             if not mask[n, a]:
-                z[n, a] = -np.inf
+                z[n, a] = fill
                 continue
             acc = 0.0
             for k in range(d):
@@ -81,7 +83,8 @@ def _shifted_logits(X, theta, mask):  # pragma: no cover - compiled
             z[n, a] = acc
             t = max(t, acc)
         for a in range(A):
-            z[n, a] -= t
+            if mask[n, a]:
+                z[n, a] -= t
     return z
 
 
@@ -134,7 +137,8 @@ def row_dots(X: np.ndarray, theta: np.ndarray, mask: np.ndarray | None = None) -
     return z.reshape(X.shape[:-1])
 
 
-def shifted_logits(X: np.ndarray, theta: np.ndarray, mask: np.ndarray) -> np.ndarray:
+def shifted_logits(X: np.ndarray, theta: np.ndarray, mask: np.ndarray,
+                   fill: float = -np.inf) -> np.ndarray:
     """The logits of each state shifted by their maximum: ``z - max_a z``.
 
     Args:
@@ -142,9 +146,13 @@ def shifted_logits(X: np.ndarray, theta: np.ndarray, mask: np.ndarray) -> np.nda
         theta: ``(d,)`` parameters.
         mask: ``(N, A)`` legal actions, at least one per state (not checked here:
             the data sets check it); masked features are not read.
+        fill: the value written for masked actions. The utility passes 0 and zeroes
+            their exponentials afterwards: numpy's vectorised ``exp`` falls back to a
+            slow path for every block of values that contains ``-inf`` (0.65 against
+            0.2 ms for 200,000 values with 20% masked, ``make bench``'s workload).
 
     Returns:
-        ``(N, A)`` shifted logits (``-inf`` on masked actions, 0 at each maximum).
+        ``(N, A)`` shifted logits (``fill`` on masked actions, 0 at each maximum).
     """
     if X.ndim != 3:
         raise ValueError(f"X must be (N, A, d); got shape {X.shape}")
@@ -153,7 +161,7 @@ def shifted_logits(X: np.ndarray, theta: np.ndarray, mask: np.ndarray) -> np.nda
         raise ValueError(f"mask has shape {mask.shape}; expected {X.shape[:-1]} to match X")
     return _shifted_logits(np.ascontiguousarray(X, dtype=np.float64),
                            np.ascontiguousarray(theta, dtype=np.float64),
-                           np.ascontiguousarray(mask, dtype=bool))
+                           np.ascontiguousarray(mask, dtype=bool), float(fill))
 
 
 def score_sum(

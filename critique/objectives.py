@@ -173,9 +173,10 @@ def _utility_parts(
     ``e`` is ``exp(z - max z)`` over the legal actions of each decision and exactly 0
     on the masked ones. The ``(N, A)`` work is done in place on one array.
     """
-    e = shifted_logits(T.features, theta, T.mask)  # z - max z, -inf on masked actions
+    e = shifted_logits(T.features, theta, T.mask, fill=0.0)  # z - max z, 0 on masked actions
     taken = e[np.arange(T.n_decisions), T.actions]
-    np.exp(e, out=e)
+    np.exp(e, out=e)  # finite values only: numpy's exp is three times slower on -inf
+    e *= T.mask  # exactly 0 on masked actions, as exp(-inf) would give
     total = e @ np.ones(e.shape[1])
     logp = np.bincount(T.trajectory_index, taken - np.log(total), minlength=len(T))
     lw = logp - T.behaviour_logp_total

@@ -101,6 +101,9 @@ def test_shifted_logits_equal_numpy_and_skip_masked_features():
     np.testing.assert_allclose(shifted[mask], (z - z.max(axis=1, keepdims=True))[mask],
                                rtol=1e-12, atol=1e-12)
     assert np.isneginf(shifted[~mask]).all() and (shifted.max(axis=1) == 0).all()
+    filled = shifted_logits(X, theta, mask, fill=0.0)  # the utility's choice
+    np.testing.assert_array_equal(filled[mask], shifted[mask])
+    assert (filled[~mask] == 0).all()
     with pytest.raises(ValueError, match="mask has shape"):
         shifted_logits(X, theta, mask[:, :5])
     with pytest.raises(ValueError, match=r"X must be \(N, A, d\)"):
