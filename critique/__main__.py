@@ -97,7 +97,7 @@ def _teach(args: argparse.Namespace) -> int:
     if args.user is None and args.system != "rl":
         raise ValueError(f"--system {args.system} needs a --user to give critiques")
     profile = None if args.user is None else get_profile(args.user)
-    critic = None if args.system == "rl" or profile is None else profile.user
+    critic = None if args.system == "rl" else profile.user  # a profile unless rl (above)
     map = args.map or (profile.map if profile is not None else "map1")
     session = TeachingSession(TeachSettings(system=args.system, map=map), critic,
                               rng=np.random.default_rng(args.seed))

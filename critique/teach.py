@@ -49,6 +49,8 @@ __all__ = ["LAMBDA_GRID", "SYSTEMS", "Critic", "TeachSettings", "TeachingSession
            "evaluate_policies", "u_column"]
 
 LAMBDA_GRID: tuple[float, ...] = tuple(round(float(x), 10) for x in np.linspace(0.0, 1.0, 11))
+SYSTEMS = ("combined", "supervised", "rl")
+N_ACTIONS = 10
 
 
 def u_column(lam: float) -> str:
@@ -57,8 +59,6 @@ def u_column(lam: float) -> str:
     ``TeachSettings`` rejects lambdas that would share a column."""
     lam = round(float(lam), 10)
     return f"U[{lam:.1f}]" if lam == round(lam, 1) else f"U[{lam:.10g}]"
-SYSTEMS = ("combined", "supervised", "rl")
-N_ACTIONS = 10
 
 
 class Critic(Protocol):
