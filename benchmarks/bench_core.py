@@ -8,12 +8,18 @@ on the actions taken, so the fits have something to find.
 every importance weight is equal and the gradient pass reads every trajectory
 (the slowest case); ``value_and_grad_at_cold_fit_optimum_s`` where the weights
 have collapsed (effective sample size about 1), as in most of a fit's evaluations.
+
+``one_feature_read_s`` is the memory floor of one pass: a compiled sum of every
+feature value, which reads the 43 MB and does nothing else. ``cold_fit_read_floor_s``
+is the cold fit's evaluations times that: what the fit would cost if each
+evaluation did no more than read the features once.
 """
 
 from __future__ import annotations
 
 import time
 
+import numba
 import numpy as np
 
 from critique import CritiqueSet, TrajectorySet, UserModel, fit
@@ -44,6 +50,14 @@ def workload(seed: int = 0) -> tuple[TrajectorySet, CritiqueSet]:
     plus[np.arange(M), np.argmax(mc, axis=1)] = True
     minus = mc & ~plus & (rng.random((M, A)) < 0.15)
     return T, CritiqueSet(Xc, mc, plus, minus)
+
+
+@numba.njit(cache=True, fastmath=True)
+def _read(x):  # pragma: no cover - compiled
+    acc = 0.0
+    for i in range(x.size):
+        acc += x[i]
+    return acc
 
 
 def _median_time(f, repeats: int) -> float:
@@ -77,6 +91,9 @@ def run(repeats: int = 7) -> dict:
     X = T.features
     t_pass = _median_time(lambda: row_dots(X, theta, T.mask), repeats * 3)
     t_blas = _median_time(lambda: X.reshape(-1, X.shape[2]) @ theta, repeats * 3)
+    flat = X.reshape(-1)
+    _read(flat)  # compile
+    t_read = _median_time(lambda: _read(flat), repeats * 3)
     return {
         "workload": {"trajectories": len(T), "decisions": T.n_decisions, "actions": 10,
                      "features": 27, "critique_states": len(C),
@@ -85,10 +102,12 @@ def run(repeats: int = 7) -> dict:
         "value_and_grad_at_cold_fit_optimum_s": vg_opt,
         "one_feature_pass_s": t_pass,
         "one_feature_pass_blas_s": t_blas,
+        "one_feature_read_s": t_read,
         "value_and_grad_in_feature_passes": vg / t_pass,
         "cold_fit_s": t_cold,
         "cold_fit_iterations": cold.iterations,
         "cold_fit_evaluations": cold.evaluations,
+        "cold_fit_read_floor_s": cold.evaluations * t_read,
         "sweep_11_lambdas_s": t_sweep,
         "sweep_iterations": sweep(T, C, model, theta),
         "targets": {"value_and_grad_s": 0.010, "cold_fit_s": 0.3, "sweep_11_lambdas_s": 1.5},
