@@ -15,21 +15,15 @@ import importlib  # noqa: E402
 import json  # noqa: E402
 import platform  # noqa: E402
 import sys  # noqa: E402
-import tempfile  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from critique.atomic import write_text  # noqa: E402
+
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 SUITES = ("bench_core", "bench_battle", "bench_experiments")
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    with os.fdopen(fd, "w") as fh:
-        fh.write(text)
-    os.replace(tmp, path)
 
 
 def main() -> None:
@@ -40,7 +34,7 @@ def main() -> None:
             continue
         print(f"running {name} ...", flush=True)
         results[name] = importlib.import_module(name).run()
-    _atomic_write(HERE / "results.json", json.dumps(results, indent=2) + "\n")
+    write_text(HERE / "results.json", json.dumps(results, indent=2) + "\n")
     for name in SUITES:
         for key, value in results.get(name, {}).items():
             for sub, v in (value.items() if isinstance(value, dict) else [("", value)]):

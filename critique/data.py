@@ -37,13 +37,14 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
 from typing import Any, ClassVar, Self
 
 import numpy as np
+
+from critique.atomic import atomic_write
 
 __all__ = ["SCHEMA_VERSION", "CritiqueSet", "TrajectorySet"]
 
@@ -111,16 +112,8 @@ class _Saveable:
         path = Path(path)
         schema = json.dumps({"kind": type(self).__name__, "schema_version": SCHEMA_VERSION})
         arrays = {name: getattr(self, name) for name in self._fields}
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                np.savez(fh, __schema__=np.array(schema), **arrays)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        with atomic_write(path, fsync=True) as fh:
+            np.savez(fh, __schema__=np.array(schema), **arrays)
         return path
 
     @classmethod

@@ -7,14 +7,14 @@ the same files.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import matplotlib as mpl
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
+
+from critique.atomic import atomic_write
 
 __all__ = ["FIGURES", "plot_learning_curves", "plot_levels", "save_figure"]
 
@@ -35,14 +35,8 @@ def save_figure(fig: plt.Figure, name: str, out_dir: str | Path | None = None) -
     with mpl.rc_context({"svg.hashsalt": name}):
         for ext, meta in (("png", {"Software": None}), ("svg", {"Date": None})):
             path = out / f"{name}.{ext}"
-            fd, tmp = tempfile.mkstemp(dir=out, prefix=f".{name}.", suffix=f".{ext}")
-            os.close(fd)
-            try:
-                fig.savefig(tmp, format=ext, dpi=110, bbox_inches="tight", metadata=meta)
-                os.replace(tmp, path)
-            except BaseException:
-                Path(tmp).unlink(missing_ok=True)
-                raise
+            with atomic_write(path) as fh:
+                fig.savefig(fh, format=ext, dpi=110, bbox_inches="tight", metadata=meta)
             paths.append(path)
     return paths
 

@@ -12,11 +12,11 @@ Parameters are injected as papermill does: a new cell, tagged
 from __future__ import annotations
 
 import argparse
-import os
 import sys
-import tempfile
 import time
 from pathlib import Path
+
+from critique.atomic import atomic_write
 
 ROOT = Path(__file__).resolve().parent.parent
 KERNEL = "critique"
@@ -53,14 +53,8 @@ def execute_notebook(path: Path, out: Path, parameters: dict, timeout: int = 360
     start = time.perf_counter()
     NotebookClient(nb, timeout=timeout, kernel_name=KERNEL,
                    resources={"metadata": {"path": str(path.parent)}}).execute()
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            nbformat.write(nb, fh)
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_write(out, "w") as fh:
+        nbformat.write(nb, fh)
     return time.perf_counter() - start
 
 

@@ -7,10 +7,8 @@ it: the settings, the seed, the package versions and the git commit.
 from __future__ import annotations
 
 import json
-import os
 import platform
 import subprocess
-import tempfile
 from dataclasses import asdict, is_dataclass
 from importlib import metadata
 from pathlib import Path
@@ -20,6 +18,7 @@ import numpy as np
 import pandas as pd
 
 import critique
+from critique.atomic import write_text
 
 __all__ = ["bootstrap_ci", "group_means", "paired_differences", "provenance", "write_table"]
 
@@ -147,17 +146,6 @@ def provenance(settings: Any, seed: int, **extra: Any) -> dict[str, Any]:
             "seed": seed, "versions": versions(), "git_commit": _git_commit(), **extra}
 
 
-def _atomic_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def write_table(frame: pd.DataFrame, path: str | Path, prov: dict[str, Any],
                 index: bool = True) -> Path:
     """Write ``frame`` as CSV at ``path`` and its provenance beside it, both atomically.
@@ -167,7 +155,7 @@ def write_table(frame: pd.DataFrame, path: str | Path, prov: dict[str, Any],
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    _atomic_text(path, frame.to_csv(index=index, float_format="%.6g", lineterminator="\n"))
-    _atomic_text(path.with_suffix(".provenance.json"),
+    write_text(path, frame.to_csv(index=index, float_format="%.6g", lineterminator="\n"))
+    write_text(path.with_suffix(".provenance.json"),
                  json.dumps(prov, indent=2, default=str) + "\n")
     return path

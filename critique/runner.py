@@ -28,7 +28,6 @@ import os
 import pickle
 import platform
 import sys
-import tempfile
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_completed
 from contextlib import contextmanager
@@ -40,6 +39,7 @@ import numpy as np
 from tqdm import tqdm
 
 import critique
+from critique.atomic import atomic_write
 
 __all__ = ["Task", "make_executor", "run_tasks", "task_rng"]
 
@@ -126,14 +126,8 @@ def _read_cache(path: Path) -> tuple[bool, Any]:
 
 
 def _write_cache(path: Path, value: Any) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            pickle.dump(value, fh, protocol=pickle.HIGHEST_PROTOCOL)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_write(path) as fh:
+        pickle.dump(value, fh, protocol=pickle.HIGHEST_PROTOCOL)
 
 
 def run_tasks(tasks: Sequence[Task], executor: Executor | None, cache_dir: str | Path | None,
