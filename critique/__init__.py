@@ -15,14 +15,22 @@ Learning via Practice and Critique Advice" (AAAI 2010). The public API:
 * ``critique.critics`` and ``critique.profiles``: simulated end-users.
 * ``critique.teach``: Algorithm 1, one stage at a time (``TeachingSession``).
 * ``critique.experiments``, ``critique.runner``: Tables 1 and 2 on any executor.
-* ``critique.studies``, ``critique.results``, ``critique.plots``, ``critique.paper``:
-  what the notebooks use.
+* ``critique.studies``, ``critique.stats``, ``critique.tables``, ``critique.plots``,
+  ``critique.paper``: what the notebooks use.
+
+The names above are imported on first use, so ``import critique`` is cheap.
 """
 
-from critique.data import CritiqueSet, TrajectorySet
-from critique.optimize import FitResult, fit, fit_ccp
-from critique.policy import LogLinearPolicy
-from critique.usermodel import PAPER_USER_MODEL, UserModel
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from critique.data import CritiqueSet, TrajectorySet
+    from critique.optimize import FitResult, fit, fit_ccp
+    from critique.policy import LogLinearPolicy
+    from critique.usermodel import PAPER_USER_MODEL, UserModel
 
 __version__ = "0.1.0"
 
@@ -37,3 +45,22 @@ __all__ = [
     "fit",
     "fit_ccp",
 ]
+
+# The public names, imported on first use (PEP 562), so that ``import critique`` or a
+# submodule such as ``critique.battle`` does not load the optimizers (scipy, cvxpy).
+_LAZY = {"CritiqueSet": "critique.data", "TrajectorySet": "critique.data",
+         "FitResult": "critique.optimize", "fit": "critique.optimize",
+         "fit_ccp": "critique.optimize", "LogLinearPolicy": "critique.policy",
+         "PAPER_USER_MODEL": "critique.usermodel", "UserModel": "critique.usermodel"}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'critique' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})

@@ -7,7 +7,8 @@ logits ``z = X . theta`` and once for the gradient ``sum_{n,a} G_na X_na`` (see
 matrix-vector product (1.6-1.8 against 2.5 ms for 43 MB of features, ``make
 bench``), and neither reads the features of masked actions.
 
-* ``row_dots``: the logits, ``-inf`` on masked actions (``critique.policy``).
+* ``row_dots``: the logits, ``-inf`` on masked actions (``critique.policy``); it lives
+  in the leaf module ``critique.softmax``, which the simulator shares.
 * ``shifted_logits``: the logits shifted by their maximum per state, for a
   softmax (the trajectory utility), with a chosen value on masked actions.
 * ``weighted_row_sum``: ``sum_i G_i X_i``, skipping rows with ``G_i == 0`` (the
@@ -37,22 +38,9 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from critique.softmax import row_dots  # the logits pass, shared with the simulator
+
 __all__ = ["row_dots", "score_sum", "shifted_logits", "weighted_row_sum"]
-
-
-@numba.njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
-def _row_dots(X, theta, mask):  # pragma: no cover - compiled
-    R, d = X.shape
-    z = np.empty(R)
-    for r in range(R):
-        if not mask[r]:
-            z[r] = -np.inf
-            continue
-        acc = 0.0
-        for k in range(d):
-            acc += X[r, k] * theta[k]
-        z[r] = acc
-    return z
 
 
 @numba.njit(cache=True, nogil=True)
@@ -116,25 +104,6 @@ def _check_theta(X: np.ndarray, theta: np.ndarray) -> None:
 def _rows(X: np.ndarray) -> np.ndarray:
     X = np.ascontiguousarray(X, dtype=np.float64)
     return X.reshape(-1, X.shape[-1])
-
-
-def row_dots(X: np.ndarray, theta: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
-    """``X @ theta`` over the last axis, ``-inf`` where ``mask`` is False: ``(..., d) -> (...)``.
-
-    Args:
-        X: features of any leading shape, last axis ``d``.
-        theta: ``(d,)`` parameters.
-        mask: bool of ``X``'s leading shape (default all True); the rows it masks
-            are not read.
-    """
-    _check_theta(X, theta)
-    if mask is None:
-        mask = np.ones(X.shape[:-1], dtype=bool)
-    elif mask.shape != X.shape[:-1]:
-        raise ValueError(f"mask has shape {mask.shape}; expected {X.shape[:-1]} to match X")
-    z = _row_dots(_rows(X), np.ascontiguousarray(theta, dtype=np.float64),
-                  np.ascontiguousarray(mask, dtype=bool).ravel())
-    return z.reshape(X.shape[:-1])
 
 
 def shifted_logits(X: np.ndarray, theta: np.ndarray, mask: np.ndarray,

@@ -33,7 +33,7 @@ import numpy as np
 
 from critique.data import CritiqueSet, TrajectorySet
 from critique.kernels import score_sum, shifted_logits, weighted_row_sum
-from critique.policy import log_softmax, masked_logits
+from critique.softmax import log_softmax, masked_logits
 from critique.usermodel import PAPER_USER_MODEL, UserModel
 
 __all__ = [

@@ -21,7 +21,7 @@ import scipy.optimize
 
 from critique.data import CritiqueSet, TrajectorySet
 from critique.objectives import combined_objective, expected_all_loss, naive_loss
-from critique.policy import log_softmax, masked_logits
+from critique.softmax import log_softmax, masked_logits
 from critique.usermodel import PAPER_USER_MODEL, UserModel
 
 __all__ = ["CRITIQUE_LOSSES", "FitResult", "fit", "fit_ccp", "fit_critiques"]

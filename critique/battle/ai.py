@@ -22,6 +22,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from critique.battle.state import SIDE
+
 if TYPE_CHECKING:
     from critique.battle.state import BattleState
 
@@ -29,7 +31,6 @@ __all__ = ["REACT_ENEMY", "REACT_FRIEND", "builtin_actions", "isqrt", "nearest_o
 
 REACT_ENEMY = 6  # reaction range of the computer's units
 REACT_FRIEND = 4  # reaction range of the agent's units when they pick their own target
-SIDE = 5
 _NONE = np.iinfo(np.int64).max
 
 

@@ -34,9 +34,9 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["MAP1", "MAP2", "BattleMap", "get_map", "load_map", "random_map"]
+from critique.battle.state import SIDE
 
-SIDE = 5  # slots per side
+__all__ = ["MAP1", "MAP2", "BattleMap", "get_map", "load_map", "random_map"]
 
 
 @dataclass(frozen=True)

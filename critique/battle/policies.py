@@ -37,7 +37,7 @@ import numpy as np
 
 from critique.battle import ai
 from critique.battle.state import SIDE, BattleState
-from critique.policy import inverse_cdf, log_probs, log_softmax
+from critique.softmax import inverse_cdf, log_probs, log_softmax
 
 __all__ = ["Policy", "builtin", "focus_fire", "focus_fire_actions", "focus_fire_naive",
            "log_linear"]

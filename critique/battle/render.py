@@ -9,6 +9,9 @@ Drawing conventions: x grows to the right, y (the row) grows downwards; friends
 are blue circles, enemies red squares, each labelled with its slot and topped by
 an HP bar; an arrow goes from every living unit to its living target (solid when
 it is swinging, dashed otherwise); dead units are grey crosses.
+
+matplotlib is imported by the functions that draw, not with the module, so that
+the simulator (and the Gymnasium env) imports without it.
 """
 
 from __future__ import annotations
@@ -16,14 +19,12 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
-from matplotlib.patches import Rectangle
 
 from critique.battle.state import MAX_HP, SIDE, SWING, BattleState
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
+    from matplotlib.patches import Rectangle
 
     from critique.battle.simulate import SimulationResult
 
@@ -65,6 +66,8 @@ def draw_frame(
     """
     s = _select(recorded, t, episode)
     if ax is None:
+        from matplotlib.figure import Figure
+
         ax = Figure(figsize=(6, 6)).add_subplot()
     W, H = s.width, s.height
     x0, x1, y0, y1 = 0, W - 1, 0, H - 1
@@ -106,11 +109,16 @@ def draw_frame(
 
 
 def _bar(x: float, y: float, width: float, colour: str) -> Rectangle:
+    from matplotlib.patches import Rectangle
+
     return Rectangle((x, y), max(width, 0.0), 0.15, color=colour, linewidth=0)
 
 
 def rgb_frame(state: BattleState, index: int = 0, *, size: int = 384) -> np.ndarray:
     """Render battle ``index`` of ``state`` to a ``(size, size, 3)`` uint8 image."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(size / 96, size / 96), dpi=96)
     canvas = FigureCanvasAgg(fig)
     ax = fig.add_axes((0.02, 0.02, 0.96, 0.9))

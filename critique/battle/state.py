@@ -13,7 +13,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-__all__ = ["CYCLE_LIMIT", "KILL_BONUS", "BattleState", "StepOutcome", "damage_streams",
+__all__ = ["CYCLE_LIMIT", "KILL_BONUS", "SIDE", "BattleState", "StepOutcome", "damage_streams",
            "hit_damage"]
 
 SIDE, UNITS = 5, 10
