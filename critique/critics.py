@@ -45,8 +45,8 @@ import numpy as np
 
 from critique.battle import SimulationResult, engine, score
 from critique.battle.ai import isqrt
-from critique.battle.engine import SIDE, BattleState
 from critique.battle.policies import focus_fire_actions
+from critique.battle.state import SIDE, BattleState
 from critique.data import CritiqueSet
 
 __all__ = ["FocusFireOracle", "LabelProbabilities", "RolloutOracle", "SimulatedUser",
@@ -197,31 +197,48 @@ class SimulatedUser:
             raise ValueError(f"SimulatedUser.budget must be >= 0 or None; got {self.budget}")
 
     def critique(self, recording: SimulationResult, *, rng: np.random.Generator,
-                 labels_so_far: int = 0, sample: bool = True
-                 ) -> CritiqueSet | LabelProbabilities:
+                 labels_so_far: int = 0) -> CritiqueSet:
         """Critique one recorded battle: the oracle's ``O(s)``, then :meth:`label`.
 
         Args:
             recording: ``simulate(..., episodes=1, record=True)``.
-            rng: the random generator (required when ``sample``).
+            rng: the random generator.
             labels_so_far: labels the session already holds (counted against ``budget``).
-            sample: draw labels (a ``CritiqueSet`` of the labelled decisions, in
-                scroll order) or, if ``False``, return their probabilities
-                (``LabelProbabilities``; the budget is not applied).
+
+        Returns:
+            A ``CritiqueSet`` of the labelled decisions, in scroll order.
         """
-        if sample and not isinstance(rng, np.random.Generator):
+        if not isinstance(rng, np.random.Generator):
             raise ValueError("SimulatedUser.critique needs an explicit rng=np.random.Generator")
+        features, mask, actions, good, _ = self._decisions(recording, rng)
+        return self.label(features, mask, actions, good, rng=rng, labels_so_far=labels_so_far)
+
+    def label_probabilities(self, recording: SimulationResult, *,
+                            rng: np.random.Generator | None = None) -> LabelProbabilities:
+        """The probabilities of the labels :meth:`critique` would draw (the budget is not
+        applied), with ``rows`` the decisions' rows in the recording's trajectories.
+
+        Args:
+            recording: ``simulate(..., episodes=1, record=True)``.
+            rng: the random generator of the oracle (a ``RolloutOracle`` needs one).
+        """
+        _, mask, actions, good, rows = self._decisions(recording, rng)
+        out = self.probabilities(mask, actions, good)
+        return LabelProbabilities(rows, good, out.plus, out.minus)
+
+    def _decisions(self, recording: SimulationResult, rng: np.random.Generator | None
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(features, mask, actions, good, rows)`` of the recorded decisions, with the
+        oracle's ``O(s)`` inside the mask."""
         states, units, rows = decision_states(recording)
         T = recording.trajectories
         mask = T.mask[rows]
         good = self.oracle.good_actions(states, units, rng) & mask
-        out = self.label(T.features[rows], mask, T.actions[rows], good, rng=rng,
-                         labels_so_far=labels_so_far, sample=sample)
-        return LabelProbabilities(rows, good, out.plus, out.minus) if not sample else out
+        return T.features[rows], mask, T.actions[rows], good, rows
 
     def label(self, features: np.ndarray, mask: np.ndarray, actions: np.ndarray,
-              good: np.ndarray, *, rng: np.random.Generator | None, labels_so_far: int = 0,
-              sample: bool = True) -> CritiqueSet | LabelProbabilities:
+              good: np.ndarray, *, rng: np.random.Generator, labels_so_far: int = 0
+              ) -> CritiqueSet:
         """Label decisions whose ``O(s)`` is known (the labelling model of the module docstring).
 
         Args:
@@ -229,22 +246,16 @@ class SimulatedUser:
             mask: ``(n, A)`` legal actions.
             actions: ``(n,)`` the agent's actions.
             good: ``(n, A)`` bool ``O(s)`` (inside ``mask``).
-            rng: the random generator (required when ``sample``).
+            rng: the random generator.
             labels_so_far: labels already given in this session.
-            sample: as in :meth:`critique`.
 
         Returns:
-            A ``CritiqueSet`` of the labelled decisions or, if not ``sample``,
-            ``LabelProbabilities`` with ``rows = arange(n)``.
+            A ``CritiqueSet`` of the labelled decisions.
         """
-        n = len(actions)
-        wrong = ~good[np.arange(n), actions]
-        look = np.minimum(1.0, self.look_rate * np.where(wrong, self.mistake_bias, 1.0))
-        if not sample:
-            plus, minus = self._probabilities(mask, actions, good, wrong, look)
-            return LabelProbabilities(np.arange(n), good, plus, minus)
         if not isinstance(rng, np.random.Generator):
             raise ValueError("SimulatedUser.label needs an explicit rng=np.random.Generator")
+        n = len(actions)
+        wrong, look = self._looks(actions, good)
         left = math.inf if self.budget is None else max(self.budget - labels_so_far, 0)
         plus, minus = np.zeros_like(mask), np.zeros_like(mask)
         for i in range(n):
@@ -281,8 +292,26 @@ class SimulatedUser:
                         plus.append(k)
         return plus, bad
 
-    def _probabilities(self, mask, actions, good, wrong, look) -> tuple[np.ndarray, np.ndarray]:
-        """Exact label probabilities of the model (no budget)."""
+    def _looks(self, actions: np.ndarray, good: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per decision: is the agent's action outside ``O(s)``, and the probability of
+        looking at it (step 1 of the labelling model)."""
+        wrong = ~good[np.arange(len(actions)), actions]
+        return wrong, np.minimum(1.0, self.look_rate * np.where(wrong, self.mistake_bias, 1.0))
+
+    def probabilities(self, mask: np.ndarray, actions: np.ndarray, good: np.ndarray
+                      ) -> LabelProbabilities:
+        """The exact label probabilities of :meth:`label` for decisions whose ``O(s)`` is
+        known (the budget is not applied).
+
+        Args:
+            mask: ``(n, A)`` legal actions.
+            actions: ``(n,)`` the agent's actions.
+            good: ``(n, A)`` bool ``O(s)`` (inside ``mask``).
+
+        Returns:
+            ``LabelProbabilities`` with ``rows = arange(n)``.
+        """
+        wrong, look = self._looks(actions, good)
         n, A = mask.shape
         plus, minus = np.zeros((n, A)), np.zeros((n, A))
         ep, em = self.eps_plus_true, self.eps_minus_true
@@ -313,4 +342,4 @@ class SimulatedUser:
                     moved = sum(math.comb(len(cand), k) * ep**k * (1 - ep) ** (len(cand) - k)
                                 * min(k, len(out)) for k in range(len(cand) + 1))
                     plus[i, out] += w * (1 - self.p_single) * moved / len(out)
-        return plus, minus
+        return LabelProbabilities(np.arange(n), good, plus, minus)

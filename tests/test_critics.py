@@ -1,8 +1,19 @@
+import inspect
+import typing
+
 import numpy as np
 import pytest
 
 from critique.battle import simulate
-from critique.critics import FocusFireOracle, RolloutOracle, SimulatedUser, decision_states
+from critique.critics import (
+    FocusFireOracle,
+    LabelProbabilities,
+    RolloutOracle,
+    SimulatedUser,
+    decision_states,
+)
+from critique.data import CritiqueSet
+from critique.teach import Critic
 
 
 @pytest.fixture(scope="module")
@@ -75,7 +86,7 @@ def test_probabilities_match_frequencies(recordings):
     rec = recordings[2]
     user = SimulatedUser(look_rate=0.3, mistake_bias=2.0, p_single=0.5, eps_plus_true=0.25,
                          eps_minus_true=0.2)
-    P = user.critique(rec, rng=None, sample=False)
+    P = user.label_probabilities(rec)
     X = rec.trajectories.features[P.rows]
     draws = 600
     plus, minus = np.zeros(P.plus.shape), np.zeros(P.minus.shape)
@@ -107,3 +118,64 @@ def test_bad_knobs_and_missing_rng(recordings):
         SimulatedUser(budget=-1)
     with pytest.raises(ValueError, match="explicit rng"):
         SimulatedUser().critique(recordings[0], rng=None)
+
+
+def _package_critics():
+    """Every class of the package with a ``critique`` method (the critics)."""
+    import importlib
+    import pkgutil
+
+    import critique
+
+    found = set()
+    for info in pkgutil.walk_packages(critique.__path__, "critique."):
+        if info.name.endswith("__main__"):
+            continue
+        module = importlib.import_module(info.name)
+        for obj in vars(module).values():
+            if (inspect.isclass(obj) and obj.__module__ == info.name
+                    and not getattr(obj, "_is_protocol", False)  # teach.Critic itself
+                    and inspect.isfunction(getattr(obj, "critique", None))):
+                found.add(obj)
+    return found
+
+
+# one instance of every critic of the package, for the behavioural check
+CRITICS = {SimulatedUser: SimulatedUser(look_rate=1.0, budget=30)}
+
+
+def test_every_critic_satisfies_the_critic_protocol(recordings):
+    assert _package_critics() == set(CRITICS), "add an instance of the new critic to CRITICS"
+    for cls, critic in CRITICS.items():
+        sig = inspect.signature(cls.critique)
+        params = list(sig.parameters.values())
+        assert [p.name for p in params] == ["self", "recording", "rng", "labels_so_far"], cls
+        assert params[1].kind in (params[1].POSITIONAL_ONLY, params[1].POSITIONAL_OR_KEYWORD)
+        assert params[2].kind == params[2].KEYWORD_ONLY and params[2].default is params[2].empty
+        assert params[3].kind == params[3].KEYWORD_ONLY and params[3].default == 0
+        assert typing.get_type_hints(cls.critique)["return"] is CritiqueSet, cls
+        assert isinstance(critic, Critic)
+        for labels_so_far in (0, 25):
+            C = critic.critique(recordings[0], rng=np.random.default_rng(0),
+                                labels_so_far=labels_so_far)
+            assert isinstance(C, CritiqueSet) and len(C) > 0
+        assert C.n_labels == 5  # the budget counts the session's earlier labels
+
+
+def test_label_probabilities_are_the_probabilities_of_the_known_sets(recordings):
+    rec = recordings[4]
+    user = SimulatedUser(look_rate=0.4, eps_plus_true=0.1)
+    P = user.label_probabilities(rec)
+    assert isinstance(P, LabelProbabilities)
+    rows = decision_states(rec)[2]
+    np.testing.assert_array_equal(P.rows, rows)
+    T = rec.trajectories
+    Q = user.probabilities(T.mask[rows], T.actions[rows], P.good)
+    np.testing.assert_array_equal(Q.rows, np.arange(len(rows)))
+    np.testing.assert_array_equal(Q.plus, P.plus)
+    np.testing.assert_array_equal(Q.minus, P.minus)
+    C = user.label(T.features[rows], T.mask[rows], T.actions[rows], P.good,
+                   rng=np.random.default_rng(0))
+    assert isinstance(C, CritiqueSet)
+    with pytest.raises(ValueError, match="explicit rng"):
+        user.label(T.features[rows], T.mask[rows], T.actions[rows], P.good, rng=None)
