@@ -64,8 +64,8 @@ def _parser() -> argparse.ArgumentParser:
 
 def _tables(args: argparse.Namespace) -> int:
     from critique.experiments import ExperimentSettings, table1, table2
-    from critique.results import provenance, write_table
     from critique.runner import make_executor
+    from critique.tables import provenance, write_table
 
     settings = ExperimentSettings.quick() if args.quick else ExperimentSettings()
     not_captive = getattr(args, "not_captive", False)

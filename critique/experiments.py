@@ -37,11 +37,12 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from critique.battle import evaluate_policies
 from critique.data import CritiqueSet
 from critique.profiles import PARTICIPANTS, TABLE1_USERS, get_profile
-from critique.results import group_means
 from critique.runner import Task, run_tasks
-from critique.teach import LAMBDA_GRID, TeachingSession, TeachSettings, evaluate_policies
+from critique.stats import group_means
+from critique.teach import LAMBDA_GRID, TeachingSession, TeachSettings
 
 __all__ = ["LEVELS", "PERCENTS", "PRACTICE_SECONDS", "UPDATE_SECONDS", "ExperimentSettings",
            "critique_segments", "table1", "table1_findings", "table2"]

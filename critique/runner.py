@@ -11,7 +11,7 @@ compiled kernels' last bits depend on the CPU).
 A finished task is written to ``cache_dir/<name>-<hash>.pkl``, where the hash
 covers the function, its arguments, the key, the seed, the package version, the
 source code of the package, the versions of Python and of the libraries in the
-provenance records (``critique.results.versions``), and the CPU the compiled
+provenance records (``critique.tables.versions``), and the CPU the compiled
 kernels are built for (so no result of other code, other libraries or another
 kind of machine is reused); an interrupted experiment run again only computes
 what is missing. A cache file
@@ -28,7 +28,7 @@ import os
 import pickle
 import platform
 import sys
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_completed
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -36,12 +36,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pandas as pd
 from tqdm import tqdm
 
 import critique
 from critique.atomic import atomic_write
 
-__all__ = ["Task", "make_executor", "run_tasks", "task_rng"]
+__all__ = ["Task", "make_executor", "repeated_study", "run_tasks", "task_rng"]
 
 
 @dataclass(frozen=True)
@@ -82,7 +83,7 @@ def _code_digest() -> str:
     Python's, the libraries') and the CPU."""
     import llvmlite.binding
 
-    from critique.results import versions
+    from critique.tables import versions
 
     h = hashlib.sha256()
     for path in sorted(Path(critique.__file__).parent.rglob("*.py")):
@@ -215,3 +216,32 @@ def make_executor(workers: int | None = None, scheduler: str | None = None
                 os.environ.pop(var, None)
             else:
                 os.environ[var] = value
+
+
+def repeated_study(task: Callable[..., pd.DataFrame], users: Mapping[Any, Any],
+                   args: tuple, repeats: int, seed: int = 0, executor=None, cache_dir=None,
+                   progress: bool = False) -> pd.DataFrame:
+    """``task(user, *args, rng=...)`` for every user and ``repeats`` fresh collections.
+
+    Args:
+        task: a module-level function, such as ``critique.studies.user_model_task``
+            or ``loss_task``.
+        users: the simulated users (``critique.critics.SimulatedUser``), by a label
+            that becomes the ``user`` column.
+        args: the task's arguments after the user.
+        repeats: critique collections per user.
+        seed: the study's seed; task ``(i, r)`` (user ``i``, repeat ``r``) draws from
+            ``SeedSequence(seed, spawn_key=(i, r))``.
+        executor, cache_dir, progress: as in :func:`run_tasks`.
+
+    Returns:
+        The tasks' rows with the columns ``user`` and ``repeat`` added.
+    """
+    if repeats < 1:
+        raise ValueError(f"repeats must be >= 1; got {repeats}")
+    keys = list(users)
+    tasks = [Task(task, (users[k], *args), (i, r), seed)
+             for i, k in enumerate(keys) for r in range(repeats)]
+    done = run_tasks(tasks, executor, cache_dir, task.__name__, progress)
+    return pd.concat([frame.assign(user=keys[t.key[0]], repeat=t.key[1])
+                      for t, frame in zip(tasks, done, strict=True)], ignore_index=True)

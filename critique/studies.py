@@ -7,29 +7,28 @@ Battle scores are means over ``n_test`` battles drawn from a seed shared by all
 the policies compared in one call (common random numbers).
 
 A battle study is repeated over fresh critique collections with
-``repeated_study``: one task per (user, repeat) on any executor, cached like the
-tables (``critique.runner``), so that a reader sees how much a result moves with
-the critiques a user happens to give, not one draw of it.
+``critique.runner.repeated_study``: one task per (user, repeat) on any executor,
+cached like the tables, so that a reader sees how much a result moves with the
+critiques a user happens to give, not one draw of it.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
-from typing import Any
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 import pandas as pd
 
+from critique.battle import evaluate_policies
 from critique.critics import SimulatedUser
 from critique.data import CritiqueSet
 from critique.optimize import CRITIQUE_LOSSES, fit_critiques
 from critique.policy import probs
-from critique.runner import Task, run_tasks
-from critique.teach import TeachingSession, TeachSettings, evaluate_policies
+from critique.teach import TeachingSession, TeachSettings
 from critique.usermodel import PAPER_USER_MODEL, UserModel
 
 __all__ = ["any_label_problem", "collect_critiques", "loss_comparison", "loss_task",
-           "mass_on_good", "naive_vs_expected_all", "repeated_study", "score_user_models",
+           "mass_on_good", "naive_vs_expected_all", "score_user_models",
            "stability_study", "user_model_task"]
 
 L2 = 1e-2
@@ -159,44 +158,38 @@ def loss_task(user: SimulatedUser, map: str, stages: int, n_test: int, *,
     return frame.assign(labels=critiques.n_labels)
 
 
-def repeated_study(task: Callable[..., pd.DataFrame], users: Mapping[Any, SimulatedUser],
-                   args: tuple, repeats: int, seed: int = 0, executor=None, cache_dir=None,
-                   progress: bool = False) -> pd.DataFrame:
-    """``task(user, *args, rng=...)`` for every user and ``repeats`` fresh collections.
-
-    Args:
-        task: ``user_model_task`` or ``loss_task`` (a module-level function).
-        users: the simulated users, by a label that becomes the ``user`` column.
-        args: the task's arguments after the user.
-        repeats: critique collections per user.
-        seed: the study's seed; task ``(i, r)`` (user ``i``, repeat ``r``) draws from
-            ``SeedSequence(seed, spawn_key=(i, r))``.
-        executor, cache_dir, progress: as in ``critique.runner.run_tasks``.
+def stability_study(users: Mapping[str, SimulatedUser], stages: int, settings: TeachSettings,
+                    seeds: int, seed: int = 0) -> dict[str, pd.DataFrame]:
+    """Combined-system sessions of every user, ``seeds`` runs each.
 
     Returns:
-        The tasks' rows with the columns ``user`` and ``repeat`` added.
+        ``"candidates"``: every validated candidate in long form
+        (``TeachingSession.candidates_frame``: one row per user, run, stage and
+        lambda); ``"history"``: one row per user, run and stage
+        (``TeachingSession.frame``) with the value of each candidate beside it, in a
+        column ``U[lambda]`` per lambda (the layout of ``lambda_stability.csv``).
+        From them the notebook measures which lambda validation chooses and how
+        often practice returns a policy that disagrees more with the critiques.
     """
-    if repeats < 1:
-        raise ValueError(f"repeats must be >= 1; got {repeats}")
-    keys = list(users)
-    tasks = [Task(task, (users[k], *args), (i, r), seed)
-             for i, k in enumerate(keys) for r in range(repeats)]
-    done = run_tasks(tasks, executor, cache_dir, task.__name__, progress)
-    return pd.concat([frame.assign(user=keys[t.key[0]], repeat=t.key[1])
-                      for t, frame in zip(tasks, done, strict=True)], ignore_index=True)
-
-
-def stability_study(users: Mapping[str, SimulatedUser], stages: int, settings: TeachSettings,
-                    seeds: int, seed: int = 0) -> pd.DataFrame:
-    """Combined-system sessions: the history of every stage (``TeachingSession.frame``).
-
-    The rows carry every ``U[lambda]``, the chosen lambda, and the critique loss of
-    the policy before and after the stage, from which the notebook measures how
-    often practice returns a policy that disagrees more with the critiques.
-    """
-    frames = []
+    histories, candidates = [], []
     for name, user in users.items():
         for r in range(seeds):
             session = TeachingSession(settings, user, rng=np.random.default_rng([seed, r]))
-            frames.append(session.run(stages).assign(user=name, run=r))
-    return pd.concat(frames, ignore_index=True)
+            session.run(stages)
+            cands = session.candidates_frame()
+            histories.append(_beside(session.frame(), cands).assign(user=name, run=r))
+            candidates.append(cands.assign(user=name, run=r))
+    return {"history": pd.concat(histories, ignore_index=True),
+            "candidates": pd.concat(candidates, ignore_index=True)}
+
+
+def _beside(history: pd.DataFrame, candidates: pd.DataFrame) -> pd.DataFrame:
+    """``history`` with a column ``U[lambda]`` per lambda (in the order validated): the
+    value of that stage's candidate (``U[0.3]`` on the 0.1 grid, else ten significant
+    digits)."""
+    out = history.copy()
+    for lam, group in candidates.groupby("lambda", sort=False):
+        lam = round(float(lam), 10)
+        name = f"U[{lam:.1f}]" if lam == round(lam, 1) else f"U[{lam:.10g}]"
+        out[name] = group.set_index("stage")["value"].reindex(out["stage"]).to_numpy()
+    return out

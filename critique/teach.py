@@ -34,33 +34,25 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 import pandas as pd
 
-from critique.battle import N_FEATURES, SimulationResult, simulate
+from critique.battle import N_FEATURES, SimulationResult, evaluate_policies, simulate
 from critique.data import CritiqueSet, TrajectorySet
 from critique.objectives import expected_all_loss
 from critique.optimize import fit
 from critique.usermodel import PAPER_USER_MODEL, UserModel
 
-__all__ = ["LAMBDA_GRID", "SYSTEMS", "Critic", "TeachSettings", "TeachingSession",
-           "evaluate_policies", "u_column"]
+__all__ = ["LAMBDA_GRID", "SYSTEMS", "Critic", "TeachSettings", "TeachingSession"]
 
 LAMBDA_GRID: tuple[float, ...] = tuple(round(float(x), 10) for x in np.linspace(0.0, 1.0, 11))
 SYSTEMS = ("combined", "supervised", "rl")
 N_ACTIONS = 10
 
 
-def u_column(lam: float) -> str:
-    """The history column of the value ``U`` of lambda's candidate: ``U[0.3]`` for a
-    lambda on the 0.1 grid (to 10 decimals), else ten significant digits (``U[0.21]``).
-    ``TeachSettings`` rejects lambdas that would share a column."""
-    lam = round(float(lam), 10)
-    return f"U[{lam:.1f}]" if lam == round(lam, 1) else f"U[{lam:.10g}]"
-
-
+@runtime_checkable
 class Critic(Protocol):
     """Anything that turns a recorded battle into critique labels (a simulated or real user)."""
 
@@ -72,21 +64,6 @@ class Critic(Protocol):
         with a label budget stops at it; others may ignore it).
         """
         ...
-
-
-def evaluate_policies(thetas: np.ndarray, map: str, battles: int, seed: int) -> np.ndarray:
-    """Mean scores ``(K,)`` of the policies ``thetas`` ``(K, 27)`` on ``map``.
-
-    Every policy plays the same ``battles`` battles (common random numbers: the
-    same placements and damage streams), drawn from ``seed``; all ``K x battles``
-    battles run as one batch.
-    """
-    thetas = np.atleast_2d(np.asarray(thetas, dtype=np.float64))
-    children = np.random.SeedSequence(seed).spawn(battles)
-    rngs = [np.random.default_rng(c) for _ in range(len(thetas)) for c in children]
-    result = simulate(np.repeat(thetas, battles, axis=0), map, len(rngs), None, record=False,
-                      rngs=rngs)
-    return result.scores.reshape(len(thetas), battles).mean(axis=1)
 
 
 @dataclass(frozen=True)
@@ -129,7 +106,7 @@ class TeachSettings:
             raise ValueError(f"explore_divisor must be 0 < low <= high; got {self.explore_divisor}")
         if not self.lambdas or any(not 0.0 <= lam <= 1.0 for lam in self.lambdas):
             raise ValueError(f"lambdas must be a non-empty tuple in [0, 1]; got {self.lambdas}")
-        if len({u_column(lam) for lam in self.lambdas}) != len(self.lambdas):
+        if len({round(float(lam), 10) for lam in self.lambdas}) != len(self.lambdas):
             raise ValueError(f"lambdas must be distinct; got {self.lambdas}")
         for name in ("practice_episodes", "n_eval", "fit_max_iter"):
             if int(getattr(self, name)) < 1:
@@ -154,6 +131,7 @@ class TeachingSession:
         critiques: all critique data so far, ``C``.
         trajectories: all practice data so far, ``T``.
         history: one dict per ``select`` (see ``frame``).
+        candidates: one dict per ``select`` and validated lambda (see ``candidates_frame``).
         best_value: the best validated value so far, and ``best_theta`` its parameters.
     """
 
@@ -166,6 +144,7 @@ class TeachingSession:
     trajectories: TrajectorySet = field(
         default_factory=lambda: TrajectorySet.empty(N_ACTIONS, N_FEATURES))
     history: list[dict[str, Any]] = field(default_factory=list)
+    candidates: list[dict[str, Any]] = field(default_factory=list)
     best_value: float = -np.inf
     best_theta: np.ndarray | None = None
 
@@ -218,18 +197,19 @@ class TeachingSession:
         """Lines 6-12: ``theta_i = argmax J_lambda_i`` for each lambda, scored, best kept.
 
         Returns:
-            The history row of this stage (also appended to ``history``).
+            The history row of this stage (also appended to ``history``); the value of
+            every candidate is appended to ``candidates``.
         """
         s = self.settings
         seed = int(self.rng.integers(2**63))  # the same battles for every candidate
-        thetas, iterations = [], 0
+        thetas, iterations = [], []
         start = self.theta
         for lam in s.grid:  # continuation: each fit starts where the previous lambda's ended
             res = fit(lam, self.trajectories, self.critiques, s.user_model, theta0=start,
                       l2=s.l2, max_iter=s.fit_max_iter, ftol=s.fit_ftol)
             start = res.theta
             thetas.append(res.theta)
-            iterations += res.iterations
+            iterations.append(res.iterations)
         values = self.evaluate(np.array(thetas), seed).tolist()
         best = int(np.argmax(values))
         before, after = (self.critique_loss(t) for t in (self.theta, thetas[best]))
@@ -237,13 +217,17 @@ class TeachingSession:
         if values[best] > self.best_value:
             self.best_value, self.best_theta = values[best], thetas[best]
         now = time.perf_counter()
-        row = {"stage": len(self.history) + 1, "critique_states": len(self.critiques),
+        stage = len(self.history) + 1
+        row = {"stage": stage, "critique_states": len(self.critiques),
                "labels": self.critiques.n_labels, "episodes": len(self.trajectories),
                "lambda": s.grid[best], "value": values[best], "best_value": self.best_value,
                "critique_loss_before": before, "critique_loss_after": after,
-               "fits": len(s.grid), "fit_iterations": iterations,
+               "fits": len(s.grid), "fit_iterations": sum(iterations),
                "wall_time_s": now - self._stage_start}
-        row.update({u_column(lam): v for lam, v in zip(s.grid, values, strict=True)})
+        self.candidates.extend(
+            {"stage": stage, "lambda": lam, "value": value, "fit_iterations": its,
+             "chosen": i == best}
+            for i, (lam, value, its) in enumerate(zip(s.grid, values, iterations, strict=True)))
         self._stage_start = now
         self.history.append(row)
         return row
@@ -275,9 +259,17 @@ class TeachingSession:
 
     def frame(self) -> pd.DataFrame:
         """The history as a DataFrame: one row per stage with the critique states and
-        labels so far, ``|T|`` (episodes), every ``U_i`` (columns ``U[lambda]``), the
-        chosen lambda, its value, the best value so far, the critique loss per state of
-        the policy before and after the stage (``critique_loss_before`` / ``_after``, on
-        all critiques given up to the end of the stage), the number of fits and their
-        iterations, and the wall time."""
+        labels so far, ``|T|`` (episodes), the chosen lambda, its value, the best value
+        so far, the critique loss per state of the policy before and after the stage
+        (``critique_loss_before`` / ``_after``, on all critiques given up to the end of
+        the stage), the number of fits and their iterations, and the wall time. The
+        value of every candidate is in ``candidates_frame``."""
         return pd.DataFrame(self.history)
+
+    def candidates_frame(self) -> pd.DataFrame:
+        """The validated candidates in long form: one row per stage and lambda, with the
+        columns ``stage``, ``lambda``, ``value`` (``U_i``, the mean score of the
+        ``n_eval`` validation battles), ``fit_iterations`` (of that lambda's fit) and
+        ``chosen`` (the candidate the stage kept)."""
+        return pd.DataFrame(self.candidates,
+                            columns=["stage", "lambda", "value", "fit_iterations", "chosen"])

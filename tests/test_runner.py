@@ -29,7 +29,7 @@ def test_the_cache_key_covers_library_versions(monkeypatch):
     task = Task(_slow_or_failing, (1,), (1,), 0)
     before = task.digest()
     runner._code_digest.cache_clear()
-    monkeypatch.setattr("critique.results.versions", lambda: {"numpy": "0.0"})
+    monkeypatch.setattr("critique.tables.versions", lambda: {"numpy": "0.0"})
     try:
         assert task.digest() != before
     finally:

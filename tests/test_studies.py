@@ -6,7 +6,9 @@ import pytest
 
 from critique import UserModel
 from critique.critics import FocusFireOracle, SimulatedUser
-from critique.studies import any_label_problem, loss_task, repeated_study, user_model_task
+from critique.runner import repeated_study
+from critique.studies import any_label_problem, loss_task, stability_study, user_model_task
+from critique.teach import TeachSettings
 
 
 def test_any_label_problem_has_known_good_sets():
@@ -47,3 +49,23 @@ def test_repeated_loss_study_has_every_loss_per_repeat():
     assert frame.groupby("repeat").size().tolist() == [4, 4]
     with pytest.raises(ValueError, match="repeats"):
         repeated_study(loss_task, {"u": _users()[0.3]}, ("map2", 1, 2), 0)
+
+
+def test_stability_study_keeps_the_candidates_in_long_form():
+    settings = TeachSettings(lambdas=(0.0, 0.25, 1.0), n_eval=2, practice_episodes=2,
+                             fit_max_iter=5)
+    study = stability_study({"u": _users()[0.0]}, 2, settings, seeds=1, seed=0)
+    cands, history = study["candidates"], study["history"]
+    assert list(cands.columns) == ["stage", "lambda", "value", "fit_iterations", "chosen",
+                                   "user", "run"]
+    assert list(cands["lambda"]) == [0.0, 0.25, 1.0] * 2
+    assert list(cands["stage"]) == [1, 1, 1, 2, 2, 2]
+    assert cands.groupby("stage")["chosen"].sum().tolist() == [1, 1]
+    chosen = cands[cands["chosen"]].set_index("stage")
+    assert history.set_index("stage")["lambda"].equals(chosen["lambda"])
+    assert history.set_index("stage")["value"].equals(chosen["value"])
+    # the table's layout: one U[lambda] column per lambda beside the stage's row
+    assert [c for c in history.columns if c.startswith("U[")] == ["U[0.0]", "U[0.25]", "U[1.0]"]
+    for lam, column in zip((0.0, 0.25, 1.0), ("U[0.0]", "U[0.25]", "U[1.0]"), strict=True):
+        assert history[column].tolist() == cands[cands["lambda"] == lam]["value"].tolist()
+    assert list(history.columns[-2:]) == ["user", "run"]

@@ -3,7 +3,7 @@ import pytest
 
 from critique import fit
 from critique.critics import SimulatedUser
-from critique.teach import TeachingSession, TeachSettings, u_column
+from critique.teach import TeachingSession, TeachSettings
 
 TINY = dict(practice_episodes=3, n_eval=3, fit_max_iter=15, lambdas=(0.0, 0.5, 1.0))
 
@@ -20,10 +20,18 @@ def test_chosen_lambda_is_the_argmax_of_the_measured_values():
     s = _session("combined")
     for _ in range(3):
         row = s.run_stage()
-        values = [row[f"U[{lam:.1f}]"] for lam in TINY["lambdas"]]
+        cands = s.candidates_frame().query(f"stage == {row['stage']}")
+        assert list(cands["lambda"]) == list(TINY["lambdas"])
+        values = list(cands["value"])
         assert row["lambda"] == TINY["lambdas"][int(np.argmax(values))]
         assert row["value"] == max(values)
+        assert list(cands["chosen"]) == [lam == row["lambda"] for lam in TINY["lambdas"]]
+        assert row["fit_iterations"] == cands["fit_iterations"].sum()
     frame = s.frame()
+    assert not any(c.startswith("U[") for c in frame.columns)
+    assert list(s.candidates_frame().columns) == ["stage", "lambda", "value",
+                                                  "fit_iterations", "chosen"]
+    assert list(s.candidates_frame()["stage"]) == [1, 1, 1, 2, 2, 2, 3, 3, 3]
     assert list(frame["episodes"]) == [3, 6, 9]
     assert (np.diff(frame["labels"]) >= 0).all()
     assert list(frame["best_value"]) == list(np.maximum.accumulate(frame["value"]))
@@ -70,8 +78,9 @@ def test_settings_and_session_errors():
         TeachSettings(lambdas=(0.5, 2.0))
     with pytest.raises(ValueError, match="lambdas must be distinct"):
         TeachSettings(lambdas=(0.5, 0.5))
-    assert [u_column(lam) for lam in (0.0, 0.30000000000000004, 0.21, 0.24)] == [
-        "U[0.0]", "U[0.3]", "U[0.21]", "U[0.24]"]
+    with pytest.raises(ValueError, match="lambdas must be distinct"):
+        TeachSettings(lambdas=(0.3, 0.30000000000000004))
+    assert TeachSettings(lambdas=(0.21, 0.24)).lambdas == (0.21, 0.24)
     with pytest.raises(ValueError, match="needs a critic"):
         TeachingSession(TeachSettings(), None, rng=np.random.default_rng(0))
     with pytest.raises(ValueError, match="explicit rng"):

@@ -2,6 +2,11 @@
 
 See ``docs/battle.md`` for the rules, maps, features, reward and score, and the
 measured scores of the reference policies.
+
+The simulator imports no learning code (``critique.policy``, ``critique.objectives``,
+``critique.optimize``, ``critique.kernels``) and draws with matplotlib only when a
+frame is rendered: it shares the policy's forward pass through the leaf module
+``critique.softmax``.
 """
 
 import gymnasium
@@ -14,11 +19,11 @@ from critique.battle.policies import builtin, focus_fire, focus_fire_naive, log_
 from critique.battle.render import draw_frame, rgb_frame
 from critique.battle.simulate import (
     SimulationResult,
+    evaluate_policies,
     reference_scores,
     run,
     score,
     simulate,
-    summarize,
 )
 from critique.battle.state import BattleState, StepOutcome
 
@@ -28,7 +33,7 @@ if ENV_ID not in gymnasium.registry:
 __all__ = [
     "ENV_ID", "FEATURE_NAMES", "MAP1", "MAP2", "N_FEATURES", "BattleEnv", "BattleMap",
     "BattleState", "SimulationResult", "StepOutcome", "advance", "builtin", "draw_frame",
-    "features", "focus_fire", "focus_fire_naive", "get_map", "legal_targets", "load_map",
-    "log_linear", "order", "random_map", "reference_scores", "rgb_frame", "run", "score",
-    "simulate", "start", "step", "summarize",
+    "evaluate_policies", "features", "focus_fire", "focus_fire_naive", "get_map",
+    "legal_targets", "load_map", "log_linear", "order", "random_map", "reference_scores",
+    "rgb_frame", "run", "score", "simulate", "start", "step",
 ]

@@ -30,8 +30,8 @@ from critique.battle.policies import Policy, builtin, focus_fire, focus_fire_nai
 from critique.battle.state import CYCLE_LIMIT, DECISION_CYCLES, KILL_BONUS, SIDE, BattleState
 from critique.data import TrajectorySet
 
-__all__ = ["SimulationResult", "episode_rngs", "reference_scores", "run", "score", "simulate",
-           "summarize"]
+__all__ = ["SimulationResult", "episode_rngs", "evaluate_policies", "reference_scores", "run",
+           "score", "simulate"]
 
 MapSpec = str | BattleMap | Mapping[str, Any] | Path
 
@@ -85,14 +85,6 @@ def score(state: BattleState) -> tuple[np.ndarray, np.ndarray]:
     hp = np.where(state.alive, state.hp, 0)
     scores = np.where(wins, hp[:, :SIDE].sum(1), -hp[:, SIDE:].sum(1))
     return scores.astype(np.float64), wins
-
-
-def summarize(scores: np.ndarray) -> tuple[float, float, float]:
-    """Mean and normal-approximation 95% confidence interval ``(mean, low, high)``."""
-    scores = np.asarray(scores, dtype=np.float64)
-    mean = float(scores.mean())
-    half = 1.96 * float(scores.std(ddof=1)) / np.sqrt(len(scores)) if len(scores) > 1 else np.nan
-    return mean, mean - half, mean + half
 
 
 def episode_rngs(rng: np.random.Generator, episodes: int) -> list[np.random.Generator]:
@@ -182,6 +174,21 @@ def simulate(
     return run(log_linear(theta, temperature), map, episodes, rng, record=record, **kwargs)
 
 
+def evaluate_policies(thetas: np.ndarray, map: MapSpec, battles: int, seed: int) -> np.ndarray:
+    """Mean scores ``(K,)`` of the policies ``thetas`` ``(K, 27)`` on ``map``.
+
+    Every policy plays the same ``battles`` battles (common random numbers: the
+    same placements and damage streams), drawn from ``seed``; all ``K x battles``
+    battles run as one batch.
+    """
+    thetas = np.atleast_2d(np.asarray(thetas, dtype=np.float64))
+    children = np.random.SeedSequence(seed).spawn(battles)
+    rngs = [np.random.default_rng(c) for _ in range(len(thetas)) for c in children]
+    result = simulate(np.repeat(thetas, battles, axis=0), map, len(rngs), None, record=False,
+                      rngs=rngs)
+    return result.scores.reshape(len(thetas), battles).mean(axis=1)
+
+
 def reference_scores(map: MapSpec, episodes: int, rng: np.random.Generator,
                      ) -> dict[str, SimulationResult]:
     """Play the reference policies on the same ``episodes`` seeded battles.
@@ -193,7 +200,8 @@ def reference_scores(map: MapSpec, episodes: int, rng: np.random.Generator,
         ``random_enemies`` is uniform over the living enemies (``theta`` 50 on
         ``target_is_enemy``, 0 elsewhere: each living friend is ``e^-50`` times as
         likely as an enemy). Each policy's battles are drawn from the same stream, so
-        adding a policy changes no other's results. Summarise with :func:`summarize`.
+        adding a policy changes no other's results. Summarise with
+        :func:`critique.stats.summarize`.
     """
     gens_seed = int(rng.integers(0, 2**63))
     enemies_only = np.zeros(N_FEATURES)

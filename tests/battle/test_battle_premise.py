@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import critique.battle as cb
+from critique.stats import summarize
 
 
 @pytest.mark.parametrize("map_name", ["map1", "map2"])
@@ -13,8 +14,8 @@ def test_focus_fire_wins_and_random_loses(map_name):
     seed = {"map1": 2010, "map2": 2011}[map_name]
     focus = cb.run(cb.focus_fire, map_name, 200, np.random.default_rng(seed))
     random = cb.run(cb.log_linear(np.zeros(27)), map_name, 200, np.random.default_rng(seed))
-    f_mean, f_lo, _ = cb.summarize(focus.scores)
-    r_mean, _, r_hi = cb.summarize(random.scores)
+    f_mean, f_lo, _ = summarize(focus.scores)
+    r_mean, _, r_hi = summarize(random.scores)
     assert f_lo > 0, f"{map_name}: focus fire mean score {f_mean:.1f} (95% CI low {f_lo:.1f})"
     assert r_hi < 0, f"{map_name}: random mean score {r_mean:.1f} (95% CI high {r_hi:.1f})"
     assert focus.timeouts.mean() < 0.01 and random.timeouts.mean() < 0.01, "timeouts are rare"

@@ -1,0 +1,78 @@
+"""Writing result tables with their provenance.
+
+Every table is a CSV written atomically, with ``<name>.provenance.json`` beside
+it: the settings, the seed, the package versions and the git commit.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import subprocess
+from dataclasses import asdict, is_dataclass
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+import critique
+from critique.atomic import write_text
+
+__all__ = ["provenance", "versions", "write_table"]
+
+_PACKAGES = ("numpy", "scipy", "pandas", "cvxpy", "gymnasium", "matplotlib", "dask", "numba")
+
+
+_REPOSITORY = Path(__file__).resolve().parent.parent
+
+
+def _git_commit(root: Path = _REPOSITORY) -> str | None:
+    """The commit of the repository at ``root``, with ``-dirty`` if its source has changed;
+    ``None`` outside a git repository."""
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
+                             cwd=root, timeout=10, check=True)
+        # dirty: a tracked file changed outside the generated outputs (notebooks run in
+        # place, figures, tables), or a file in the package that git does not track
+        dirty = any(subprocess.run(["git", "status", "--porcelain", *args],
+                                   capture_output=True, text=True, timeout=10,
+                                   cwd=root).stdout.strip()
+                    for args in (["--untracked-files=no", "--", ".", ":!notebooks", ":!figures",
+                                  ":!data"], ["--untracked-files=normal", "--", "critique"]))
+        return out.stdout.strip() + ("-dirty" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def versions() -> dict[str, str | None]:
+    """The versions of critique, Python and the libraries a result depends on."""
+    found: dict[str, str | None] = {"critique": critique.__version__,
+                                    "python": platform.python_version()}
+    for name in _PACKAGES:
+        try:
+            found[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            found[name] = None
+    return found
+
+
+def provenance(settings: Any, seed: int, **extra: Any) -> dict[str, Any]:
+    """The provenance record of a result: settings, seed, versions, git commit."""
+    return {"settings": asdict(settings) if is_dataclass(settings) else settings,
+            "seed": seed, "versions": versions(), "git_commit": _git_commit(), **extra}
+
+
+def write_table(frame: pd.DataFrame, path: str | Path, prov: dict[str, Any],
+                index: bool = True) -> Path:
+    """Write ``frame`` as CSV at ``path`` and its provenance beside it, both atomically.
+
+    Floats are written with 6 significant digits, so the same numbers give
+    byte-identical files.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_text(path, frame.to_csv(index=index, float_format="%.6g", lineterminator="\n"))
+    write_text(path.with_suffix(".provenance.json"),
+                 json.dumps(prov, indent=2, default=str) + "\n")
+    return path
