@@ -26,16 +26,12 @@ offsets        (J+1,) i8    trajectory ``j`` is decisions ``offsets[j]:offsets[j
 returns        (J,) f8      total reward ``R_j`` of each trajectory
 ============== ============ ==================================================
 
-File format (``save``/``load``): an uncompressed numpy ``.npz`` archive holding
-the fields above under their names plus ``__schema__``, a JSON string
-``{"kind": "CritiqueSet" | "TrajectorySet", "schema_version": 1}``. Files are
-written to a temporary file in the target folder and renamed over the target,
-so a failed save leaves what was on disk untouched.
+``save``/``load`` write and read one ``.npz`` file per set, atomically and
+with a schema version (the format: ``critique.datafile``).
 """
 
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass
 from functools import cached_property
@@ -44,11 +40,9 @@ from typing import Any, ClassVar, Self
 
 import numpy as np
 
-from critique.atomic import atomic_write
+from critique.datafile import SCHEMA_VERSION, read_arrays, write_arrays
 
 __all__ = ["SCHEMA_VERSION", "CritiqueSet", "TrajectorySet"]
-
-SCHEMA_VERSION = 1
 
 
 def _bool_field(name: str, value: Any) -> np.ndarray:
@@ -90,6 +84,10 @@ def _check_features(kind: str, row: str, X: np.ndarray, mask: np.ndarray) -> Non
         raise ValueError(f"{kind}: field 'features' must have shape "
                          f"({'N' if row == 'decision' else 'M'}, A, d); "
                          f"got {X.shape}")
+    for axis, what in ((2, "d = 0 features"), (1, "A = 0 actions")):
+        if X.shape[axis] == 0:
+            raise ValueError(f"{kind}: field 'features' has {what} (shape {X.shape}); "
+                             "need at least 1")
     if mask.shape != X.shape[:2]:
         raise ValueError(f"{kind}: field 'mask' has shape {mask.shape}; expected {X.shape[:2]}")
     bad = ~np.isfinite(X)
@@ -109,40 +107,20 @@ class _Saveable:
 
     def save(self, path: str | os.PathLike) -> Path:
         """Write this set to ``path`` (``.npz``) atomically; returns the path."""
-        path = Path(path)
-        schema = json.dumps({"kind": type(self).__name__, "schema_version": SCHEMA_VERSION})
-        arrays = {name: getattr(self, name) for name in self._fields}
-        with atomic_write(path, fsync=True) as fh:
-            np.savez(fh, __schema__=np.array(schema), **arrays)
-        return path
+        return write_arrays(path, type(self).__name__,
+                            {name: getattr(self, name) for name in self._fields})
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> Self:
         """Read a set written by ``save``.
 
         Raises:
-            ValueError: if the file is truncated or corrupted, holds another
-                kind of set, another schema version, or invalid arrays.
+            FileNotFoundError: if ``path`` does not exist.
+            ValueError: if ``path`` is not a regular file (a FIFO, a folder), or
+                the file is truncated or corrupted, holds another kind of set,
+                another schema version, or invalid arrays; the message names the path.
         """
-        path = Path(path)
-        try:
-            npz = np.load(path, allow_pickle=False)
-            if not isinstance(npz, np.lib.npyio.NpzFile):
-                raise ValueError(f"a {type(npz).__name__}, not an .npz archive")
-            with npz:
-                meta = json.loads(str(npz["__schema__"]))
-                arrays = {name: npz[name] for name in npz.files if name != "__schema__"}
-            if not isinstance(meta, dict):
-                raise ValueError(f"__schema__ holds a {type(meta).__name__}, not an object")
-        except FileNotFoundError:
-            raise
-        except Exception as exc:  # any damage to the archive or its members
-            raise ValueError(f"{path}: not a readable {cls.__name__} file ({exc})") from exc
-        if meta.get("kind") != cls.__name__:
-            raise ValueError(f"{path}: holds a {meta.get('kind')!r}, not a {cls.__name__}")
-        if meta.get("schema_version") != SCHEMA_VERSION:
-            raise ValueError(f"{path}: schema version {meta.get('schema_version')!r}; this "
-                             f"version of critique reads version {SCHEMA_VERSION}")
+        arrays = read_arrays(path, cls.__name__)
         missing = set(cls._fields) - set(arrays)
         if missing:
             raise ValueError(f"{path}: missing field(s) {sorted(missing)}")
@@ -175,9 +153,10 @@ class CritiqueSet(_Saveable):
     """Critique data ``C = {(s_i, c+_i, c-_i)}`` (see the module docstring for shapes).
 
     Raises:
-        ValueError: on mismatched shapes, non-finite features, a state with no
-            legal action, a label on a masked action, or an action in both
-            ``plus`` and ``minus``; the message names the state and action.
+        ValueError: on mismatched shapes, no features or actions (``d = 0`` or
+            ``A = 0``), non-finite features, a state with no legal action, a
+            label on a masked action, or an action in both ``plus`` and
+            ``minus``; the message names the state and action.
     """
 
     features: np.ndarray
@@ -243,9 +222,11 @@ class TrajectorySet(_Saveable):
     """Practice trajectories ``T = {T_j}``, ragged (see the module docstring for shapes).
 
     Raises:
-        ValueError: on mismatched shapes, non-finite values, bad offsets, a
-            decision with no legal action, or a masked action taken; the
-            message names the decision or the field.
+        ValueError: on mismatched shapes, no features or actions (``d = 0`` or
+            ``A = 0``), non-finite values, bad offsets, a decision with no legal
+            action, a masked action taken, or a trajectory whose behaviour
+            log-probability ``log p_theta_j(T_j)`` (the sum over its decisions)
+            overflows; the message names the decision, trajectory or field.
     """
 
     features: np.ndarray
@@ -304,6 +285,11 @@ class TrajectorySet(_Saveable):
             raise ValueError(f"TrajectorySet: decision {i}: action {actions[i]} is masked")
         _freeze(self, features=X, mask=mask, actions=actions, behaviour_logp=logp,
                 offsets=offsets, returns=returns)
+        total = self.behaviour_logp_total
+        if not np.isfinite(total).all():
+            j = int(np.argmax(~np.isfinite(total)))
+            raise ValueError(f"TrajectorySet: trajectory {j}: the sum of field 'behaviour_logp' "
+                             f"over its decisions overflows ({total[j]})")
 
     @classmethod
     def empty(cls, n_actions: int, n_features: int) -> TrajectorySet:

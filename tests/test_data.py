@@ -1,5 +1,8 @@
 import json
 import os
+import re
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -162,3 +165,60 @@ def test_concat_rejects_mismatched_sets(rng):
         CritiqueSet.concat([random_critiques(rng, A=6), random_critiques(rng, A=5)])
     with pytest.raises(ValueError, match="item 1 is a CritiqueSet, not a TrajectorySet"):
         TrajectorySet.concat([random_trajectories(rng), random_critiques(rng)])
+
+
+def test_behaviour_logp_whose_trajectory_sum_overflows_is_rejected():
+    X, mask = np.zeros((3, 2, 1)), np.ones((3, 2), bool)
+    logp = np.array([-1.0, -1e308, -1e308])  # each finite; trajectory 1's sum is -inf
+    with pytest.raises(ValueError, match=r"trajectory 1: the sum of field 'behaviour_logp' "
+                                         r"over its decisions overflows \(-inf\)"):
+        TrajectorySet(X, mask, np.zeros(3, int), logp, [0, 1, 3], [0.0, 0.0])
+
+
+def test_no_features_or_no_actions_is_rejected():
+    with pytest.raises(ValueError, match="CritiqueSet: field 'features' has d = 0 features"):
+        CritiqueSet(np.zeros((2, 3, 0)), np.ones((2, 3), bool), np.zeros((2, 3), bool),
+                    np.zeros((2, 3), bool))
+    with pytest.raises(ValueError, match="CritiqueSet: field 'features' has d = 0 features"):
+        CritiqueSet.empty(3, 0)
+    with pytest.raises(ValueError, match="TrajectorySet: field 'features' has d = 0 features"):
+        TrajectorySet.empty(3, 0)
+    with pytest.raises(ValueError, match="CritiqueSet: field 'features' has A = 0 actions"):
+        CritiqueSet.empty(0, 5)
+
+
+def test_load_refuses_a_fifo_naming_the_path(rng, tmp_path):
+    fifo = tmp_path / "critiques.npz"
+    os.mkfifo(fifo)
+    # Hold a writer open with some bytes in the pipe, so that a load that does open the
+    # FIFO fails on them instead of blocking forever.
+    fd = os.open(fifo, os.O_RDWR | os.O_NONBLOCK)
+    try:
+        os.write(fd, b"not an archive")
+        for kind in (CritiqueSet, TrajectorySet):
+            with pytest.raises(ValueError, match=re.escape(f"{fifo}: not a regular file (a FIFO)")):
+                kind.load(fifo)
+    finally:
+        os.close(fd)
+    folder = re.escape(f"{tmp_path}: not a regular file (a directory)")
+    with pytest.raises(ValueError, match=folder):
+        CritiqueSet.load(tmp_path)
+    with pytest.raises(FileNotFoundError):
+        CritiqueSet.load(tmp_path / "missing.npz")
+
+
+def test_save_removes_stale_temporaries_of_dead_writers(rng, tmp_path):
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True)
+    pid = int(dead.stdout)  # a process that has exited
+    for data in (random_critiques(rng), random_trajectories(rng)):
+        path = tmp_path / f"{type(data).__name__}.npz"
+        stale = tmp_path / f".{path.name}.{pid}.k3x9q.tmp"
+        live = tmp_path / f".{path.name}.{os.getpid()}.a1b2c.tmp"  # a writer still running
+        stale.write_bytes(b"half an archive")
+        live.write_bytes(b"being written")
+        data.save(path)
+        assert not stale.exists() and live.exists()
+        live.unlink()
+        assert type(data).load(path) == data
+    assert sorted(os.listdir(tmp_path)) == ["CritiqueSet.npz", "TrajectorySet.npz"]
