@@ -9,6 +9,8 @@
 * ``trajectory_utility``: ``U(theta, T) = sum_j wbar_j R_j``, the self-normalised
   importance-sampling estimate with ``w_j = p_theta(T_j) / p_theta_j(T_j)``; the
   weights are normalised in log space, so a trajectory of 10,000 decisions is fine.
+  ``importance_weights`` gives ``log wbar`` and ``effective_sample_size``
+  ``1 / sum_j wbar_j^2``.
 * ``combined_objective``: ``J_lambda = lambda U - (1 - lambda) L`` (Equation 1).
 
 Regularisation: every function takes ``l2 >= 0`` (default 0, off). A loss gets
@@ -25,19 +27,32 @@ twice: once for the logits, once for the gradient (the compiled loops of
 weights that have collapsed) are dropped from the gradient pass: their share of
 the gradient is below rounding unless their score ``grad log p(T_j)`` is 1e16
 times larger than the others'.
+
+Overflow: a logit ``theta . f`` beyond the float range (``|theta . f| > 1.8e308``)
+that would make a result NaN is an error naming the state (or trajectory and
+decision) and the action. A logit of ``-inf`` whose result stays finite is a
+probability of 0, as it would be to rounding.
+
+Arguments of the wrong type (a ``CritiqueSet`` where a ``TrajectorySet`` goes,
+``lam`` or ``l2`` that is not a number, a ``UserModel`` passed as ``negatives``)
+are a ``TypeError`` naming the argument.
 """
 
 from __future__ import annotations
 
+from typing import NoReturn
+
 import numpy as np
 
+from critique.checks import instance, nonnegative, real
 from critique.data import CritiqueSet, TrajectorySet
-from critique.kernels import score_sum, shifted_logits, weighted_row_sum
+from critique.kernels import row_dots, score_sum, shifted_logits, weighted_row_sum
 from critique.policy import log_softmax, masked_logits
 from critique.usermodel import PAPER_USER_MODEL, UserModel
 
 __all__ = [
     "combined_objective",
+    "effective_sample_size",
     "expected_all_loss",
     "importance_weights",
     "naive_loss",
@@ -48,7 +63,11 @@ _NEGLIGIBLE = 1e-17  # relative size below which a trajectory's gradient term is
 
 
 def _theta(theta: np.ndarray, d: int) -> np.ndarray:
-    theta = np.asarray(theta, dtype=np.float64)
+    try:
+        theta = np.asarray(theta, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"theta must be an array of real numbers; got {type(theta).__name__}"
+                        ) from exc
     if theta.shape != (d,):
         raise ValueError(f"theta must have shape ({d},) to match the features; got {theta.shape}")
     if not np.isfinite(theta).all():
@@ -56,33 +75,44 @@ def _theta(theta: np.ndarray, d: int) -> np.ndarray:
     return theta
 
 
-def _l2(l2: float) -> float:
-    if not (np.isfinite(l2) and l2 >= 0):
-        raise ValueError(f"l2 must be a finite number >= 0; got {l2}")
-    return float(l2)
+def _check_logits(z: np.ndarray, mask: np.ndarray, where: str) -> None:
+    """Raise naming the first legal action of the row ``z`` whose logit is not finite."""
+    bad = mask & ~np.isfinite(z)
+    if bad.any():
+        a = int(np.argmax(bad))
+        raise ValueError(f"{where}, action {a}: the logit theta . f overflows ({z[a]})")
 
 
 def _log_weighted_mass(
-    z: np.ndarray, logw: np.ndarray, what: str, states: np.ndarray | None = None
+    z: np.ndarray, mask: np.ndarray, logw: np.ndarray, what: str,
+    states: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """``log sum_a pi(a) w_a`` per row and its derivative with respect to the logits.
 
     Args:
         z: ``(M, A)`` logits, ``-inf`` on masked actions.
+        mask: ``(M, A)`` legal actions (to tell an overflowing logit from a masked one).
         logw: ``(M, A)`` log-weights, ``-inf`` allowed.
         what: the message for a row with zero weighted mass.
         states: the state number of each row, for that message (default ``0..M-1``).
 
     Returns:
         ``logmass (M,)`` and ``G (M, A) = pi_w - pi`` where ``pi_w ∝ pi * w``.
+
+    Raises:
+        ValueError: for a row whose mass is 0 or NaN, naming its state and either
+            the action whose logit overflows or ``what``.
     """
-    lp = log_softmax(z)
+    with np.errstate(invalid="ignore"):  # an infinite logit: named below
+        lp = log_softmax(z)
     t = lp + logw
     tmax = t.max(axis=1)
     dead = ~np.isfinite(tmax)
     if dead.any():
         i = int(np.argmax(dead))
-        raise ValueError(f"state {i if states is None else int(states[i])}: {what}")
+        where = f"state {i if states is None else int(states[i])}"
+        _check_logits(z[i], mask[i], where)
+        raise ValueError(f"{where}: {what}")
     e = np.exp(t - tmax[:, None])
     s = e.sum(axis=1)
     logmass = tmax + np.log(s)
@@ -108,17 +138,22 @@ def expected_all_loss(
         ``(L, dL/dtheta)``; ``L = 0`` for an empty set.
 
     Raises:
+        TypeError: if ``critiques`` is not a ``CritiqueSet`` or ``user_model`` not a
+            ``UserModel``.
         ValueError: if a state's expected ALL likelihood is 0 (every legal action
-            has ``q = 0``), naming the state.
+            has ``q = 0``) or NaN (a logit overflows), naming the state.
     """
-    theta, l2 = _theta(theta, critiques.features.shape[2]), _l2(l2)
+    instance("critiques", critiques, CritiqueSet)
+    instance("user_model", user_model, UserModel)
+    theta, l2 = _theta(theta, critiques.features.shape[2]), nonnegative("l2", l2)
     value, grad = 0.5 * l2 * theta @ theta, l2 * theta
     if len(critiques) == 0:
         return float(value), grad
     z = masked_logits(theta, critiques.features, critiques.mask)
     logq = user_model.log_membership(critiques.plus, critiques.minus)
     logmass, G = _log_weighted_mass(
-        z, logq, f"expected ALL likelihood is 0 under {user_model}: every legal action has q = 0")
+        z, critiques.mask, logq,
+        f"expected ALL likelihood is 0 under {user_model}: every legal action has q = 0")
     return float(value - logmass.sum()), grad - weighted_row_sum(G, critiques.features)
 
 
@@ -132,9 +167,14 @@ def naive_loss(
     contribute nothing.
 
     Raises:
-        ValueError: with ``negatives=True``, if every legal action of a state is in ``c-``.
+        TypeError: if ``critiques`` is not a ``CritiqueSet`` or ``negatives`` not a bool.
+        ValueError: with ``negatives=True``, if every legal action of a state is in
+            ``c-``; if a logit overflows; naming the state.
     """
-    theta, l2 = _theta(theta, critiques.features.shape[2]), _l2(l2)
+    instance("critiques", critiques, CritiqueSet)
+    if not isinstance(negatives, bool | np.bool_):
+        raise TypeError(f"negatives must be a bool; got {type(negatives).__name__}")
+    theta, l2 = _theta(theta, critiques.features.shape[2]), nonnegative("l2", l2)
     value, grad = 0.5 * l2 * theta @ theta, l2 * theta
     if len(critiques) == 0:
         return float(value), grad
@@ -149,7 +189,8 @@ def naive_loss(
         if not rows.any():
             continue
         logw = np.where(good[rows], 0.0, -np.inf)
-        logmass, Gr = _log_weighted_mass(z[rows], logw, what, np.flatnonzero(rows))
+        logmass, Gr = _log_weighted_mass(z[rows], critiques.mask[rows], logw, what,
+                                         np.flatnonzero(rows))
         value -= logmass.sum()
         G[rows] += Gr
     return float(value), grad - weighted_row_sum(G, critiques.features)
@@ -160,9 +201,25 @@ def importance_weights(theta: np.ndarray, trajectories: TrajectorySet) -> np.nda
 
     ``w_j = p_theta(T_j) / p_theta_j(T_j)``; the MDP's dynamics cancel, leaving the
     product of policy probabilities over the decisions of ``T_j``.
+
+    Raises:
+        ValueError: if a logit overflows, or ``log p_theta(T_j)`` is ``-inf`` in
+            every trajectory (no weight is defined), naming the trajectory,
+            decision and action.
     """
-    theta = _theta(theta, trajectories.features.shape[2])
-    return _utility_parts(theta, trajectories)[0]
+    T = instance("trajectories", trajectories, TrajectorySet)
+    theta = _theta(theta, T.features.shape[2])
+    return _utility_parts(theta, T)[0] if len(T) else np.zeros(0)
+
+
+def effective_sample_size(theta: np.ndarray, trajectories: TrajectorySet) -> float:
+    """``1 / sum_j wbar_j^2``: between 1 and ``J``; 0 for an empty set.
+
+    Raises:
+        ValueError: as :func:`importance_weights`.
+    """
+    wbar = np.exp(importance_weights(theta, trajectories))
+    return float(1.0 / (wbar @ wbar)) if len(wbar) else 0.0
 
 
 def _utility_parts(
@@ -181,36 +238,50 @@ def _utility_parts(
     logp = np.bincount(T.trajectory_index, taken - np.log(total), minlength=len(T))
     lw = logp - T.behaviour_logp_total
     lw_top = lw.max()
+    if not np.isfinite(lw_top):  # NaN somewhere, or every weight -inf
+        _name_overflow(theta, T)
     return lw - (lw_top + np.log(np.exp(lw - lw_top).sum())), e, total
 
 
+def _name_overflow(theta: np.ndarray, T: TrajectorySet) -> NoReturn:
+    """Raise naming why no importance weight is defined (read only on that error)."""
+    z = row_dots(T.features, theta, T.mask)
+    bad = T.mask & ~np.isfinite(z)
+    if bad.any():
+        n = int(np.argmax(bad.any(axis=1)))
+        _check_logits(z[n], T.mask[n], f"trajectory {T.trajectory_index[n]}, decision {n}")
+    with np.errstate(over="ignore"):  # the overflow this names
+        lp = log_softmax(z)[np.arange(T.n_decisions), T.actions]
+    n = int(np.argmax(~np.isfinite(lp)))
+    raise ValueError(f"trajectory {T.trajectory_index[n]}, decision {n}: log pi_theta(a|s) "
+                     f"overflows ({lp[n]}) in every trajectory, so no importance weight "
+                     "is defined (the logits of a decision span more than the float range)")
+
+
 def trajectory_utility(
-    theta: np.ndarray,
-    trajectories: TrajectorySet,
-    *,
-    l2: float = 0.0,
-    return_ess: bool = False,
-) -> tuple[float, np.ndarray] | tuple[float, np.ndarray, float]:
+    theta: np.ndarray, trajectories: TrajectorySet, *, l2: float = 0.0
+) -> tuple[float, np.ndarray]:
     """Importance-sampled utility ``U(theta, T)`` and its gradient.
 
-    ``grad U = sum_j wbar_j (R_j - U) grad log p_theta(T_j)``.
+    ``grad U = sum_j wbar_j (R_j - U) grad log p_theta(T_j)``. The effective
+    sample size of the same weights is :func:`effective_sample_size`.
 
     Args:
         theta: ``(d,)`` parameters.
         trajectories: practice trajectories with their behaviour log-probabilities.
         l2: weight of ``l2/2 ||theta||^2`` subtracted from ``U``.
-        return_ess: also return the effective sample size
-            ``1 / sum_j wbar_j^2`` (between 1 and ``J``).
 
     Returns:
-        ``(U, dU/dtheta)`` or ``(U, dU/dtheta, ess)``; ``U = 0`` and ``ess = 0``
-        for an empty set.
+        ``(U, dU/dtheta)``; ``U = 0`` for an empty set.
+
+    Raises:
+        ValueError: as :func:`importance_weights`.
     """
-    theta, l2 = _theta(theta, trajectories.features.shape[2]), _l2(l2)
+    T = instance("trajectories", trajectories, TrajectorySet)
+    theta, l2 = _theta(theta, T.features.shape[2]), nonnegative("l2", l2)
     value, grad = -0.5 * l2 * theta @ theta, -l2 * theta
-    if len(trajectories) == 0:
-        return (float(value), grad, 0.0) if return_ess else (float(value), grad)
-    T = trajectories
+    if len(T) == 0:
+        return float(value), grad
     log_wbar, e, total = _utility_parts(theta, T)
     wbar = np.exp(log_wbar)
     U = float(wbar @ T.returns)
@@ -220,8 +291,6 @@ def trajectory_utility(
     c[np.abs(c) < _NEGLIGIBLE / len(c) * np.abs(c).max()] = 0.0
     value = value + U
     grad = grad + score_sum(T.features, e, total, T.actions, T.offsets, c)
-    if return_ess:
-        return float(value), grad, float(1.0 / (wbar @ wbar))
     return float(value), grad
 
 
@@ -248,12 +317,22 @@ def combined_objective(
 
     Returns:
         ``(J, dJ/dtheta)``, to be maximised.
+
+    Raises:
+        TypeError: naming the argument, if ``lam`` or ``l2`` is not a number,
+            ``trajectories`` not a ``TrajectorySet`` (or ``None``), ``critiques`` not a
+            ``CritiqueSet`` (or ``None``) or ``user_model`` not a ``UserModel``.
+        ValueError: if ``lam`` is outside ``[0, 1]``; as the terms' functions.
     """
+    lam = real("lam", lam)
     if not (0.0 <= lam <= 1.0):
         raise ValueError(f"lam must be in [0, 1]; got {lam}")
+    instance("trajectories", trajectories, TrajectorySet, optional=True)
+    instance("critiques", critiques, CritiqueSet, optional=True)
+    instance("user_model", user_model, UserModel)
     d = next((s.features.shape[2] for s in (trajectories, critiques) if s is not None), None)
     theta = _theta(theta, len(np.atleast_1d(theta)) if d is None else d)
-    l2 = _l2(l2)
+    l2 = nonnegative("l2", l2)
     value, grad = -0.5 * l2 * float(theta @ theta), -l2 * theta
     if lam > 0 and trajectories is not None and len(trajectories):
         U, gU = trajectory_utility(theta, trajectories)

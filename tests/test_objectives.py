@@ -4,7 +4,9 @@ import pytest
 from critique import CritiqueSet, TrajectorySet, UserModel
 from critique.objectives import (
     combined_objective,
+    effective_sample_size,
     expected_all_loss,
+    importance_weights,
     naive_loss,
     trajectory_utility,
 )
@@ -87,9 +89,9 @@ def test_importance_sampled_utility_is_unbiased_on_a_toy_problem(rng):
 def test_on_policy_utility_is_the_plain_average(rng):
     theta = rng.normal(size=5)
     T = random_trajectories(rng, J=20, behaviour=theta)
-    value, _, ess = trajectory_utility(theta, T, return_ess=True)
+    value, _ = trajectory_utility(theta, T)
     np.testing.assert_allclose(value, T.returns.mean(), rtol=1e-12)
-    np.testing.assert_allclose(ess, 20.0, rtol=1e-12)
+    np.testing.assert_allclose(effective_sample_size(theta, T), 20.0, rtol=1e-12)
 
 
 def test_long_trajectory_and_large_logits_stay_finite(rng):
@@ -101,7 +103,8 @@ def test_long_trajectory_and_large_logits_stay_finite(rng):
     long = TrajectorySet(X, mask, a, np.full(N, -np.log(6)), [0, N // 2, N], [1.0, -1.0])
     for theta in (rng.normal(size=5), rng.normal(size=5) * 300):
         for t in (long, T):
-            value, grad, ess = trajectory_utility(theta, t, return_ess=True)
+            value, grad = trajectory_utility(theta, t)
+            ess = effective_sample_size(theta, t)
             assert np.isfinite(value) and np.isfinite(grad).all() and 1 <= ess <= len(t)
     C = random_critiques(rng, M=50)
     theta = rng.normal(size=5)
@@ -146,7 +149,94 @@ def test_empty_sets_and_zero_weights(rng):
     theta = rng.normal(size=5)
     assert expected_all_loss(theta, C.prefix(0))[0] == 0.0
     assert trajectory_utility(theta, T.prefix(0))[0] == 0.0
+    assert effective_sample_size(theta, T.prefix(0)) == 0.0
     np.testing.assert_allclose(combined_objective(theta, 1.0, T, C)[0],
                                trajectory_utility(theta, T)[0])
     np.testing.assert_allclose(combined_objective(theta, 0.0, T, C)[0],
                                -expected_all_loss(theta, C)[0])
+
+
+def test_utility_returns_value_and_gradient_whatever_its_arguments(rng):
+    theta = rng.normal(size=5) * 0.5
+    T = random_trajectories(rng, J=20, behaviour=rng.normal(size=5) * 0.5)
+    value, _ = trajectory_utility(theta, T)
+    wbar = np.exp(importance_weights(theta, T))
+    np.testing.assert_allclose(value, wbar @ T.returns, rtol=1e-12)
+    assert effective_sample_size(theta, T) == 1.0 / (wbar @ wbar)
+    assert isinstance(effective_sample_size(theta, T), float)
+    with pytest.raises(TypeError, match="return_ess"):
+        trajectory_utility(theta, T, return_ess=True)
+
+
+def _one_decision_each(X):
+    """Trajectories of one decision each, action 0 taken; features ``X (J, 2, 1)``."""
+    J = len(X)
+    return TrajectorySet(X, np.ones((J, 2), bool), np.zeros(J, int), np.full(J, np.log(0.5)),
+                         np.arange(J + 1), np.arange(J, dtype=float))
+
+
+def test_overflowing_logits_are_named_not_returned_as_nan():
+    theta = np.array([1e110])
+    # decision 1's logit of action 0 is 1e110 * 1e200 = inf
+    T = _one_decision_each(np.array([[[1.0], [0.0]], [[1e200], [0.0]]]))
+    message = r"trajectory 1, decision 1, action 0: the logit theta \. f overflows \(inf\)"
+    for f in (trajectory_utility, effective_sample_size, importance_weights,
+              lambda t, T: combined_objective(t, 0.5, T, None)):
+        with pytest.raises(ValueError, match=message):
+            f(theta, T)
+    # finite logits 1e308 and -1e308: the taken action's log-probability is -inf in
+    # every trajectory, so no weight is defined
+    T = _one_decision_each(np.array([[[-1e154], [1e154]]]))
+    with pytest.raises(ValueError, match=r"trajectory 0, decision 0: log pi_theta\(a\|s\) "
+                                         r"overflows \(-inf\) in every trajectory"):
+        trajectory_utility(np.array([1e154]), T)
+    # in one trajectory of two it is a weight of 0, as it should be
+    T = _one_decision_each(np.array([[[-1e154], [1e154]], [[0.0], [0.0]]]))
+    value, grad = trajectory_utility(np.array([1e154]), T)
+    assert value == T.returns[1] and np.isfinite(grad).all()
+
+
+def test_infinite_logit_is_named_in_the_critique_losses():
+    theta = np.array([1e110])
+    z = np.zeros((2, 2), bool)
+    for big in (1e200, -1e200):
+        X = np.array([[[1.0], [0.0]], [[big], [0.0]]])
+        C = CritiqueSet(X, np.ones((2, 2), bool), np.array([[True, False]] * 2), z)
+        value = np.sign(big) * np.inf
+        message = rf"state 1, action 0: the logit theta \. f overflows \({value}\)"
+        losses = [lambda t, C: naive_loss(t, C), lambda t, C: naive_loss(t, C, negatives=True)]
+        if big > 0:  # a logit of -inf is a probability of 0, which the expected ALL loss allows
+            losses += [lambda t, C: expected_all_loss(t, C, UserModel(0.0, 0.0, 0.0)),
+                       expected_all_loss, lambda t, C: combined_objective(t, 0.5, None, C)]
+        for f in losses:
+            with pytest.raises(ValueError, match=message):
+                f(theta, C)
+
+
+def test_wrong_types_and_misplaced_arguments_name_the_argument(rng):
+    C, T, th = random_critiques(rng), random_trajectories(rng), np.zeros(5)
+    J, U, ess = combined_objective, trajectory_utility, effective_sample_size
+    traj = "trajectories must be a TrajectorySet; got"
+    cases = [
+        (lambda: J(th, T, C, 0.5), "lam must be a real number; got TrajectorySet"),
+        (lambda: J(th, "0.5", T, C), "lam must be a real number; got str"),
+        (lambda: J(th, True, T, C), "lam must be a real number; got bool"),
+        (lambda: J(th, 0.5, C, T), "trajectories must be a TrajectorySet or None; got CritiqueSet"),
+        (lambda: J(th, 0.5, T, T), "critiques must be a CritiqueSet or None; got TrajectorySet"),
+        (lambda: J(th, 0.5, T, C, 0.1), "user_model must be a UserModel; got float"),
+        (lambda: J(T, 0.5, T, C), "theta must be an array of real numbers; got TrajectorySet"),
+        (lambda: J(th, 0.5, T, C, l2="0.1"), "l2 must be a real number; got str"),
+        (lambda: expected_all_loss(th, T), "critiques must be a CritiqueSet; got TrajectorySet"),
+        (lambda: expected_all_loss(th, C, 0.5), "user_model must be a UserModel; got float"),
+        (lambda: naive_loss(th, C, UserModel()), "negatives must be a bool; got UserModel"),
+        (lambda: naive_loss(th, T), "critiques must be a CritiqueSet; got TrajectorySet"),
+        (lambda: U(th, C), f"{traj} CritiqueSet"),
+        (lambda: ess(th, C), f"{traj} CritiqueSet"),
+        (lambda: importance_weights(th, None), f"{traj} NoneType"),
+    ]
+    for call, message in cases:
+        with pytest.raises(TypeError, match=message):
+            call()
+    # numpy scalars are numbers
+    np.testing.assert_allclose(J(th, np.float64(0.5), T, C, l2=np.float32(0.1))[0],
+                               J(th, 0.5, T, C, l2=0.1)[0])
