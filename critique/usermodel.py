@@ -12,7 +12,8 @@ The paper's experiments use the noise-free, unbiased model
 ``UserModel(0, 0, 0.5)``.
 
 Shapes: ``plus``, ``minus`` ``(M, A)`` bool; ``probs`` ``(M, A)`` float rows of
-a policy (masked actions at probability 0).
+a policy (masked actions at probability 0), each summing to 1 to within ``1e-6``
+(float32 rounding passes; a row of weights that is not a distribution does not).
 """
 
 from __future__ import annotations
@@ -39,12 +40,21 @@ def _labels(plus: np.ndarray, minus: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return plus, minus
 
 
+_SUM_TOLERANCE = 1e-6  # float32 rows of a softmax over 10 actions are off by ~1e-7
+
+
 def _probs(probs: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
     probs = np.asarray(probs, dtype=np.float64)
     if probs.shape != shape:
         raise ValueError(f"probs must have shape {shape} to match the labels; got {probs.shape}")
     if not np.isfinite(probs).all() or (probs < 0).any():
         raise ValueError("probs must be finite and non-negative")
+    sums = probs.sum(axis=1)
+    off = np.abs(sums - 1.0) > _SUM_TOLERANCE
+    if off.any():
+        i = int(np.argmax(off))
+        raise ValueError(f"probs row {i} sums to {sums[i]:.6g}; each row must sum to 1 "
+                         f"(to within {_SUM_TOLERANCE:g}): the action probabilities of a policy")
     return probs
 
 
@@ -87,9 +97,13 @@ class UserModel:
         """``E[pi(O(s))]`` per state by Theorem 1, ``(M,)``.
 
         Args:
-            probs: ``(M, A)`` action probabilities of the policy.
+            probs: ``(M, A)`` action probabilities of the policy (rows sum to 1).
             plus: ``(M, A)`` bool good labels.
             minus: ``(M, A)`` bool bad labels.
+
+        Raises:
+            ValueError: on mismatched shapes, or a row of ``probs`` that is negative,
+                not finite or does not sum to 1, naming the row.
         """
         q = self.membership(plus, minus)
         return (_probs(probs, q.shape) * q).sum(axis=1)

@@ -68,3 +68,21 @@ def test_label_errors():
     with pytest.raises(ValueError, match="A <= 12"):
         z = np.zeros((1, 13), bool)
         UserModel().expected_all_likelihood_exact(np.full((1, 13), 1 / 13), z, z)
+
+
+def test_probability_rows_must_sum_to_one():
+    plus = np.array([[True, False, False], [False, True, False]])
+    minus = np.zeros_like(plus)
+    good = np.array([[0.5, 0.5, 0.0], [0.2, 0.3, 0.5]])
+    for f in (UserModel().expected_all_likelihood, UserModel().expected_all_likelihood_exact):
+        np.testing.assert_allclose(f(good, plus, minus), [0.75, 0.65])
+        with pytest.raises(ValueError, match=r"probs row 1 sums to 2\.5; each row must sum to 1"):
+            f(np.array([[0.5, 0.5, 0.0], [1.0, 1.0, 0.5]]), plus, minus)
+        with pytest.raises(ValueError, match="probs row 0 sums to 0"):
+            f(np.zeros((2, 3)), plus, minus)
+    # float32 rows of a softmax are within the tolerance
+    logits = np.arange(30.0).reshape(2, 15) / 7
+    p32 = (np.exp(logits) / np.exp(logits).sum(1, keepdims=True)).astype(np.float32)
+    z = np.zeros((2, 15), bool)
+    np.testing.assert_allclose(UserModel().expected_all_likelihood(p32, z, z), [0.5, 0.5],
+                               rtol=1e-6)
