@@ -19,6 +19,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import scipy.optimize
 
+from critique.checks import instance, nonnegative, positive_int
 from critique.data import CritiqueSet, TrajectorySet
 from critique.objectives import combined_objective, expected_all_loss, naive_loss
 from critique.policy import log_softmax, masked_logits
@@ -93,7 +94,13 @@ def fit(
 
     Returns:
         A ``FitResult`` with ``value = J_lambda(theta)``.
+
+    Raises:
+        TypeError: if ``max_iter`` is not an integer or ``ftol``/``gtol`` not a
+            number; as :func:`critique.objectives.combined_objective` for the others.
+        ValueError: if ``max_iter < 1`` or ``ftol``/``gtol`` is negative or not finite.
     """
+    _check_stopping(max_iter, ftol, gtol)
     d = _n_features(theta0, trajectories, critiques)
     x0 = _start(theta0, d)
 
@@ -131,7 +138,12 @@ def fit_critiques(
 
     Returns:
         A ``FitResult`` with ``value`` the loss (including the L2 term).
+
+    Raises:
+        TypeError, ValueError: as :func:`fit`, and for an unknown ``loss``.
     """
+    instance("critiques", critiques, CritiqueSet)
+    _check_stopping(max_iter, ftol, gtol)
     if loss not in CRITIQUE_LOSSES:
         raise ValueError(f"loss must be one of {CRITIQUE_LOSSES}; got {loss!r}")
     d = critiques.features.shape[2]
@@ -143,6 +155,13 @@ def fit_critiques(
         def f(theta):
             return naive_loss(theta, critiques, negatives=loss == "naive_negatives", l2=l2)
     return _lbfgs(f, x0, max_iter, ftol, gtol)
+
+
+def _check_stopping(max_iter: int, ftol: float, gtol: float) -> None:
+    """``max_iter`` an integer >= 1, ``ftol`` and ``gtol`` finite numbers >= 0."""
+    positive_int("max_iter", max_iter)
+    nonnegative("ftol", ftol)
+    nonnegative("gtol", gtol)
 
 
 def _lbfgs(f, x0: np.ndarray, max_iter: int, ftol: float, gtol: float) -> FitResult:
@@ -188,9 +207,16 @@ def fit_ccp(
         A ``FitResult`` with ``value = L(theta) + l2/2 ||theta||^2``.
 
     Raises:
-        ValueError: if ``critiques`` is empty.
+        TypeError: if ``critiques`` is not a ``CritiqueSet``, ``user_model`` not a
+            ``UserModel``, ``max_iter`` not an integer or ``tol`` not a number.
+        ValueError: if ``critiques`` is empty, ``max_iter < 1`` or ``tol`` is
+            negative or not finite.
         RuntimeError: if a convex subproblem is not solved to optimality.
     """
+    instance("critiques", critiques, CritiqueSet)
+    instance("user_model", user_model, UserModel)
+    positive_int("max_iter", max_iter)
+    nonnegative("tol", tol)
     import cvxpy as cp  # imported here: cvxpy is slow to import and only this needs it
 
     if len(critiques) == 0:

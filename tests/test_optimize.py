@@ -3,6 +3,7 @@ import pytest
 
 from critique import UserModel, fit, fit_ccp
 from critique.objectives import combined_objective, expected_all_loss
+from critique.optimize import fit_critiques
 from tests.conftest import consistent_critiques, random_critiques, random_trajectories
 
 L2 = 0.05
@@ -80,3 +81,32 @@ def test_fit_errors():
         fit(0.5, None, None)
     with pytest.raises(ValueError, match="theta0 must have shape"):
         fit(0.5, None, random_critiques(np.random.default_rng(0)), theta0=np.zeros(3))
+
+
+@pytest.mark.parametrize("kwargs, error, message", [
+    ({"max_iter": -1}, ValueError, "max_iter must be an integer >= 1; got -1"),
+    ({"max_iter": 0}, ValueError, "max_iter must be an integer >= 1; got 0"),
+    ({"max_iter": 2.5}, TypeError, "max_iter must be an integer; got float"),
+    ({"max_iter": True}, TypeError, "max_iter must be an integer; got bool"),
+    ({"ftol": -1}, ValueError, "ftol must be a finite number >= 0; got -1"),
+    ({"ftol": float("nan")}, ValueError, "ftol must be a finite number >= 0; got nan"),
+    ({"ftol": "1e-9"}, TypeError, "ftol must be a real number; got str"),
+    ({"gtol": -1e-3}, ValueError, "gtol must be a finite number >= 0; got -0.001"),
+    ({"gtol": float("inf")}, ValueError, "gtol must be a finite number >= 0; got inf"),
+])
+def test_fit_rejects_bad_stopping_rules(kwargs, error, message):
+    C = random_critiques(np.random.default_rng(0))
+    for call in (lambda: fit(0.5, None, C, **kwargs), lambda: fit_critiques(C, **kwargs)):
+        with pytest.raises(error, match=message):
+            call()
+
+
+@pytest.mark.parametrize("kwargs, error, message", [
+    ({"max_iter": -1}, ValueError, "max_iter must be an integer >= 1; got -1"),
+    ({"max_iter": 1.0}, TypeError, "max_iter must be an integer; got float"),
+    ({"tol": -1}, ValueError, "tol must be a finite number >= 0; got -1"),
+])
+def test_fit_ccp_rejects_bad_stopping_rules(kwargs, error, message):
+    C = random_critiques(np.random.default_rng(0))
+    with pytest.raises(error, match=message):
+        fit_ccp(C, l2=0.1, **kwargs)
