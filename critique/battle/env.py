@@ -1,15 +1,22 @@
 """``BattleEnv``: one battle as a Gymnasium environment (``critique/Battle5v5-v0``).
 
 * Action: ``MultiDiscrete([10] * 5)``, the target slot of each friendly unit
-  (slots 0-4 friends, 5-9 enemies). Orders for dead units, and illegal orders
-  (a dead target, the unit itself), are ignored: the unit keeps its current
-  behaviour. ``info["action_mask"]`` says which orders are legal.
+  (slots 0-4 friends, 5-9 enemies), as an array of shape ``(5,)`` of any numpy
+  integer dtype (a ``MultiDiscrete`` sample is int64) or a list of ints. ``-1`` is
+  no order (what ``critique.battle.policies`` gives a dead unit). Orders for dead
+  units, and illegal orders (a dead target, the unit itself), are ignored: the
+  unit keeps its current behaviour. ``info["action_mask"]`` says which orders are
+  legal. Floats (5.9 is not silently truncated), bools, other shapes and slots
+  outside ``-1..9`` are errors naming the unit.
 * Observation: ``Box(0, 1, (10, 6), float32)``, one row per slot: ``x / (width - 1)``,
   ``y / (height - 1)``, ``hp / 60``, alive, swinging, ``(target + 1) / 10``
   (0 = no target). Dead units keep their last tile, hp 0 and target 0; empty
   slots of a small custom map have tile ``(0, 0)``.
 * Reward: the per-decision reward of :func:`critique.battle.step`.
 * ``terminated`` when a side is wiped out, ``truncated`` at the cycle limit.
+  ``step`` before ``reset``, or after the battle has ended, raises
+  ``gymnasium.error.ResetNeeded`` (the error of Gymnasium's ``OrderEnforcing``
+  wrapper): a loop that misses the end gets an error, not zero rewards forever.
 * ``info``: ``features`` ``(5, 10, 27)`` float64, ``action_mask`` ``(5, 10)``
   bool, ``cycle``, and ``score`` / ``win`` of the battle as it stands.
 * Seeding: ``reset(seed=...)``; the placement of ``map="random"`` and the damage
@@ -20,6 +27,8 @@
 from __future__ import annotations
 
 import dataclasses
+import math
+import numbers
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -30,7 +39,15 @@ from critique.battle.features import features
 from critique.battle.maps import get_map, random_map
 from critique.battle.render import rgb_frame
 from critique.battle.simulate import MapSpec, score
-from critique.battle.state import CYCLE_LIMIT, KILL_BONUS, MAX_HP, SIDE, SWING, UNITS
+from critique.battle.state import (
+    CYCLE_LIMIT,
+    DECISION_CYCLES,
+    KILL_BONUS,
+    MAX_HP,
+    SIDE,
+    SWING,
+    UNITS,
+)
 
 __all__ = ["ENV_ID", "BattleEnv"]
 
@@ -44,8 +61,13 @@ class BattleEnv(gym.Env):
         map: ``"map1"``, ``"map2"``, ``"random"`` (new placement each reset), a
             :class:`~critique.battle.maps.BattleMap`, a dict or a JSON path.
         render_mode: None or ``"rgb_array"``.
-        cycle_limit: truncation cycle.
-        kill_bonus: reward per enemy killed / penalty per friend lost.
+        cycle_limit: truncation cycle, a positive multiple of 20.
+        kill_bonus: reward per enemy killed / penalty per friend lost, a finite
+            number >= 0.
+
+    Raises:
+        TypeError: if ``cycle_limit`` is not an integer or ``kill_bonus`` not a number.
+        ValueError: for a bad ``render_mode``, map, ``cycle_limit`` or ``kill_bonus``.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 4}
@@ -54,6 +76,7 @@ class BattleEnv(gym.Env):
                  cycle_limit: int = CYCLE_LIMIT, kill_bonus: float = KILL_BONUS) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array'; got {render_mode!r}")
+        _check_settings(cycle_limit, kill_bonus)
         self._random = isinstance(map, str) and map == "random"
         self._map = None if self._random else get_map(map)
         self.render_mode = render_mode
@@ -62,6 +85,7 @@ class BattleEnv(gym.Env):
         self.action_space = gym.spaces.MultiDiscrete([UNITS] * SIDE)
         self.observation_space = gym.spaces.Box(0.0, 1.0, shape=(UNITS, 6), dtype=np.float32)
         self.state: engine.BattleState | None = None
+        self._ended = ""  # "terminated" or "truncated" once the battle has ended
         if ENV_ID in gym.registry:  # a directly built env describes itself like a made one
             self.spec = dataclasses.replace(gym.spec(ENV_ID), kwargs={
                 "map": map, "cycle_limit": cycle_limit, "kill_bonus": kill_bonus})
@@ -71,15 +95,26 @@ class BattleEnv(gym.Env):
         super().reset(seed=seed)
         battle_map = random_map(self.np_random) if self._random else self._map
         self.state = engine.start(battle_map, [self.np_random], cycle_limit=self.cycle_limit)
+        self._ended = ""
         return self._observe(), self._info()
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """One decision (20 game cycles) with the orders ``action`` (module docstring).
+
+        Raises:
+            gymnasium.error.ResetNeeded: before ``reset`` or after the battle ended.
+            TypeError: if ``action`` does not hold integers.
+            ValueError: if it does not have shape ``(5,)`` or a slot is outside ``-1..9``.
+        """
         if self.state is None:
-            raise RuntimeError("call reset() before step()")
-        action = np.asarray(action, dtype=np.int64).reshape(1, SIDE)
-        out = engine.step(self.state, action, kill_bonus=self.kill_bonus)
-        return (self._observe(), float(out.reward[0]), bool(out.terminated[0]),
-                bool(out.truncated[0]), self._info())
+            raise gym.error.ResetNeeded("call reset() before step()")
+        if self._ended:
+            raise gym.error.ResetNeeded(f"the battle ended ({self._ended}) at cycle "
+                                        f"{int(self.state.cycle[0])}; call reset() before step()")
+        out = engine.step(self.state, _orders(action), kill_bonus=self.kill_bonus)
+        terminated, truncated = bool(out.terminated[0]), bool(out.truncated[0])
+        self._ended = "terminated" if terminated else "truncated" if truncated else ""
+        return self._observe(), float(out.reward[0]), terminated, truncated, self._info()
 
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array" or self.state is None:
@@ -102,3 +137,30 @@ class BattleEnv(gym.Env):
         scores, wins = score(self.state)
         return {"features": X[0], "action_mask": mask[0], "cycle": int(self.state.cycle[0]),
                 "score": float(scores[0]), "win": bool(wins[0])}
+
+
+def _check_settings(cycle_limit: Any, kill_bonus: Any) -> None:
+    if isinstance(cycle_limit, bool) or not isinstance(cycle_limit, numbers.Integral):
+        raise TypeError(f"cycle_limit must be an integer; got {type(cycle_limit).__name__}")
+    if cycle_limit <= 0 or cycle_limit % DECISION_CYCLES:
+        raise ValueError(f"cycle_limit must be a positive multiple of {DECISION_CYCLES}; "
+                         f"got {cycle_limit}")
+    if isinstance(kill_bonus, bool) or not isinstance(kill_bonus, numbers.Real):
+        raise TypeError(f"kill_bonus must be a real number; got {type(kill_bonus).__name__}")
+    if not (math.isfinite(kill_bonus) and kill_bonus >= 0):
+        raise ValueError(f"kill_bonus must be a finite number >= 0; got {kill_bonus}")
+
+
+def _orders(action: Any) -> np.ndarray:
+    """``action`` as the engine's ``(1, 5)`` int64 orders, checked (module docstring)."""
+    a = np.asarray(action)
+    if not np.issubdtype(a.dtype, np.integer):
+        raise TypeError(f"action must hold integers; got dtype {a.dtype}")
+    if a.shape != (SIDE,):
+        raise ValueError(f"action must have shape ({SIDE},); got {a.shape}")
+    out = (a < -1) | (a >= UNITS)
+    if out.any():
+        i = int(np.argmax(out))
+        raise ValueError(f"action[{i}] = {a[i]} is not a slot in -1..{UNITS - 1} "
+                         f"(the order of friendly unit {i})")
+    return a.astype(np.int64).reshape(1, SIDE)
