@@ -159,11 +159,25 @@ def load_map(source: Mapping[str, Any] | str | Path) -> BattleMap:
     """Build a custom map from a dict or a JSON file (format in the module docstring).
 
     Raises:
-        ValueError: naming the missing, unknown or bad field, or the bad unit.
+        FileNotFoundError: if the file does not exist.
+        ValueError: naming the missing, unknown or bad field, or the bad unit; for
+            a file, also its path, and a file that is not UTF-8 JSON is an error
+            naming the path.
     """
-    if isinstance(source, str | Path):
+    if not isinstance(source, str | Path):
+        return _build_map(source)
+    try:
         with open(source, encoding="utf-8") as fh:
-            source = json.load(fh)
+            spec = json.load(fh)
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"map file {source}: not valid JSON ({exc})") from exc
+    try:
+        return _build_map(spec)
+    except ValueError as exc:
+        raise ValueError(f"map file {source}: {exc}") from exc
+
+
+def _build_map(source: Any) -> BattleMap:
     if not isinstance(source, Mapping):
         raise ValueError(f"a map must be a JSON object / dict; got {type(source).__name__}")
     required = {"width", "height", "friends", "enemies"}

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -66,3 +67,26 @@ def test_missing_field_and_unknown_name():
         cb.load_map({"width": 4, "height": 4, "friends": [[0, 0]]})
     with pytest.raises(ValueError, match="unknown map 'map3'"):
         cb.get_map("map3")
+
+
+def test_a_broken_map_file_is_named(tmp_path):
+    broken = tmp_path / "broken.json"
+    broken.write_text('{"width": 12, "height":')
+    for call in (cb.load_map, cb.get_map, lambda p: cb.BattleEnv(map=str(p))):
+        with pytest.raises(ValueError, match=re.escape(f"map file {broken}: not valid JSON")):
+            call(broken)
+    latin = tmp_path / "latin.json"
+    latin.write_bytes('{"name": "caf\xe9"}'.encode("latin-1"))
+    with pytest.raises(ValueError, match=re.escape(f"map file {latin}: not valid JSON")):
+        cb.load_map(latin)
+    wide = tmp_path / "wide.json"
+    wide.write_text(json.dumps({"width": 1, "height": 3, "friends": [[0, 1]],
+                                "enemies": [[0, 2]]}))
+    with pytest.raises(ValueError, match=re.escape(f"map file {wide}: map 'custom': width")):
+        cb.load_map(wide)
+    short = tmp_path / "short.json"
+    short.write_text("[1, 2]")
+    with pytest.raises(ValueError, match=re.escape(f"map file {short}: a map must be a JSON")):
+        cb.load_map(short)
+    with pytest.raises(FileNotFoundError, match=r"missing\.json"):
+        cb.load_map(tmp_path / "missing.json")
