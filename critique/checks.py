@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import numbers
-from typing import Any, TypeVar
+from typing import Any, TypeVar, cast
 
 __all__ = ["instance", "nonnegative", "positive_int", "real"]
 
@@ -46,4 +46,4 @@ def instance(name: str, value: Any, cls: type[T], *, optional: bool = False) -> 
     if not isinstance(value, cls) and not (optional and value is None):
         raise TypeError(f"{name} must be a {cls.__name__}{' or None' if optional else ''}; "
                         f"got {type(value).__name__}")
-    return value
+    return cast(T, value)

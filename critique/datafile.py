@@ -19,7 +19,7 @@ import json
 import os
 import stat
 from pathlib import Path
-from typing import BinaryIO
+from typing import Any, BinaryIO
 
 import numpy as np
 
@@ -34,8 +34,9 @@ def write_arrays(path: str | os.PathLike, kind: str, arrays: dict[str, np.ndarra
     """Write ``arrays`` and the schema of ``kind`` to ``path`` atomically; returns the path."""
     path = Path(path)
     schema = json.dumps({"kind": kind, "schema_version": SCHEMA_VERSION})
+    members: dict[str, Any] = {"__schema__": np.array(schema), **arrays}  # schema first
     with atomic_write(path, fsync=True) as fh:
-        np.savez(fh, __schema__=np.array(schema), **arrays)
+        np.savez(fh, **members)
     return path
 
 

@@ -142,12 +142,12 @@ class BattleEnv(gym.Env):
 def _check_settings(cycle_limit: Any, kill_bonus: Any) -> None:
     if isinstance(cycle_limit, bool) or not isinstance(cycle_limit, numbers.Integral):
         raise TypeError(f"cycle_limit must be an integer; got {type(cycle_limit).__name__}")
-    if cycle_limit <= 0 or cycle_limit % DECISION_CYCLES:
+    if int(cycle_limit) <= 0 or int(cycle_limit) % DECISION_CYCLES:
         raise ValueError(f"cycle_limit must be a positive multiple of {DECISION_CYCLES}; "
                          f"got {cycle_limit}")
     if isinstance(kill_bonus, bool) or not isinstance(kill_bonus, numbers.Real):
         raise TypeError(f"kill_bonus must be a real number; got {type(kill_bonus).__name__}")
-    if not (math.isfinite(kill_bonus) and kill_bonus >= 0):
+    if not (math.isfinite(float(kill_bonus)) and float(kill_bonus) >= 0):
         raise ValueError(f"kill_bonus must be a finite number >= 0; got {kill_bonus}")
 
 
