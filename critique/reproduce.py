@@ -2,8 +2,14 @@
 
 Executes every ``notebooks/NN_topic.ipynb`` in place with nbclient, in full mode
 (``QUICK = False``), so the committed notebooks carry the outputs of a full run;
-the notebooks write ``figures/`` and ``data/results/``. Prints what it ran and
-how long each step took.
+the notebooks write ``figures/`` and ``data/results/``. Then ``docs/results.md``
+(and the reference-score block of ``docs/battle.md``) is rendered from the new
+tables by :func:`critique.report.write_results_md`. Prints what it ran and how
+long each step took.
+
+``OUT_DIR`` is injected relative to the notebook (``".."``: the notebooks run with
+their own folder as the working directory), so the committed notebooks hold no
+path of the machine that ran them.
 
 Parameters are injected as papermill does: a new cell, tagged
 ``injected-parameters``, right after the cell tagged ``parameters``.
@@ -12,6 +18,7 @@ Parameters are injected as papermill does: a new cell, tagged
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -58,6 +65,11 @@ def execute_notebook(path: Path, out: Path, parameters: dict, timeout: int = 360
     return time.perf_counter() - start
 
 
+def out_dir_for(notebook: Path, root: Path = ROOT) -> str:
+    """The ``OUT_DIR`` to inject: ``root`` relative to ``notebook``'s folder (``".."``)."""
+    return Path(os.path.relpath(root, notebook.parent)).as_posix()
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m critique.reproduce", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -73,10 +85,17 @@ def main(argv: list[str] | None = None) -> int:
     for path in notebooks:
         print(f"executing {path.relative_to(ROOT)} ...", flush=True)
         seconds = execute_notebook(path, path, {"QUICK": args.quick, "SEED": args.seed,
-                                                "OUT_DIR": str(ROOT)})
+                                                "OUT_DIR": out_dir_for(path)})
         total += seconds
         print(f"  done in {seconds:.1f} s", flush=True)
     print(f"make reproduce: executed {len(notebooks)} notebook(s) in {total:.1f} s")
+    if args.quick:
+        print("QUICK run: docs/results.md left as it is (it shows the full tables)")
+    else:
+        from critique.report import write_results_md
+
+        written = write_results_md(ROOT / "data" / "results", ROOT / "docs")
+        print("rendered " + ", ".join(str(p.relative_to(ROOT)) for p in written))
     return 0
 
 

@@ -1,0 +1,255 @@
+"""``docs/results.md``: the result tables rendered from ``data/results/*.csv``.
+
+``make reproduce`` calls :func:`write_results_md` after the notebooks have written
+their tables, so the document is generated, never copied by hand. The prose lives
+in a hand-written template (``docs/results.template.md``) whose ``{{ name }}``
+lines are replaced by the tables of :func:`result_tables`. The reference scores of
+the battle domain are a marked block of ``docs/battle.md``
+(``<!-- begin generated: reference_scores -->`` ... ``<!-- end generated -->``),
+refreshed by the same call. ``tests/test_docs.py`` checks that both committed
+files equal what these functions render from the committed CSVs.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import pandas as pd
+
+from critique import paper
+from critique.atomic import write_text
+
+__all__ = ["fill_template", "markdown_table", "reference_scores_markdown", "result_tables",
+           "results_markdown", "update_block", "write_results_md"]
+
+ROOT = Path(__file__).resolve().parent.parent
+TEMPLATE = ROOT / "docs" / "results.template.md"
+_PLACEHOLDER = re.compile(r"^\{\{ *([a-z0-9_]+) *\}\}$", re.MULTILINE)
+_POLICY_NAMES = {"random": "random (theta = 0)", "random_enemies": "random over enemies",
+                 "builtin": "built-in", "focus_fire": "focus fire",
+                 "focus_fire_naive": "focus fire, naive"}
+
+
+def markdown_table(header: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
+    """A GitHub markdown table (no trailing newline); cells are ``str()``-ed, ``|`` escaped.
+
+    Raises:
+        ValueError: if a row's length differs from the header's.
+    """
+    for i, row in enumerate(rows):
+        if len(row) != len(header):
+            raise ValueError(f"row {i} has {len(row)} cells; the header has {len(header)}")
+    def line(cells: Sequence[object]) -> str:
+        return "| " + " | ".join(str(c).replace("|", "\\|") for c in cells) + " |"
+
+    return "\n".join([line(header), "|" + " --- |" * len(header), *map(line, rows)])
+
+
+def _f(x: float, digits: int = 1, sign: bool = False) -> str:
+    return f"{x:+.{digits}f}" if sign else f"{x:.{digits}f}"
+
+
+def _ci(low: float, high: float, digits: int = 1, sign: bool = False) -> str:
+    return f"[{_f(low, digits, sign)}, {_f(high, digits, sign)}]"
+
+
+def _read(results_dir: Path, name: str, **kw) -> pd.DataFrame:
+    path = results_dir / f"{name}.csv"
+    if not path.is_file():
+        raise ValueError(f"results_dir: {path} is missing (run `make reproduce`)")
+    return pd.read_csv(path, **kw)
+
+
+def reference_scores_markdown(results_dir: str | Path) -> str:
+    """The reference-policy table of ``docs/battle.md`` from ``reference_scores.csv``."""
+    ref = _read(Path(results_dir), "reference_scores")
+    rows = [(r["map"], _POLICY_NAMES.get(r["policy"], r["policy"]), _f(r["mean"], 1, True),
+             _ci(r["ci_low"], r["ci_high"], 1, True), f"{r['wins']:.3f}", f"{r['timeouts']:g}",
+             _f(r["steps"]), _f(r["return"], 1, True)) for _, r in ref.iterrows()]
+    return markdown_table(("map", "policy", "mean score", "95% CI", "wins", "timeouts", "steps",
+                           "return"), rows)
+
+
+def _table1(d: Path) -> str:
+    t = _read(d, "table1_table")
+    episodes = [c for c in t.columns if c not in ("map", "user", "percent")]
+    rows = [(r["map"], r["user"], r["percent"], *(_f(r[e]) for e in episodes))
+            for _, r in t.iterrows()]
+    return markdown_table(("map", "user", "%C", *episodes), rows)
+
+
+def _table1_findings(d: Path) -> str:
+    f = _read(d, "table1_findings")
+    rows = [(i + 1, r.finding, "holds" if r.holds else "**does not hold**", r.evidence)
+            for i, r in enumerate(f.itertuples())]
+    return markdown_table(("#", "finding (the paper's)", "ours", "evidence"), rows)
+
+
+def _table1_rl_500(d: Path) -> str:
+    long = _read(d, "table1_rl_long")
+    rows = []
+    for name, g in long.groupby("map"):
+        for episodes in (100, int(g.episodes.max())):
+            r = g[g.episodes == episodes].iloc[0]
+            rows.append((name, episodes, _f(r["mean"], 1, True), _ci(r.ci_low, r.ci_high),
+                         _f(paper.RL_500[name], 1, True) if episodes == 500 else ""))
+    return markdown_table(("map", "episodes", "pure RL (mean of 5 runs)", "95% CI", "the paper"),
+                          rows)
+
+
+def _table1_work(d: Path) -> str:
+    w = _read(d, "table1_work")
+    rows = [(r.phase, r.tasks, f"{r.fits:,}") for r in w.itertuples()]
+    rows.append(("all", int(w.tasks.sum()), f"{int(w.fits.sum()):,}"))
+    return markdown_table(("phase", "tasks", "fits"), rows)
+
+
+def _levels(table: pd.DataFrame) -> str:
+    header = ["level", *(f"{m} {s}" for m, s in table.columns)]
+    rows = [(level, *table.loc[level]) for level in table.index]
+    return markdown_table(header, rows)
+
+
+def _table2(name: str) -> Callable[[Path], str]:
+    def render(d: Path) -> str:
+        return _levels(_read(d, name, header=[0, 1], index_col=0))
+    return render
+
+
+def _table2_effort(d: Path) -> str:
+    rows = []
+    for tag, label in (("table2", "captive"), ("table2_not_captive", "not captive")):
+        p = _read(d, f"{tag}_participants")
+        for system, g in p.groupby("system", sort=False):
+            rows.append((label, system, _f(g.labels.mean()), _f(g.episodes.mean()),
+                         _f(g.stages.mean())))
+    return markdown_table(("users", "system", "labels", "practice episodes", "stages"), rows)
+
+
+def _paired(frame: pd.DataFrame, keys: Sequence[str]) -> str:
+    rows = [(*(r[k] for k in keys), _f(r["mean"], 1, True), _ci(r.ci_low, r.ci_high, 1, True),
+             r.n) for _, r in frame.iterrows()]
+    return markdown_table((*keys, "paired difference", "95% CI", "collections"), rows)
+
+
+def _user_model_variants(d: Path) -> str:
+    scores = _read(d, "user_model_variants").groupby("model", sort=False).score.mean()
+    paired = _read(d, "user_model_variants_paired").set_index("model")
+    rows = []
+    for model, mean in scores.items():
+        if model in paired.index:
+            r = paired.loc[model]
+            diff, ci = _f(r["mean"], 1, True), _ci(r.ci_low, r.ci_high, 1, True)
+        else:
+            diff, ci = "(baseline)", ""
+        rows.append((model, _f(mean, 1, True), diff, ci))
+    return markdown_table(("assumed user model", "mean score", "minus the paper's model", "95% CI"),
+                          rows)
+
+
+def _misspecification(d: Path) -> str:
+    m = _read(d, "misspecification_paired")
+    out = []
+    for noise, g in m.groupby("true_noise"):
+        rates = g.model.str.split(",")
+        g = g.assign(eps_plus=rates.str[0], eps_minus=rates.str[1])
+        minus = sorted(set(g.eps_minus) | {"0.0"})
+        cells = {(r.eps_plus, r.eps_minus):
+                 _f(r.mean, 1, True) + ("*" if r.ci_low > 0 or r.ci_high < 0 else "")
+                 for r in g.itertuples()}
+        rows = [(p, *(cells.get((p, q), "0 (baseline)") for q in minus))
+                for p in sorted(set(g.eps_plus) | {"0.0"})]
+        out.append(f"True noise {noise:g}:\n\n"
+                   + markdown_table(("assumed eps+ \\ eps-", *minus), rows))
+    return "\n\n".join(out)
+
+
+def _naive_vs_all_synthetic(d: Path) -> str:
+    s = _read(d, "naive_vs_all_synthetic")
+    means = s.groupby(["p_single", "noise", "method"]).mass.mean().unstack("method")
+    methods = list(means.columns)
+    rows = [(f"{p:g}", f"{n:g}", *(f"{v:.3f}" for v in means.loc[(p, n)]))
+            for p, n in means.index]
+    return markdown_table(("p_single", "noise", *methods), rows)
+
+
+def _naive_vs_all_battle(d: Path) -> str:
+    return _paired(_read(d, "naive_vs_all_battle_paired"), ("noise", "method"))
+
+
+def _lambda_stability(d: Path) -> str:
+    h = _read(d, "lambda_stability")
+    h = h.assign(away=h.critique_loss_after > h.critique_loss_before, high=h["lambda"] > 0.55)
+    rows = [(user, len(g), int(g.away.sum()), _f(g["lambda"].mean(), 2))
+            for user, g in h.groupby("user")]
+    rows += [(f"all, lambda {'>' if high else '<='} 0.55", len(g), int(g.away.sum()), "")
+             for high, g in h.groupby("high")]
+    return markdown_table(("stages of", "stages", "moved away from the critiques",
+                           "mean chosen lambda"), rows)
+
+
+_TABLES: dict[str, Callable[[Path], str]] = {
+    "table1": _table1, "table1_findings": _table1_findings, "table1_rl_500": _table1_rl_500,
+    "table1_work": _table1_work, "table2": _table2("table2_table"),
+    "table2_paper": lambda d: _levels(paper.table2()),
+    "table2_not_captive": _table2("table2_not_captive_table"), "table2_effort": _table2_effort,
+    "user_model_variants": _user_model_variants, "misspecification": _misspecification,
+    "naive_vs_all_synthetic": _naive_vs_all_synthetic,
+    "naive_vs_all_battle": _naive_vs_all_battle, "lambda_stability": _lambda_stability,
+    "reference_scores": reference_scores_markdown,
+}
+
+
+def result_tables(results_dir: str | Path) -> dict[str, str]:
+    """Every generated table, by placeholder name, rendered from ``results_dir``'s CSVs."""
+    d = Path(results_dir)
+    return {name: render(d) for name, render in _TABLES.items()}
+
+
+def fill_template(template: str, tables: dict[str, str]) -> str:
+    """Replace every ``{{ name }}`` line of ``template`` by ``tables[name]``.
+
+    Raises:
+        ValueError: naming a placeholder that ``tables`` does not have.
+    """
+    unknown = sorted(set(_PLACEHOLDER.findall(template)) - set(tables))
+    if unknown:
+        raise ValueError(f"template: unknown placeholder(s) {unknown}; known: {sorted(tables)}")
+    return _PLACEHOLDER.sub(lambda m: tables[m.group(1)], template)
+
+
+def results_markdown(results_dir: str | Path, template: str | Path = TEMPLATE) -> str:
+    """``docs/results.md`` as rendered from ``results_dir`` (``data/results``) and ``template``."""
+    return fill_template(Path(template).read_text(), result_tables(results_dir))
+
+
+def update_block(text: str, name: str, content: str) -> str:
+    """Replace the marked block ``name`` of ``text`` by ``content``.
+
+    Raises:
+        ValueError: if ``text`` does not hold exactly one such block.
+    """
+    begin, end = f"<!-- begin generated: {name} -->\n", "<!-- end generated -->"
+    start = text.find(begin)
+    stop = text.find(end, start + len(begin)) if start >= 0 else -1
+    if start < 0 or stop < 0 or text.count(begin) != 1:
+        raise ValueError(f"text must hold exactly one block {begin.strip()} ... {end}")
+    return text[:start + len(begin)] + content + "\n" + text[stop:]
+
+
+def write_results_md(results_dir: str | Path = ROOT / "data" / "results",
+                     docs_dir: str | Path = ROOT / "docs") -> list[Path]:
+    """Write ``docs/results.md`` and refresh the reference-score block of ``docs/battle.md``.
+
+    Returns:
+        The two paths written.
+    """
+    docs = Path(docs_dir)
+    results = docs / "results.md"
+    write_text(results, results_markdown(results_dir, docs / "results.template.md"))
+    battle = docs / "battle.md"
+    write_text(battle, update_block(battle.read_text(), "reference_scores",
+                                    reference_scores_markdown(results_dir)))
+    return [results, battle]
