@@ -1,4 +1,5 @@
-"""`make bench`: run every benchmark on one core and write benchmarks/results.json.
+"""`make bench`: run every benchmark on one core, write benchmarks/results.json and
+render benchmarks/README.md from it (``benchmarks/report.py``).
 
 BLAS threads are pinned to 1 before numpy is imported, so the figures are
 per-core figures whatever the machine.
@@ -41,6 +42,9 @@ def main() -> None:
                 if isinstance(v, float):
                     print(f"{name:17s} {key + (' ' + sub if sub else ''):40s} {v:12.4g}")
     print(f"written {HERE / 'results.json'}")
+    from report import write_readme
+
+    print(f"written {write_readme(HERE)}")
 
 
 if __name__ == "__main__":

@@ -1,0 +1,185 @@
+"""``benchmarks/README.md``: the benchmark tables rendered from ``results.json``.
+
+``make bench`` (``benchmarks/run.py``) calls :func:`write_readme` right after it
+has written ``results.json``; the prose (what the figures mean, the read floor,
+the float32 trial, the noise of the VM) is the hand-written template
+``README.template.md``, whose ``{{ name }}`` lines become the tables of
+:func:`tables`. ``float32_trial.json`` and ``optimizer_agreement.json``, written
+by their own scripts, are rendered too when present.
+
+Also a script: ``python benchmarks/report.py`` renders the README from the
+committed JSON files without running anything.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+HERE = Path(__file__).resolve().parent
+if str(HERE.parent) not in sys.path:  # run as a script from a checkout
+    sys.path.insert(0, str(HERE.parent))
+
+from critique.atomic import write_text  # noqa: E402
+from critique.report import fill_template, markdown_table  # noqa: E402
+
+__all__ = ["BATTLE_TARGETS", "render", "tables", "write_readme"]
+
+BATTLE_TARGETS = {"steps_per_s_batch_1024": 100_000, "env_step_ms": 1.0}
+"""The battle simulator's targets (at least / at most), from the foundation issue."""
+
+
+def _verdict(value: float, target: float | None, unit: str = "", at_most: bool = True) -> str:
+    if target is None:
+        return ""
+    ok = value <= target if at_most else value >= target
+    bound = "<=" if at_most else ">="
+    return f"{bound} {target:,g}{unit}: " + ("met" if ok else "**not met**")
+
+
+def _core(core: dict[str, Any]) -> str:
+    t = core.get("targets", {})
+    ms = 1000.0
+    rows = [
+        ("one value-and-gradient of `combined_objective` at `theta = 0` (all importance "
+         "weights equal)",
+         f"{core['value_and_grad_s'] * ms:.1f} ms ({core['value_and_grad_in_feature_passes']:.1f} "
+         f"feature passes of {core['one_feature_pass_s'] * ms:.2f} ms)",
+         _verdict(core["value_and_grad_s"] * ms, t["value_and_grad_s"] * ms if "value_and_grad_s"
+                  in t else None, " ms")),
+        ("the same at the cold fit's optimum (weights collapsed)",
+         f"{core['value_and_grad_at_cold_fit_optimum_s'] * ms:.1f} ms", ""),
+        ("one pass of the logits over the features (compiled)",
+         f"{core['one_feature_pass_s'] * ms:.2f} ms", ""),
+        ("the same with numpy's BLAS matrix-vector product",
+         f"{core['one_feature_pass_blas_s'] * ms:.2f} ms", ""),
+        ("reading the features once and nothing else (a compiled sum)",
+         f"{core['one_feature_read_s'] * ms:.2f} ms", ""),
+        ("one cold `fit` at lambda = 0.5",
+         f"{core['cold_fit_s']:.2f} s ({core['cold_fit_iterations']} iterations, "
+         f"{core['cold_fit_evaluations']} evaluations)",
+         _verdict(core["cold_fit_s"], t.get("cold_fit_s"), " s")),
+        ("the cold fit's evaluations times that read (the read floor)",
+         f"{core['cold_fit_read_floor_s']:.2f} s", ""),
+        ("sweep over the 11 lambdas, warm-started",
+         f"{core['sweep_11_lambdas_s']:.2f} s ({core['sweep_iterations']} iterations)",
+         _verdict(core["sweep_11_lambdas_s"], t.get("sweep_11_lambdas_s"), " s")),
+    ]
+    return markdown_table(("measurement (median)", "measured", "target"), rows)
+
+
+def _workload(core: dict[str, Any]) -> str:
+    w = core["workload"]
+    return (f"{w['trajectories']} trajectories, {w['decisions']:,} decisions, A = {w['actions']}, "
+            f"d = {w['features']}, {w['feature_bytes'] / 1e6:.0f} MB of features, "
+            f"{w['critique_states']} critique states")
+
+
+def _battle(b: dict[str, Any]) -> str:
+    steps = "battle-steps/s"
+    rows = [(f"{steps}, batch 1", f"{b['steps_per_s_batch_1']:,.0f}", ""),
+            (f"{steps}, batch 64", f"{b['steps_per_s_batch_64']:,.0f}", ""),
+            (f"{steps}, batch 1024", f"{b['steps_per_s_batch_1024']:,.0f}",
+             _verdict(b["steps_per_s_batch_1024"], BATTLE_TARGETS["steps_per_s_batch_1024"],
+                      at_most=False)),
+            ("engine alone (no features), batch 1024",
+             f"{b['engine_only_steps_per_s_batch_1024']:,.0f}", ""),
+            ("`simulate` (uniform policy, sampling, bookkeeping), batch 256",
+             f"{b['simulate_steps_per_s_batch_256']:,.0f}", ""),
+            ("one `BattleEnv.step`", f"{b['env_step_ms']:.2f} ms",
+             _verdict(b["env_step_ms"], BATTLE_TARGETS["env_step_ms"], " ms"))]
+    return markdown_table(("measurement", "measured", "target"), rows)
+
+
+def _experiments(e: dict[str, Any]) -> str:
+    t = e.get("targets", {})
+    names = {"table1_quick": ("`python -m critique table1 --quick --workers 2`",
+                              t.get("table1_quick_s")),
+             "rl_500_episodes_one_core": ("pure RL for 500 episodes (one run, one core)", None),
+             "table1_full": ("`python -m critique table1 --workers 2` (full: 5 runs, "
+                             "100 episodes, 500-episode RL)", t.get("table1_full_s"))}
+    rows = []
+    for key, (label, target) in names.items():
+        if key in e:
+            r = e[key]
+            minutes = f" ({r['wall_s'] / 60:.1f} min)" if r["wall_s"] > 120 else ""
+            rows.append((label, f"{r['wall_s']:.1f} s{minutes}",
+                         f"{r['fits']:,}", f"{r['fits_per_s']:.1f}",
+                         _verdict(r["wall_s"], target, " s")))
+    if "table1_full" not in e:
+        rows.append(("full Table 1", "not run (`make bench-full` runs it)", "", "", ""))
+    return markdown_table(("measurement", "wall time", "fits", "fits/s", "target"), rows)
+
+
+def _float32(trial: dict[str, Any] | None) -> str:
+    if not trial:
+        return "(`float32_trial.json` is missing: run `benchmarks/float32_trial.py`.)"
+    rows = []
+    for i, r in enumerate(trial["rounds"]):
+        for dtype in ("float64", "float32"):
+            x = r[dtype]
+            rows.append((i + 1, dtype, f"{x['read_s'] * 1000:.2f} ms",
+                         f"{x['logit_pass_s'] * 1000:.2f} ms", f"{x['cold_fit_s']:.2f} s",
+                         x["iterations"], x["evaluations"], f"{x['value']:.6f}"))
+    s = trial["summary"]
+    return (markdown_table(("round", "features", "read", "logit pass", "cold fit", "iterations",
+                            "evaluations", "J_lambda"), rows)
+            + f"\n\n`J_lambda` differs by {abs(s['value_difference']):.1e}, `theta` by at most "
+              f"{s['theta_max_abs_difference']:.1e}.")
+
+
+def _agreement(a: dict[str, Any] | None) -> str:
+    if not a:
+        return "(`optimizer_agreement.json` is missing: run `benchmarks/optimizer_agreement.py`.)"
+    rows = []
+    for key, label in (("consistent", "labels that agree with a hidden linear scorer"),
+                       ("random_labels", "labels drawn at random")):
+        r = a[key]
+        rows.append((label, r["sets"], r["agree"], r["ccp_lower"], r["fit_lower"],
+                     len(r.get("not_converged_sets", []))))
+    return markdown_table(("label sets", "sets", "same loss", "CCP lower", "`fit` lower",
+                           "L-BFGS-B not converged"), rows)
+
+
+def tables(results: dict[str, Any], float32: dict[str, Any] | None = None,
+           agreement: dict[str, Any] | None = None) -> dict[str, str]:
+    """Every table of the README, by placeholder name."""
+    core = results["bench_core"]
+    machine = (f"Python {results['python']}, numpy {results['numpy']}, {results['machine']}, "
+               f"{results['cpus']} CPUs, {results['threads']} BLAS thread")
+    return {"machine": machine, "core_workload": _workload(core), "core": _core(core),
+            "battle": _battle(results["bench_battle"]),
+            "experiments": _experiments(results["bench_experiments"]),
+            "float32": _float32(float32), "agreement": _agreement(agreement)}
+
+
+def render(results: dict[str, Any], float32: dict[str, Any] | None = None,
+           agreement: dict[str, Any] | None = None,
+           template: str | Path = HERE / "README.template.md") -> str:
+    """``benchmarks/README.md`` from ``results`` (``results.json``) and the template."""
+    return fill_template(Path(template).read_text(), tables(results, float32, agreement))
+
+
+def _load(path: Path) -> dict[str, Any] | None:
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def write_readme(folder: str | Path = HERE) -> Path:
+    """Render ``<folder>/README.md`` from the JSON files of ``folder``.
+
+    Raises:
+        ValueError: if ``<folder>/results.json`` is missing.
+    """
+    folder = Path(folder)
+    results = _load(folder / "results.json")
+    if results is None:
+        raise ValueError(f"folder: {folder / 'results.json'} is missing (run `make bench`)")
+    text = render(results, _load(folder / "float32_trial.json"),
+                  _load(folder / "optimizer_agreement.json"), HERE / "README.template.md")
+    return write_text(folder / "README.md", text)
+
+
+if __name__ == "__main__":
+    print(f"written {write_readme().relative_to(HERE.parent)}")
