@@ -16,13 +16,36 @@ import pandas as pd
 
 from critique.atomic import atomic_write
 
-__all__ = ["FIGURES", "plot_learning_curves", "plot_levels", "save_figure"]
+__all__ = ["FIGURES", "SavedPaths", "plot_learning_curves", "plot_levels", "save_figure"]
 
 FIGURES = Path(__file__).resolve().parent.parent / "figures"
 
 
-def save_figure(fig: plt.Figure, name: str, out_dir: str | Path | None = None) -> list[Path]:
+class SavedPaths(list[Path]):
+    """The paths :func:`save_figure` wrote: a list of ``Path`` that can show itself
+    relative to a folder (the notebooks show ``save_figure(...).relative_to(OUT)``,
+    so that their outputs name no folder of the machine that ran them)."""
+
+    def relative_to(self, root: str | Path) -> list[str]:
+        """The paths relative to ``root``, as POSIX strings.
+
+        Raises:
+            ValueError: if a path is not inside ``root``.
+        """
+        out = []
+        for p in self:
+            try:
+                out.append(Path(p).relative_to(root).as_posix())
+            except ValueError:
+                raise ValueError(f"root: {p} is not inside {root}") from None
+        return out
+
+
+def save_figure(fig: plt.Figure, name: str, out_dir: str | Path | None = None) -> SavedPaths:
     """Write ``fig`` as ``<out_dir>/<name>.png`` and ``.svg`` (default ``figures/``).
+
+    Returns:
+        The two paths (``.relative_to(root)`` gives them relative to ``root``).
 
     Raises:
         ValueError: if ``name`` is not a plain file stem (letters, digits, ``_``, ``-``).
@@ -31,7 +54,7 @@ def save_figure(fig: plt.Figure, name: str, out_dir: str | Path | None = None) -
         raise ValueError(f"figure name must be a plain file stem; got {name!r}")
     out = Path(out_dir) if out_dir is not None else FIGURES
     out.mkdir(parents=True, exist_ok=True)
-    paths = []
+    paths = SavedPaths()
     with mpl.rc_context({"svg.hashsalt": name}):
         for ext, meta in (("png", {"Software": None}), ("svg", {"Date": None})):
             path = out / f"{name}.{ext}"
