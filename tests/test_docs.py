@@ -1,0 +1,193 @@
+"""The documents stay true: the README's tour runs, the generated documents equal what
+their renderers make of the committed data, and nothing committed names a path of the
+machine that made it or a file outside the repository."""
+
+import json
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import nbformat
+import pytest
+
+from critique import report
+from critique.plots import SavedPaths
+from critique.reproduce import execute_notebook, out_dir_for
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "benchmarks"))
+import report as bench_report  # noqa: E402  (benchmarks/report.py)
+
+ABSOLUTE = re.compile(r"(?:^|[^A-Za-z0-9_.])(/(?:work|tmp|home|root|Users)/[A-Za-z0-9_.-]+)",
+                      re.MULTILINE)
+OUTSIDE = re.compile("|".join([r"\.\./" + "shared", "/work/" + "shared", "DESIGN" + r"\.md"]))
+
+
+def tracked(*suffixes: str) -> list[Path]:
+    files = subprocess.run(["git", "ls-files"], cwd=ROOT, check=True, capture_output=True,
+                           text=True).stdout.split()
+    return [ROOT / f for f in files if f.endswith(suffixes) and (ROOT / f).is_file()]
+
+
+def absolute_paths(text: str) -> list[str]:
+    return [m.group(1) for m in ABSOLUTE.finditer(text)]
+
+
+def python_blocks(markdown: str, section: str) -> list[str]:
+    body = markdown.split(f"## {section}\n", 1)[1].split("\n## ", 1)[0]
+    return re.findall(r"```python\n(.*?)```", body, flags=re.DOTALL)
+
+
+# --- the README -------------------------------------------------------------------------
+
+def test_readme_is_at_most_10_kb():
+    assert len((ROOT / "README.md").read_bytes()) <= 10_000
+
+
+def test_readme_tour_runs(capsys):
+    blocks = python_blocks((ROOT / "README.md").read_text(), "A five-minute tour")
+    assert len(blocks) == 1
+    namespace: dict = {}
+    exec(compile(blocks[0], "README.md tour", "exec"), namespace)
+    out = capsys.readouterr().out
+    assert "labels" in out and "best_value" in out
+    assert len(namespace["session"].frame()) == 1
+    assert namespace["critiques"].n_labels > 0
+
+
+def test_readme_links_exist():
+    text = (ROOT / "README.md").read_text()
+    for target in re.findall(r"\]\(([^)#]+)(?:#[^)]*)?\)", text):
+        if "://" not in target:
+            assert (ROOT / target).exists(), target
+
+
+# --- generated documents are in step with their data ------------------------------------
+
+def test_results_md_is_what_the_committed_csvs_render():
+    expected = report.results_markdown(ROOT / "data" / "results",
+                                       ROOT / "docs" / "results.template.md")
+    assert (ROOT / "docs" / "results.md").read_text() == expected, "run make reproduce"
+
+
+def test_battle_md_reference_block_is_what_the_csv_renders():
+    text = (ROOT / "docs" / "battle.md").read_text()
+    table = report.reference_scores_markdown(ROOT / "data" / "results")
+    assert report.update_block(text, "reference_scores", table) == text
+    assert table in text
+
+
+def test_benchmarks_readme_is_what_results_json_renders():
+    here = ROOT / "benchmarks"
+    load = lambda name: json.loads((here / name).read_text())  # noqa: E731
+    expected = bench_report.render(load("results.json"), load("float32_trial.json"),
+                                   load("optimizer_agreement.json"))
+    assert (here / "README.md").read_text() == expected, "run benchmarks/report.py"
+
+
+def test_the_27_features_and_reference_scores_live_only_in_battle_md():
+    for path in tracked(".md"):
+        text = path.read_text()
+        if path.name != "battle.md":
+            assert "weak_target_in_range" not in text, path
+            assert "| map1 | focus fire |" not in text, path
+
+
+def test_generated_tables_move_with_the_csv(tmp_path):
+    results = tmp_path / "results"
+    shutil.copytree(ROOT / "data" / "results", results)
+    csv = results / "table1_table.csv"
+    csv.write_text(csv.read_text().replace("-269.04", "-111.04", 1))
+    text = report.results_markdown(results, ROOT / "docs" / "results.template.md")
+    assert "| map1 | RL | 0 | -111.0 |" in text
+    assert text != (ROOT / "docs" / "results.md").read_text()
+
+
+def test_write_results_md_writes_both_documents(tmp_path):
+    docs = tmp_path / "docs"
+    shutil.copytree(ROOT / "docs", docs)
+    battle = docs / "battle.md"
+    battle.write_text(report.update_block(battle.read_text(), "reference_scores", "stale"))
+    (docs / "results.md").write_text("stale")
+    written = report.write_results_md(ROOT / "data" / "results", docs)
+    assert written == [docs / "results.md", battle]
+    assert battle.read_text() == (ROOT / "docs" / "battle.md").read_text()
+    assert (docs / "results.md").read_text() == (ROOT / "docs" / "results.md").read_text()
+
+
+def test_report_rejects_bad_input(tmp_path):
+    with pytest.raises(ValueError, match="row 0 has 1 cells"):
+        report.markdown_table(("a", "b"), [("x",)])
+    with pytest.raises(ValueError, match=r"unknown placeholder.*nope"):
+        report.fill_template("x\n{{ nope }}\n", {"table1": ""})
+    with pytest.raises(ValueError, match="exactly one block"):
+        report.update_block("no block here", "reference_scores", "")
+    with pytest.raises(ValueError, match=r"results_dir: .*reference_scores.csv is missing"):
+        report.reference_scores_markdown(tmp_path)
+    with pytest.raises(ValueError, match=r"folder: .*results.json is missing"):
+        bench_report.write_readme(tmp_path)
+
+
+def test_markdown_cells_escape_the_pipe():
+    assert report.markdown_table(("x",), [("|T|",)]).splitlines()[-1] == r"| \|T\| |"
+
+
+# --- no path of the machine, nothing outside the repository -----------------------------
+
+def test_the_absolute_path_check_finds_paths():
+    assert absolute_paths("OUT_DIR = '/work/main'\n") == ["/work/main"]
+    assert absolute_paths('"[PosixPath(\'/tmp/pytest-1/figures/a.png\')]"') == ["/tmp/pytest-1"]
+    assert absolute_paths("/home/u/x\n") == ["/home/u"]
+    assert absolute_paths("OUT_DIR = '..'; figures/a.png; data/results/x.csv; a/tmp/b") == []
+
+
+def test_no_committed_notebook_or_result_holds_an_absolute_path():
+    """Fails until `make reproduce` has re-executed the notebooks with a relative OUT_DIR."""
+    found = {}
+    for path in tracked(".ipynb", ".csv", ".json", ".md"):
+        hits = absolute_paths(path.read_text(errors="replace"))
+        if hits:
+            found[str(path.relative_to(ROOT))] = sorted(set(hits))
+    assert not found, found
+
+
+def test_nothing_refers_outside_the_repository():
+    this = Path(__file__).resolve()
+    found = [str(p.relative_to(ROOT)) for p in tracked(".py", ".md", ".ipynb", ".toml", ".txt",
+                                                       ".json", ".cfg", "Makefile")
+             if p.resolve() != this and OUTSIDE.search(p.read_text(errors="replace"))]
+    assert not found, found
+
+
+def test_reproduce_injects_out_dir_relative_to_the_notebook(tmp_path):
+    assert out_dir_for(ROOT / "notebooks" / "01_battle_domain.ipynb") == ".."
+    assert out_dir_for(tmp_path / "a" / "b" / "n.ipynb", tmp_path) == "../.."
+
+
+def test_saved_paths_show_relative_to_the_out_dir(tmp_path):
+    paths = SavedPaths([tmp_path / "figures" / "a.png", Path("../figures/a.svg")])
+    assert paths[:1] == [tmp_path / "figures" / "a.png"]
+    assert SavedPaths(paths[:1]).relative_to(tmp_path) == ["figures/a.png"]
+    assert SavedPaths(paths[1:]).relative_to("..") == ["figures/a.svg"]
+    with pytest.raises(ValueError, match=r"root: .* is not inside"):
+        paths.relative_to(tmp_path / "elsewhere")
+
+
+@pytest.mark.slow
+def test_a_quick_run_with_the_injected_out_dir_holds_no_absolute_path(tmp_path):
+    """Notebook 01 in QUICK mode, run as `make reproduce` runs it, in a copy of the layout."""
+    notebook = tmp_path / "notebooks" / "01_battle_domain.ipynb"
+    notebook.parent.mkdir()
+    shutil.copy(ROOT / "notebooks" / notebook.name, notebook)
+    execute_notebook(notebook, notebook, {"QUICK": True, "SEED": 0,
+                                          "OUT_DIR": out_dir_for(notebook, tmp_path)},
+                     timeout=600)
+    text = notebook.read_text()
+    assert absolute_paths(text) == []
+    assert (tmp_path / "figures" / "reference_scores.png").is_file()
+    assert (tmp_path / "data" / "results" / "reference_scores.csv").is_file()
+    outputs = [o for c in nbformat.reads(text, as_version=4).cells for o in c.get("outputs", [])]
+    shown = [str(o.get("data", {}).get("text/plain", "")) for o in outputs]
+    assert "['figures/reference_scores.png', 'figures/reference_scores.svg']" in shown
