@@ -57,11 +57,15 @@ def test_readme_tour_runs(capsys):
     assert namespace["critiques"].n_labels > 0
 
 
-def test_readme_links_exist():
-    text = (ROOT / "README.md").read_text()
-    for target in re.findall(r"\]\(([^)#]+)(?:#[^)]*)?\)", text):
+@pytest.mark.parametrize("name", ["README.md", "docs/battle.md", "docs/learning.md",
+                                  "docs/results.md"])
+def test_links_of_the_documents_exist(name):
+    path = ROOT / name
+    targets = re.findall(r"\]\(([^)#]+)(?:#[^)]*)?\)", path.read_text())
+    assert targets
+    for target in targets:
         if "://" not in target:
-            assert (ROOT / target).exists(), target
+            assert (path.parent / target).exists(), f"{name}: {target}"
 
 
 # --- generated documents are in step with their data ------------------------------------
