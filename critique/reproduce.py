@@ -85,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
     for path in notebooks:
         print(f"executing {path.relative_to(ROOT)} ...", flush=True)
         seconds = execute_notebook(path, path, {"QUICK": args.quick, "SEED": args.seed,
-                                                "OUT_DIR": out_dir_for(path)})
+                                                "OUT_DIR": out_dir_for(path, ROOT)})
         total += seconds
         print(f"  done in {seconds:.1f} s", flush=True)
     print(f"make reproduce: executed {len(notebooks)} notebook(s) in {total:.1f} s")

@@ -195,3 +195,28 @@ def test_a_quick_run_with_the_injected_out_dir_holds_no_absolute_path(tmp_path):
     outputs = [o for c in nbformat.reads(text, as_version=4).cells for o in c.get("outputs", [])]
     shown = [str(o.get("data", {}).get("text/plain", "")) for o in outputs]
     assert "['figures/reference_scores.png', 'figures/reference_scores.svg']" in shown
+
+
+def test_make_reproduce_injects_a_relative_out_dir_and_renders_the_results(tmp_path, monkeypatch,
+                                                                           capsys):
+    """`critique.reproduce.main` on a copy of the layout, with the notebook execution stubbed."""
+    import critique.reproduce as reproduce
+
+    (tmp_path / "notebooks").mkdir()
+    (tmp_path / "notebooks" / "01_x.ipynb").write_text("{}")
+    shutil.copytree(ROOT / "data" / "results", tmp_path / "data" / "results")
+    shutil.copytree(ROOT / "docs", tmp_path / "docs")
+    (tmp_path / "docs" / "results.md").write_text("stale")
+    calls = []
+    monkeypatch.setattr(reproduce, "ROOT", tmp_path)
+    monkeypatch.setattr(reproduce, "execute_notebook",
+                        lambda path, out, parameters: calls.append(parameters) or 0.0)
+    assert reproduce.main([]) == 0
+    assert calls == [{"QUICK": False, "SEED": 0, "OUT_DIR": ".."}]
+    committed = (ROOT / "docs" / "results.md").read_text()
+    assert (tmp_path / "docs" / "results.md").read_text() == committed
+    assert "rendered docs/results.md, docs/battle.md" in capsys.readouterr().out
+    (tmp_path / "docs" / "results.md").write_text("stale")
+    assert reproduce.main(["--quick"]) == 0
+    assert calls[-1]["QUICK"] is True and calls[-1]["OUT_DIR"] == ".."
+    assert (tmp_path / "docs" / "results.md").read_text() == "stale"
