@@ -93,7 +93,7 @@ def _table1_rl_500(d: Path) -> str:
     for name, g in long.groupby("map"):
         for episodes in (100, int(g.episodes.max())):
             r = g[g.episodes == episodes].iloc[0]
-            rows.append((name, episodes, _f(r["mean"], 1, True), _ci(r.ci_low, r.ci_high),
+            rows.append((name, episodes, _f(r["mean"], 1, True), _ci(r.ci_low, r.ci_high, 1, True),
                          _f(paper.RL_500[name], 1, True) if episodes == 500 else ""))
     return markdown_table(("map", "episodes", "pure RL (mean of 5 runs)", "95% CI", "the paper"),
                           rows)
