@@ -85,3 +85,12 @@ def test_settings_and_session_errors():
         TeachingSession(TeachSettings(), None, rng=np.random.default_rng(0))
     with pytest.raises(ValueError, match="explicit rng"):
         TeachingSession(TeachSettings(system="rl"), None, rng=0)
+
+
+def test_evaluate_policies_plays_every_policy_on_the_same_battles():
+    from critique.battle import evaluate_policies
+
+    theta = np.zeros(27)
+    values = evaluate_policies(np.stack([theta, theta, theta + 1.0]), "map1", 3, seed=5)
+    assert values.shape == (3,) and values[0] == values[1]
+    np.testing.assert_array_equal(evaluate_policies(theta, "map1", 3, seed=5), values[:1])
