@@ -1,21 +1,31 @@
 """Running experiment tasks on any ``concurrent.futures.Executor``, with a disk cache.
 
-A *task* is a top-level function and its arguments (frozen dataclasses, strings,
-tuples of ints and data sets), plus a *key*: a tuple of small ints naming the task
-inside its experiment. The task's random generator comes from
+A *task* is a top-level function and its arguments (numbers, strings, arrays,
+tuples, dicts and dataclasses of those, data sets), plus a *key*: a tuple of small
+ints naming the task inside its experiment. The task's random generator comes from
 ``np.random.SeedSequence(seed, spawn_key=key)``, so a task gives the same result
 whichever worker runs it, in whatever order, on one process, many, or a dask
 cluster (whose workers have the same kind of CPU and the same libraries: the
 compiled kernels' last bits depend on the CPU).
 
-A finished task is written to ``cache_dir/<name>-<hash>.pkl``, where the hash
-covers the function, its arguments, the key, the seed, the package version, the
-source code of the package, the versions of Python and of the libraries in the
-provenance records (``critique.results.versions``), and the CPU the compiled
-kernels are built for (so no result of other code, other libraries or another
-kind of machine is reused); an interrupted experiment run again only computes
-what is missing. A cache file
-that cannot be read is reported on stderr and recomputed (and rewritten).
+A finished task is written to ``cache_dir/<name>-<hash>.npz`` (the format, which
+cannot run code when read, is described in ``critique.cache``), where the hash
+covers the function, its arguments (every array's dtype, shape and bytes), the
+key, the seed, the package version, the source code of the package, the versions
+of Python and of the libraries in the provenance records
+(``critique.results.versions``), and the CPU the compiled kernels are built for
+(so no result of other code, other libraries or another kind of machine is
+reused); an interrupted experiment run again only computes what is missing. An
+entry that cannot be used (unreadable, damaged, another task's) is reported on
+stderr with its path and recomputed; an entry that cannot be written (a full
+disk, a folder in its place) is reported once per run with its path, and the
+run goes on without it.
+
+Local workers (``make_executor``) are started on demand, so never more than the
+tasks queued; they ignore SIGINT (the main process handles it), are ended when the
+executor's block exits with an exception (Ctrl-C included: the queue is
+cancelled and the running tasks are stopped), and exit by themselves within a
+second when their parent process dies (``kill -9`` included).
 """
 
 from __future__ import annotations
@@ -25,9 +35,11 @@ import hashlib
 import json
 import multiprocessing
 import os
-import pickle
 import platform
+import signal
 import sys
+import threading
+import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_completed
 from contextlib import contextmanager
@@ -39,9 +51,12 @@ import numpy as np
 from tqdm import tqdm
 
 import critique
-from critique.atomic import atomic_write
+from critique.cache import EntryError, fingerprint, read_entry, write_entry
 
-__all__ = ["Task", "make_executor", "run_tasks", "task_rng"]
+__all__ = ["MAX_WORKERS", "Task", "make_executor", "run_tasks", "task_rng"]
+
+MAX_WORKERS = 1024
+"""The most local worker processes ``make_executor`` starts (each holds a Python and numpy)."""
 
 
 @dataclass(frozen=True)
@@ -50,7 +65,8 @@ class Task:
 
     Attributes:
         fn: a module-level function (picklable).
-        args: its positional arguments (picklable, with a stable ``repr``).
+        args: its positional arguments (picklable; see ``critique.cache.fingerprint``
+            for the kinds the cache key covers).
         key: small non-negative ints naming the task within its experiment.
         seed: the experiment's seed.
     """
@@ -66,13 +82,20 @@ class Task:
         return "-".join([self.fn.__name__, *map(str, self.key)])
 
     def digest(self) -> str:
-        """A hash of everything that determines the result."""
+        """A hash of everything that determines the result.
+
+        Raises:
+            TypeError: if an argument is of a kind whose content cannot be hashed.
+        """
         h = hashlib.sha256()
         for part in (self.fn.__module__, self.fn.__qualname__, _code_digest(),
                      repr(self.key), repr(self.seed)):
             h.update(part.encode())
-        for arg in self.args:
-            h.update(_fingerprint(arg))
+        for i, arg in enumerate(self.args):
+            try:
+                h.update(fingerprint(arg))
+            except TypeError as exc:
+                raise TypeError(f"task {self.name}: argument {i}: {exc}") from None
         return h.hexdigest()[:20]
 
 
@@ -92,15 +115,6 @@ def _code_digest() -> str:
     return h.hexdigest()
 
 
-def _fingerprint(arg: Any) -> bytes:
-    if hasattr(arg, "_fields") and hasattr(arg, "features"):  # a data set: hash its arrays
-        h = hashlib.sha256()
-        for name in arg._fields:
-            h.update(np.ascontiguousarray(getattr(arg, name)).tobytes())
-        return h.digest()
-    return repr(arg).encode()
-
-
 def task_rng(seed: int, key: Sequence[int]) -> np.random.Generator:
     """The generator of the task ``key`` of an experiment seeded with ``seed``."""
     return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=tuple(key)))
@@ -111,23 +125,49 @@ def _execute(task: Task) -> Any:
 
 
 def _cache_path(cache_dir: Path, task: Task) -> Path:
-    return cache_dir / f"{task.name}-{task.digest()}.pkl"
+    return cache_dir / f"{task.name}-{task.digest()}.npz"
 
 
-def _read_cache(path: Path) -> tuple[bool, Any]:
-    if not path.exists():
-        return False, None
-    try:
-        with path.open("rb") as fh:
-            return True, pickle.load(fh)
-    except Exception as exc:  # a truncated or foreign file: say so, recompute
-        print(f"cache file {path} is unreadable ({exc!r}); recomputing it", file=sys.stderr)
-        return False, None
+def _say(message: str) -> None:
+    tqdm.write(message, file=sys.stderr)
 
 
-def _write_cache(path: Path, value: Any) -> None:
-    with atomic_write(path) as fh:
-        pickle.dump(value, fh, protocol=pickle.HIGHEST_PROTOCOL)
+class _Cache:
+    """The cache folder of one ``run_tasks`` call: reads, and writes that warn once."""
+
+    def __init__(self, folder: str | Path) -> None:
+        self.folder = Path(folder)
+        if self.folder.exists() and not self.folder.is_dir():
+            raise ValueError(f"cache_dir {self.folder} is not a folder")
+        self.warned = False
+        try:
+            self.folder.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            self._cannot_write(self.folder, exc)
+
+    def read(self, task: Task) -> tuple[bool, Any]:
+        path = _cache_path(self.folder, task)
+        try:
+            return True, read_entry(path, task.digest())
+        except FileNotFoundError:
+            return False, None
+        except EntryError as exc:
+            _say(f"cache entry {path}: {exc}; recomputing it")
+            return False, None
+
+    def write(self, task: Task, value: Any) -> None:
+        path = _cache_path(self.folder, task)
+        try:
+            write_entry(path, task.digest(), value)
+        except (OSError, TypeError) as exc:
+            self._cannot_write(path, exc)
+
+    def _cannot_write(self, path: Path, exc: Exception) -> None:
+        if not self.warned:
+            self.warned = True
+            reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+            _say(f"warning: cannot write the cache entry {path} ({reason}); the run goes on "
+                 f"without caching what cannot be written (no further warnings)")
 
 
 def run_tasks(tasks: Sequence[Task], executor: Executor | None, cache_dir: str | Path | None,
@@ -140,14 +180,15 @@ def run_tasks(tasks: Sequence[Task], executor: Executor | None, cache_dir: str |
         cache_dir: the cache folder (created if missing); ``None`` disables caching.
         desc: label of the progress bar.
         progress: show a progress bar (with an ETA) on stderr.
+
+    Raises:
+        ValueError: if ``cache_dir`` exists and is not a folder.
     """
-    cache = None if cache_dir is None else Path(cache_dir)
-    if cache is not None:
-        cache.mkdir(parents=True, exist_ok=True)
+    cache = None if cache_dir is None else _Cache(cache_dir)
     results: list[Any] = [None] * len(tasks)
     todo = []
     for i, task in enumerate(tasks):
-        found, value = _read_cache(_cache_path(cache, task)) if cache else (False, None)
+        found, value = cache.read(task) if cache else (False, None)
         if found:
             results[i] = value
         else:
@@ -158,7 +199,7 @@ def run_tasks(tasks: Sequence[Task], executor: Executor | None, cache_dir: str |
     def finish(i: int, value: Any) -> None:
         results[i] = value
         if cache is not None:
-            _write_cache(_cache_path(cache, tasks[i]), value)
+            cache.write(tasks[i], value)
         bar.update(1)
 
     try:
@@ -170,7 +211,7 @@ def run_tasks(tasks: Sequence[Task], executor: Executor | None, cache_dir: str |
             try:
                 for fut in as_completed(futures):
                     finish(futures[fut], fut.result())
-            except BaseException:  # a failed task: do not wait for the queued ones
+            except BaseException:  # a failed task or an interrupt: drop the queued ones
                 for fut in futures:
                     fut.cancel()
                 raise
@@ -179,36 +220,93 @@ def run_tasks(tasks: Sequence[Task], executor: Executor | None, cache_dir: str |
     return results
 
 
+def _watch_parent(parent: int) -> None:
+    while os.getppid() == parent:
+        time.sleep(0.5)
+    os._exit(1)  # the parent died (its results have nowhere to go)
+
+
+def _worker_init(parent: int) -> None:
+    """In each local worker: leave Ctrl-C to the parent, and exit when the parent dies."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    threading.Thread(target=_watch_parent, args=(parent,), daemon=True,
+                     name="critique-watch-parent").start()
+
+
+def _end(pool: ProcessPoolExecutor) -> None:
+    """Cancel the queue of ``pool`` and stop its workers, running tasks included."""
+    procs = list((pool._processes or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in procs:
+        proc.terminate()
+    for proc in procs:
+        proc.join(5)
+        if proc.exitcode is None:
+            proc.kill()
+            proc.join()
+
+
 @contextmanager
-def make_executor(workers: int | None = None, scheduler: str | None = None
-                  ) -> Iterator[Executor | None]:
+def _dask_executor(scheduler: str, timeout: float) -> Iterator[Executor]:
+    from dask.distributed import Client
+
+    try:
+        client = Client(scheduler, timeout=timeout)
+    except (OSError, TimeoutError) as exc:
+        raise ConnectionError(f"cannot reach the dask scheduler at {scheduler} within "
+                              f"{timeout:g} s ({exc})") from None
+    with client:
+        yield client.get_executor()
+
+
+@contextmanager
+def make_executor(workers: int | None = None, scheduler: str | None = None, *,
+                  timeout: float = 10.0) -> Iterator[Executor | None]:
     """The executor of an experiment, as a context manager.
 
     Args:
         workers: local worker processes (default: all cores); 1 runs in this process.
+            More than the cores is allowed, with a warning on stderr; at most
+            ``MAX_WORKERS`` are used, and a process is only started for a queued task.
         scheduler: the address of a ``dask.distributed`` scheduler; overrides ``workers``.
+        timeout: seconds to wait for the scheduler to answer.
+
+    Raises:
+        ValueError: if ``workers`` < 1.
+        ConnectionError: if the scheduler does not answer within ``timeout``.
 
     Local workers are started with ``spawn`` and one BLAS thread each, so that
-    ``workers`` processes use ``workers`` cores.
+    ``workers`` processes use ``workers`` cores. If the block raises (a failed task,
+    Ctrl-C, ``SystemExit`` from a SIGTERM handler), the queue is cancelled and the
+    workers are terminated rather than waited for.
     """
     if scheduler is not None:
-        from dask.distributed import Client
-
-        with Client(scheduler) as client:
-            yield client.get_executor()
+        with _dask_executor(scheduler, timeout) as ex:
+            yield ex
         return
+    cores = os.cpu_count() or 1
     if workers is None:
-        workers = os.cpu_count() or 1
+        workers = cores
     if workers < 1:
         raise ValueError(f"workers must be >= 1; got {workers}")
     if workers == 1:
         yield None
         return
+    if workers > cores:
+        _say(f"warning: {workers} workers on {cores} cores: tasks will share the cores"
+             + (f"; using {MAX_WORKERS}" if workers > MAX_WORKERS else ""))
     saved = {v: os.environ.get(v) for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")}
     os.environ.update(dict.fromkeys(saved, "1"))  # inherited by the spawned workers
     try:
-        with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as ex:
-            yield ex
+        pool = ProcessPoolExecutor(min(workers, MAX_WORKERS), initializer=_worker_init,
+                                   initargs=(os.getpid(),),
+                                   mp_context=multiprocessing.get_context("spawn"))
+        try:
+            yield pool
+        except BaseException:
+            _end(pool)
+            raise
+        pool.shutdown(wait=True)
     finally:
         for var, value in saved.items():
             if value is None:

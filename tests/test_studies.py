@@ -31,7 +31,7 @@ def test_repeated_user_model_study_is_seeded_and_cached(tmp_path):
     assert len(first) == 2 * 2 * 2
     assert {"user", "repeat", "model", "score", "labels"} <= set(first.columns)
     assert sorted(first.user.unique()) == [0.0, 0.3] and sorted(first.repeat.unique()) == [0, 1]
-    assert len(list(tmp_path.glob("user_model_task-*.pkl"))) == 4
+    assert len(list(tmp_path.glob("user_model_task-*.npz"))) == 4
     again = repeated_study(user_model_task, _users(), args, 2, seed=3, cache_dir=tmp_path)
     pd.testing.assert_frame_equal(first, again)
     fresh = repeated_study(user_model_task, _users(), args, 2, seed=3)
