@@ -1,11 +1,27 @@
-"""Command line: ``python -m critique table1|table2|teach ...`` (see ``--help``)."""
+"""Command line: ``python -m critique table1|table2|teach ...`` (see ``--help``).
+
+Bad arguments, output or cache folders that cannot be written (checked before
+anything is computed), an unreachable scheduler and I/O errors end the run with one
+``error:`` line on stderr and exit status 2. SIGINT (Ctrl-C) and SIGTERM cancel the
+queued tasks, end the worker processes and exit with 128 + the signal's number. A
+table set is written whole or not at all (``write_tables``).
+"""
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import dataclasses
+import os
+import shutil
+import signal
 import sys
+import tempfile
+import threading
 import time
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 QUICK_HELP = ("shrink the run: " + "1 run per cell, 3 lambdas (0, 0.5, 1), 4 validation and 20 "
               "test battles per policy, fits of at most 10 iterations, pure RL to 100 episodes "
@@ -62,26 +78,115 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _writable_folder(path: Path, flag: str) -> None:
+    """Create ``path`` if missing and check that a file can be written in it.
+
+    Raises:
+        ValueError: naming ``flag`` and ``path``, if ``path`` is not a writable folder.
+    """
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"{flag} {path}: not a folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ValueError(f"{flag} {path}: cannot create the folder ({exc.strerror})") from None
+    try:
+        with tempfile.TemporaryFile(dir=path):
+            pass
+    except OSError as exc:
+        raise ValueError(f"{flag} {path}: cannot write there ({exc.strerror})") from None
+
+
+def _dead_staging(folder: Path) -> None:
+    """Remove the staging folders of ``write_tables`` runs that are no longer running."""
+    from critique.atomic import _alive
+
+    for stage in folder.glob(".tables.*.tmp"):
+        pid = stage.name.split(".")[2]
+        if pid.isdigit() and not _alive(int(pid)):
+            shutil.rmtree(stage, ignore_errors=True)
+
+
+def write_tables(tables: Mapping[str, tuple[Any, Path, bool]], prov: dict[str, Any]
+                 ) -> list[Path]:
+    """Write a set of tables (CSV and provenance, ``critique.results.write_table``)
+    whole or not at all.
+
+    Every file is first written to a staging folder beside the targets; only when
+    all are written are they renamed into place. If a rename fails, the files
+    already renamed are put back as they were (or removed, if new).
+
+    Args:
+        tables: per table, ``(frame, path, index)``; all paths in one folder.
+        prov: the provenance record written beside each table.
+
+    Returns:
+        The paths of the tables, in order.
+
+    Raises:
+        ValueError: if the paths are not all in one folder.
+        OSError: if a file cannot be written; no target has changed.
+    """
+    from critique.results import write_table
+
+    folders = {Path(path).parent for _, path, _ in tables.values()}
+    if len(folders) != 1:
+        raise ValueError(f"write_tables: the tables must share one folder; got {sorted(folders)}")
+    folder = folders.pop()
+    folder.mkdir(parents=True, exist_ok=True)
+    _dead_staging(folder)
+    stage = Path(tempfile.mkdtemp(dir=folder, prefix=f".tables.{os.getpid()}.", suffix=".tmp"))
+    backup = stage / ".old"
+    backup.mkdir()
+    placed: list[tuple[Path, bool]] = []  # (target, had an old version)
+    try:
+        for frame, path, index in tables.values():
+            write_table(frame, stage / Path(path).name, prov, index=index)
+        names = sorted(p.name for p in stage.iterdir() if p != backup)
+        try:
+            for name in names:
+                target = folder / name
+                had = target.exists()
+                if had:
+                    os.link(target, backup / name)
+                os.replace(stage / name, target)
+                placed.append((target, had))
+        except BaseException:
+            for target, had in reversed(placed):
+                with contextlib.suppress(OSError):
+                    if had:
+                        os.replace(backup / target.name, target)
+                    else:
+                        target.unlink()
+            raise
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    return [Path(path) for _, path, _ in tables.values()]
+
+
 def _tables(args: argparse.Namespace) -> int:
+    cache = args.cache if args.cache is not None else args.out / ".cache"
+    _writable_folder(args.out, "--out")
+    _writable_folder(cache, "--cache" if args.cache is not None else "--out (its .cache)")
+
     from critique.experiments import ExperimentSettings, table1, table2
-    from critique.results import provenance, write_table
+    from critique.results import provenance
     from critique.runner import make_executor
 
     settings = ExperimentSettings.quick() if args.quick else ExperimentSettings()
     not_captive = getattr(args, "not_captive", False)
     if not_captive:
-        settings = ExperimentSettings(**{**settings.__dict__, "captive": False})
+        settings = dataclasses.replace(settings, captive=False)
     suffix = "_quick" if args.quick else ""
-    cache = args.cache if args.cache is not None else args.out / ".cache"
     start = time.perf_counter()
     with make_executor(args.workers, args.scheduler) as executor:
         run = table1 if args.command == "table1" else table2
         out = run(settings, seed=args.seed, executor=executor, cache_dir=cache)
     prov = provenance(settings, args.seed, command=" ".join(sys.argv[1:]))
     tag = args.command + ("_not_captive" if not_captive else "")
-    for name, frame in out.items():
-        path = write_table(frame, args.out / f"{tag}{suffix}_{name}.csv", prov,
-                           index=name == "table")
+    paths = write_tables({name: (frame, args.out / f"{tag}{suffix}_{name}.csv", name == "table")
+                          for name, frame in out.items()}, prov)
+    for path in paths:
         print(f"wrote {path}")
     print(out["table"].round(1).to_string())
     print(f"{args.command}: {time.perf_counter() - start:.1f} s")
@@ -97,7 +202,7 @@ def _teach(args: argparse.Namespace) -> int:
     if args.user is None and args.system != "rl":
         raise ValueError(f"--system {args.system} needs a --user to give critiques")
     profile = None if args.user is None else get_profile(args.user)
-    critic = None if args.system == "rl" else profile.user  # a profile unless rl (above)
+    critic = profile.user if profile is not None and args.system != "rl" else None
     map = args.map or (profile.map if profile is not None else "map1")
     session = TeachingSession(TeachSettings(system=args.system, map=map), critic,
                               rng=np.random.default_rng(args.seed))
@@ -109,13 +214,33 @@ def _teach(args: argparse.Namespace) -> int:
     return 0
 
 
+class _Terminated(BaseException):
+    """Raised in the main thread by SIGTERM, so that the workers are ended on the way out."""
+
+
+def _on_sigterm(signum: int, frame: Any) -> None:
+    raise _Terminated
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    prog = f"python -m critique {args.command}"
+    in_main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _on_sigterm) if in_main else None
     try:
         return _teach(args) if args.command == "teach" else _tables(args)
-    except ValueError as exc:
-        print(f"python -m critique {args.command}: error: {exc}", file=sys.stderr)
+    except (ValueError, OSError) as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted (SIGINT); the workers were ended", file=sys.stderr)
+        return 128 + signal.SIGINT
+    except _Terminated:
+        print(f"{prog}: interrupted (SIGTERM); the workers were ended", file=sys.stderr)
+        return 128 + signal.SIGTERM
+    finally:
+        if in_main:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

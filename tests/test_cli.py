@@ -1,22 +1,39 @@
-"""The command line: determinism across executors, resumption, and bad arguments.
+"""The command line: determinism across executors, resumption, bad arguments and
+folders, all-or-nothing table sets, and interrupts that end the workers.
 
-These run ``python -m critique table1 --quick`` three times (about a minute each).
+The ``slow`` tests run ``python -m critique table1 --quick`` three times (about a
+minute each).
 """
 
+import errno
 import os
+import shutil
 import signal
+import socket
+import stat
 import subprocess
 import sys
+import tempfile
 import time
+import traceback
 from pathlib import Path
 
+import pandas as pd
 import pytest
+
+from critique import __main__ as cli
+from critique.data import CritiqueSet
+
+try:
+    from critique.tables import write_table
+except ImportError:  # before the split of critique.results
+    from critique.results import write_table
 
 CSV = ("table", "runs", "cells", "rl_long", "collection", "work")
 
 
-def _cli(*args, **kw):
-    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
+def _cli(*args, extra_env=None, **kw):
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", **(extra_env or {})}
     return subprocess.run([sys.executable, "-m", "critique", *args], capture_output=True,
                           text=True, env=env, timeout=900, **kw)
 
@@ -33,6 +50,7 @@ def reference(tmp_path_factory):
     return _tables(out)
 
 
+@pytest.mark.slow
 def test_quick_table_has_the_paper_layout(reference):
     lines = reference["table"].decode().splitlines()
     assert lines[0].split(",") == ["map", "user", "percent"] + [str(e) for e in range(0, 101, 10)]
@@ -44,6 +62,7 @@ def test_quick_table_has_the_paper_layout(reference):
     assert rows == expect
 
 
+@pytest.mark.slow
 def test_dask_cluster_gives_identical_csvs(reference, tmp_path):
     from dask.distributed import LocalCluster
 
@@ -55,6 +74,7 @@ def test_dask_cluster_gives_identical_csvs(reference, tmp_path):
     assert _tables(tmp_path) == reference
 
 
+@pytest.mark.slow
 def test_one_worker_killed_half_way_and_resumed_gives_identical_csvs(reference, tmp_path):
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
     cmd = [sys.executable, "-m", "critique", "table1", "--quick", "--workers", "1",
@@ -63,13 +83,13 @@ def test_one_worker_killed_half_way_and_resumed_gives_identical_csvs(reference, 
                             start_new_session=True)
     cache = tmp_path / ".cache"
     deadline = time.monotonic() + 600
-    while len(list(cache.glob("*.pkl"))) < 12 and proc.poll() is None:
+    while len(list(cache.glob("*.npz"))) < 12 and proc.poll() is None:
         assert time.monotonic() < deadline, "the run made no progress"
         time.sleep(0.2)
     assert proc.poll() is None, "the run finished before it could be killed"
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
-    done = len(list(cache.glob("*.pkl")))
+    done = len(list(cache.glob("*.npz")))
     assert not (tmp_path / "table1_quick_table.csv").exists() and 12 <= done < 24
     r = _cli("table1", "--quick", "--workers", "1", "--out", str(tmp_path))
     assert r.returncode == 0, r.stderr
@@ -90,3 +110,209 @@ def test_one_worker_killed_half_way_and_resumed_gives_identical_csvs(reference, 
 def test_bad_arguments_fail_clearly(args, message):
     r = _cli(*args)
     assert r.returncode != 0 and message in r.stderr, r.stderr
+
+
+# ---- folders, schedulers and table sets -------------------------------------------------
+
+def _error_line(r):
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1 and "error:" in lines[0], r.stderr
+    return lines[0]
+
+
+def test_an_out_folder_that_is_a_file_fails_clearly(tmp_path):
+    (tmp_path / "f").write_text("x")
+    line = _error_line(_cli("table1", "--quick", "--out", str(tmp_path / "f")))
+    assert f"--out {tmp_path / 'f'}" in line
+
+
+def test_a_cache_folder_that_is_a_file_fails_clearly(tmp_path):
+    (tmp_path / "f").write_text("x")
+    line = _error_line(_cli("table1", "--quick", "--out", str(tmp_path / "out"),
+                            "--cache", str(tmp_path / "f")))
+    assert f"--cache {tmp_path / 'f'}" in line
+
+
+def _main_as_nobody(argv):
+    """``cli.main(argv)`` in a forked child, as user nobody if we are root (root writes
+    anywhere); returns its exit status and stderr."""
+    read, write = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child
+        code = 99
+        try:
+            os.close(read)
+            os.dup2(write, 2)
+            sys.stderr = os.fdopen(2, "w", closefd=False)
+            if os.geteuid() == 0:
+                os.setgid(65534)
+                os.setuid(65534)
+            code = cli.main(argv)
+        except BaseException:
+            traceback.print_exc()
+        finally:
+            sys.stderr.flush()
+            os._exit(code)
+    os.close(write)
+    with os.fdopen(read) as fh:
+        err = fh.read()
+    return os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1]), err
+
+
+def test_a_read_only_out_folder_fails_before_computing():
+    base = Path(tempfile.mkdtemp())  # outside pytest's 0700 folders, so that nobody can enter
+    try:
+        base.chmod(0o777)
+        out, cache = base / "out", base / "cache"
+        out.mkdir()
+        out.chmod(0o555)
+        cache.mkdir()
+        cache.chmod(0o777)
+        code, err = _main_as_nobody(["table1", "--quick", "--workers", "1", "--out", str(out),
+                                     "--cache", str(cache)])
+        line = _error_line(subprocess.CompletedProcess([], code, "", err))
+        assert f"--out {out}" in line and "cannot write" in line
+        assert not list(cache.iterdir())  # nothing was computed
+    finally:
+        out.chmod(0o755)
+        shutil.rmtree(base)
+
+
+def test_an_unreachable_scheduler_fails_clearly(tmp_path):
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    line = _error_line(_cli("table1", "--quick", "--out", str(tmp_path),
+                            "--scheduler", f"tcp://127.0.0.1:{port}"))
+    assert f"tcp://127.0.0.1:{port}" in line and "scheduler" in line
+
+
+def _small_tables(settings, seed, executor, cache_dir):
+    return {name: pd.DataFrame({"x": [1.5, 2.5]}, index=pd.Index(["a", "b"], name="k"))
+            for name in CSV}
+
+
+def test_a_table_set_is_written_whole_or_not_at_all(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr("critique.experiments.table1", _small_tables)
+    old = tmp_path / "table1_quick_table.csv"
+    old.write_text("old\n")
+    calls = []
+
+    def failing(frame, path, prov, index=True):
+        calls.append(path)
+        if len(calls) == 3:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
+        return write_table(frame, path, prov, index=index)
+
+    monkeypatch.setattr(write_table.__module__ + ".write_table", failing)
+    assert cli.main(["table1", "--quick", "--workers", "1", "--out", str(tmp_path)]) == 2
+    assert len(calls) == 3
+    assert sorted(p.name for p in tmp_path.iterdir() if not p.name.startswith(".")) == \
+        ["table1_quick_table.csv"] and old.read_text() == "old\n"
+    assert "error:" in capsys.readouterr().err
+
+
+def test_a_failed_rename_puts_the_old_table_set_back(tmp_path, monkeypatch):
+    old = {n: f"old {n}\n" for n in ("a.csv", "b.csv")}
+    for n, text in old.items():
+        (tmp_path / n).write_text(text)
+    frames = {n: (pd.DataFrame({"x": [1.0]}), tmp_path / n, False) for n in ("a.csv", "b.csv",
+                                                                          "c.csv")}
+    real, done = os.replace, []
+
+    def flaky(src, dst, *a, **k):
+        if Path(dst).parent == tmp_path and Path(src).parent != tmp_path:
+            done.append(dst)
+            if len(done) == 2:
+                raise OSError(errno.EIO, os.strerror(errno.EIO))
+        return real(src, dst, *a, **k)
+
+    monkeypatch.setattr(os, "replace", flaky)
+    with pytest.raises(OSError, match=os.strerror(errno.EIO)):
+        cli.write_tables(frames, {"seed": 0})
+    assert {p.name: p.read_text() for p in tmp_path.iterdir()} == old
+
+
+def test_a_table_set_lands_with_its_provenance(tmp_path):
+    frames = {n: (pd.DataFrame({"x": [1.0]}), tmp_path / n, False) for n in ("a.csv", "b.csv")}
+    assert cli.write_tables(frames, {"seed": 0}) == [tmp_path / "a.csv", tmp_path / "b.csv"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "a.csv", "a.provenance.json", "b.csv", "b.provenance.json"]
+
+
+def test_not_captive_changes_only_captive(tmp_path, monkeypatch):
+    from critique.experiments import ExperimentSettings
+
+    seen = []
+
+    def table2(settings, seed, executor, cache_dir):
+        seen.append(settings)
+        return _small_tables(settings, seed, executor, cache_dir)
+
+    monkeypatch.setattr("critique.experiments.table2", table2)
+    assert cli.main(["table2", "--quick", "--not-captive", "--workers", "1",
+                     "--out", str(tmp_path)]) == 0
+    assert seen == [ExperimentSettings(**{**ExperimentSettings.quick().__dict__,
+                                          "captive": False})]
+
+
+@pytest.mark.parametrize("umask", [0o022, 0o077])
+def test_tables_and_data_sets_respect_the_umask(tmp_path, umask):
+    old = os.umask(umask)
+    try:
+        path = write_table(pd.DataFrame({"x": [1.0]}), tmp_path / "t.csv", {"seed": 0})
+        crit = CritiqueSet([[[1.0]]], [[True]], [[True]], [[False]]).save(tmp_path / "c.npz")
+    finally:
+        os.umask(old)
+    for p in (path, path.with_suffix(".provenance.json"), crit):
+        assert stat.S_IMODE(p.stat().st_mode) == 0o666 & ~umask, p
+
+
+# ---- interrupts ------------------------------------------------------------------------
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for stat_file in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat_file.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid and fields[0] not in "ZX":
+            out.append(int(stat_file.parent.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] not in "ZX"
+    except FileNotFoundError:
+        return False
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_to_a_run_ends_all_its_workers(tmp_path, sig):
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
+    proc = subprocess.Popen([sys.executable, "-m", "critique", "table1", "--quick", "--workers",
+                             "2", "--out", str(tmp_path)], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True, env=env, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while len(kids := _children(proc.pid)) < 3 and proc.poll() is None:  # 2 + the tracker
+            assert time.monotonic() < deadline, "the workers did not start"
+            time.sleep(0.2)
+        time.sleep(1.0)
+        kids = _children(proc.pid)
+        if sig == signal.SIGINT:
+            os.killpg(proc.pid, sig)  # as Ctrl-C in a terminal: the whole group
+        else:
+            proc.send_signal(sig)
+        err = proc.communicate(timeout=60)[1]
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 128 + sig, err
+    assert "interrupted" in err.strip().splitlines()[-1]
+    end = time.monotonic() + 30
+    while any(map(_alive, kids)) and time.monotonic() < end:
+        time.sleep(0.2)
+    assert not [p for p in kids if _alive(p)]
