@@ -115,10 +115,11 @@ def _fill(pos, hp, alive, target, mode, done, diag, out, mask):  # pragma: no co
     for b in range(B):
         running = not done[b]
         for i in range(UNITS):
-            for k in range(UNITS):
+            dist[i, i] = 0
+            for k in range(i + 1, UNITS):  # symmetric: (-dx)^2 = dx^2
                 dx = pos[b, i, 0] - pos[b, k, 0]
                 dy = pos[b, i, 1] - pos[b, k, 1]
-                dist[i, k] = int(math.sqrt(dx * dx + dy * dy))
+                dist[i, k] = dist[k, i] = int(math.sqrt(dx * dx + dy * dy))
         for i in range(UNITS):
             t = target[b, i]
             live_t[i] = t >= 0 and alive[b, i] and alive[b, t]
@@ -178,28 +179,29 @@ def _fill(pos, hp, alive, target, mode, done, diag, out, mask):  # pragma: no co
             for k in range(UNITS):
                 legal = running and alive[b, u] and alive[b, k] and k != u
                 mask[b, u, k] = legal
-                x = out[b, u, k]
                 if not legal:
-                    x[:] = 0.0
+                    for f in range(N_FEATURES):
+                        out[b, u, k, f] = 0.0
                     continue
                 for f in range(12):
-                    x[f] = Z[k, f]
+                    out[b, u, k, f] = Z[k, f]
                 enemy = k >= SIDE
                 d = dist[u, k]
                 mine = live_t[u] and target[b, u] == k
-                x[12] = hp[b, u] / MAX_HP if enemy else 0.0
-                x[13] = min(d / diag, 1.0)
-                x[14] = 1.0 if d <= 1 else 0.0
-                x[15] = 1.0 if 2 <= d <= 4 else 0.0
-                x[16] = 1.0 if 5 <= d <= 8 else 0.0
-                x[17] = 1.0 if d > 8 else 0.0
-                x[18] = 1.0 if mine else 0.0
-                x[19] = 1.0 if live_t[k] and target[b, k] == u else 0.0
-                x[20] = 1.0 if enemy and de[k - SIDE] == nearest_e else 0.0
-                x[21] = (f_att[k] - (1 if mine else 0)) / 4
+                out[b, u, k, 12] = hp[b, u] / MAX_HP if enemy else 0.0
+                out[b, u, k, 13] = min(d / diag, 1.0)
+                out[b, u, k, 14] = 1.0 if d <= 1 else 0.0
+                out[b, u, k, 15] = 1.0 if 2 <= d <= 4 else 0.0
+                out[b, u, k, 16] = 1.0 if 5 <= d <= 8 else 0.0
+                out[b, u, k, 17] = 1.0 if d > 8 else 0.0
+                out[b, u, k, 18] = 1.0 if mine else 0.0
+                out[b, u, k, 19] = 1.0 if live_t[k] and target[b, k] == u else 0.0
+                out[b, u, k, 20] = 1.0 if enemy and de[k - SIDE] == nearest_e else 0.0
+                out[b, u, k, 21] = (f_att[k] - (1 if mine else 0)) / 4
                 u_near = 1 if alive[b, u] and alive[b, k] and d <= 2 else 0
-                x[22] = (f_near[k] - u_near) / 4
-                x[23] = 1.0 if d <= nearest_f[k] else 0.0
-                x[24] = 1.0 if hp[b, k] < hp[b, u] else 0.0
-                x[25] = 1.0 if enemy and de[k - SIDE] <= 4 and hp[b, k] == weakest4 else 0.0
-                x[26] = x[14] * (1 - hp[b, k] / MAX_HP)
+                out[b, u, k, 22] = (f_near[k] - u_near) / 4
+                out[b, u, k, 23] = 1.0 if d <= nearest_f[k] else 0.0
+                out[b, u, k, 24] = 1.0 if hp[b, k] < hp[b, u] else 0.0
+                out[b, u, k, 25] = (1.0 if enemy and de[k - SIDE] <= 4 and hp[b, k] == weakest4
+                                    else 0.0)
+                out[b, u, k, 26] = out[b, u, k, 14] * (1 - hp[b, k] / MAX_HP)
