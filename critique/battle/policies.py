@@ -37,6 +37,7 @@ import numpy as np
 
 from critique.battle import ai
 from critique.battle.state import SIDE, BattleState
+from critique.kernels import row_dots
 from critique.policy import inverse_cdf, log_probs, log_softmax
 
 __all__ = ["Policy", "builtin", "focus_fire", "focus_fire_actions", "focus_fire_naive",
@@ -84,7 +85,7 @@ def log_linear(theta: np.ndarray, temperature: float | np.ndarray = 1.0) -> Poli
         rows = mask.any(-1)
         if rows.any():
             if scaled.ndim == 1:
-                lp = log_probs(scaled, X[rows], mask[rows])
+                lp = _log_probs(scaled, X, mask, rows)
             else:
                 if len(scaled) != B:
                     raise ValueError(f"theta has {len(scaled)} rows for a batch of {B} battles")
@@ -96,6 +97,22 @@ def log_linear(theta: np.ndarray, temperature: float | np.ndarray = 1.0) -> Poli
         return actions, logp
 
     return policy
+
+
+def _log_probs(theta: np.ndarray, X: np.ndarray, mask: np.ndarray, rows: np.ndarray,
+               ) -> np.ndarray:
+    """``log_probs(theta, X[rows], mask[rows])`` without copying the rows' features.
+
+    The logits are the same compiled dot products (:func:`critique.kernels.row_dots`
+    computes each row alone, skipping masked ones), so the result is bit for bit
+    that of :func:`critique.policy.log_probs`; anything it would reject (a
+    non-finite ``theta`` or legal logit) goes to it, for its error message.
+    """
+    z = row_dots(X, theta, mask)[rows]
+    m = mask[rows]
+    if not np.isfinite(z[m]).all() or not np.isfinite(theta).all():
+        return log_probs(theta, X[rows], m)
+    return log_softmax(z)
 
 
 def builtin(state: BattleState, X: np.ndarray, mask: np.ndarray, uniforms: np.ndarray,

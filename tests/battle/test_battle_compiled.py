@@ -1,0 +1,141 @@
+"""The compiled engine equals the numpy reference engine bit for bit, step after step."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import critique.battle as cb
+from critique.battle import _kernels, engine
+from critique.battle.state import CYCLE_LIMIT, NEVER
+from tests.battle import engine_reference
+
+POLICIES = {"builtin": cb.builtin, "focus_fire": cb.focus_fire,
+            "focus_fire_naive": cb.focus_fire_naive,
+            "random": cb.log_linear(np.zeros(27)),  # friendly fire: friends are legal targets
+            "log_linear": cb.log_linear(np.random.default_rng(3).normal(size=27) + 0.5)}
+CUSTOM = cb.load_map({"width": 9, "height": 7, "friends": [[0, 0], [0, 6], [4, 3]],
+                      "enemies": [[8, 0], [8, 6]]})
+
+
+def assert_same_state(got, want, where):
+    for name in want._arrays():
+        np.testing.assert_array_equal(getattr(got, name), getattr(want, name),
+                                      err_msg=f"{where}: {name}")
+
+
+def play_both(maps, seeds, policy, *, cycle_limit=CYCLE_LIMIT, kill_bonus=50.0,
+              illegal=0.1):
+    """Play the same battles on both engines; compare every array after every step."""
+    compiled = engine.start(maps, [np.random.default_rng(x) for x in seeds],
+                            cycle_limit=cycle_limit)
+    reference = compiled.copy()
+    rng = np.random.default_rng(list(seeds))
+    outcomes = []
+    for t in range(cycle_limit // 20 + 1):
+        X, mask = cb.features(compiled)
+        actions, _ = policy(compiled, X, mask, rng.random((compiled.batch, 5)))
+        noise = rng.random(actions.shape) < illegal
+        actions[noise] = rng.integers(-3, 13, noise.sum())  # illegal orders, out of range too
+        got = engine.step(compiled, actions, kill_bonus=kill_bonus)
+        want = engine_reference.step(reference, actions, kill_bonus=kill_bonus)
+        assert_same_state(compiled, reference, f"step {t}")
+        for field in ("reward", "terminated", "truncated"):
+            np.testing.assert_array_equal(getattr(got, field), getattr(want, field),
+                                          err_msg=f"step {t}: {field}")
+        outcomes.append(got)
+        if compiled.done.all():
+            break
+    assert compiled.done.all()
+    return compiled, outcomes
+
+
+@pytest.mark.parametrize("policy", sorted(POLICIES))
+@pytest.mark.parametrize("map_name", ["map1", "map2", "random", "custom"])
+def test_compiled_engine_equals_numpy_reference(map_name, policy):
+    seeds = range(12)
+    maps = {"random": [cb.random_map(np.random.default_rng(s)) for s in seeds],
+            "custom": CUSTOM}.get(map_name) or cb.get_map(map_name)
+    state, _ = play_both(maps, seeds, POLICIES[policy])
+    assert (~state.alive).any(), "the battles must see deaths"
+
+
+def test_compiled_engine_equals_reference_through_timeouts_and_friendly_fire():
+    # A short cycle limit cuts most battles; the uniform policy attacks friends too.
+    state, outcomes = play_both(cb.MAP1, range(16), POLICIES["random"], cycle_limit=400,
+                                kill_bonus=7.5)
+    truncated = np.any([o.truncated for o in outcomes], axis=0)
+    assert truncated.any() and (state.ready[truncated] == NEVER).all()
+    friendly = cb.run(POLICIES["random"], "map1", 4, np.random.default_rng(0), record=True)
+    X, a = friendly.trajectories.features, friendly.trajectories.actions
+    assert X[np.arange(len(a)), a, 1].any(), "the uniform policy must order friendly fire"
+
+
+def test_units_that_never_meet_time_out_alike():
+    far = cb.load_map({"width": 30, "height": 3, "friends": [[0, 0]], "enemies": [[29, 2]]})
+    state, outcomes = play_both(far, range(3), lambda s, X, m, u: (np.full((s.batch, 5), -1),
+                                                                   np.zeros((s.batch, 5))),
+                                cycle_limit=200, illegal=0.0)
+    assert outcomes[-1].truncated.all() and state.cycle.tolist() == [200] * 3
+
+
+def test_advance_equals_reference_for_any_number_of_cycles():
+    compiled = engine.start(cb.MAP2, [np.random.default_rng(x) for x in range(8)])
+    reference = compiled.copy()
+    rng = np.random.default_rng(1)
+    for _ in range(60):
+        actions = rng.integers(-1, 10, (8, 5))
+        engine.order(compiled, actions)
+        engine_reference.order(reference, actions)
+        cycles = int(rng.integers(0, 45))
+        engine.advance(compiled, cycles)
+        engine_reference.advance(reference, cycles)
+        assert_same_state(compiled, reference, f"advance {cycles}")
+
+
+def test_parallel_loop_equals_serial_loop():
+    a = engine.start(cb.MAP1, [np.random.default_rng(x) for x in range(130)])
+    b = a.copy()
+    rng = np.random.default_rng(2)
+    for _ in range(120):
+        actions = rng.integers(-1, 10, (a.batch, 5))
+        outs = []
+        for kernel, s in ((_kernels.step_all, a), (_kernels.step_all_parallel, b)):
+            out = (np.empty(s.batch), np.empty(s.batch, bool), np.empty(s.batch, bool))
+            kernel(s.pos, s.hp, s.alive, s.target, s.mode, s.ready, s.hit_at, s.swing_target,
+                   s.cycle, s.done, s.grid, s.damage, s.hits, s.width + 2, actions, 20,
+                   s.cycle_limit, 50.0, *out, np.zeros((s.batch, 3), np.int64))
+            outs.append(out)
+        assert_same_state(a, b, "parallel")
+        for x, y in zip(*outs, strict=True):
+            np.testing.assert_array_equal(x, y)
+        if a.done.all():
+            break
+
+
+def test_engine_reads_non_contiguous_state_arrays():
+    s = engine.start(cb.MAP1, [np.random.default_rng(x) for x in range(3)])
+    ref = s.copy()
+    s.hp = np.asfortranarray(s.hp)  # a user's own arrays need not be C-contiguous
+    s.pos = np.asfortranarray(s.pos)
+    assert not (s.hp.flags.c_contiguous or s.pos.flags.c_contiguous)
+    for _ in range(30):
+        engine.step(s, np.full((3, 5), 7))
+        engine_reference.step(ref, np.full((3, 5), 7))
+    assert_same_state(s, ref, "non-contiguous")
+
+
+@pytest.mark.parametrize("call", [engine.order, engine.step])
+@pytest.mark.parametrize("bad", [np.zeros((2, 5)), np.zeros((2, 4), dtype=int),
+                                 np.zeros((1, 5), dtype=int), np.zeros(5, dtype=int)])
+def test_orders_of_the_wrong_shape_or_type_are_rejected(call, bad):
+    s = engine.start(cb.MAP1, [np.random.default_rng(x) for x in range(2)])
+    before = s.copy()
+    with pytest.raises(ValueError, match=r"actions must be \(2, 5\) integers"):
+        call(s, bad)
+    assert_same_state(s, before, "rejected orders change nothing")
+
+
+def test_a_map_with_overlapping_units_is_rejected():
+    with pytest.raises(ValueError, match="shares its tile"):
+        cb.load_map({"width": 5, "height": 5, "friends": [[1, 1]], "enemies": [[1, 1]]})
