@@ -22,6 +22,7 @@ import scipy.optimize
 from critique.data import CritiqueSet, TrajectorySet
 from critique.objectives import combined_objective, expected_all_loss, naive_loss
 from critique.policy import log_softmax, masked_logits
+from critique.threads import one_blas_thread
 from critique.usermodel import PAPER_USER_MODEL, UserModel
 
 __all__ = ["CRITIQUE_LOSSES", "FitResult", "fit", "fit_ccp", "fit_critiques"]
@@ -147,8 +148,9 @@ def fit_critiques(
 
 def _lbfgs(f, x0: np.ndarray, max_iter: int, ftol: float, gtol: float) -> FitResult:
     """Minimise ``f(theta) -> (value, grad)`` with scipy's L-BFGS-B."""
-    res = scipy.optimize.minimize(f, x0, jac=True, method="L-BFGS-B",
-                                  options={"maxiter": max_iter, "ftol": ftol, "gtol": gtol})
+    with one_blas_thread():  # BLAS on 27 numbers: waking a thread pool costs more
+        res = scipy.optimize.minimize(f, x0, jac=True, method="L-BFGS-B",
+                                      options={"maxiter": max_iter, "ftol": ftol, "gtol": gtol})
     return FitResult(theta=res.x, value=float(res.fun), iterations=int(res.nit),
                      evaluations=int(res.nfev), converged=bool(res.success),
                      message=str(res.message))
