@@ -7,19 +7,32 @@ ignored, as in the engine). Whole battles are played from the start of ``map1``
 to the end (fixed seeds); only steps of battles still running are counted. Each
 figure is the median over repeats. ``simulate_steps_per_s_batch_256`` adds the
 policy (sampling from the uniform log-linear policy) and the bookkeeping of
-``simulate``. Run as a script to print the table::
+``simulate``.
+
+What the work needs: ``work_per_step`` counts, per battle-step of the same
+battles, the event cycles the engine handled (of the step's 20 game cycles, it
+visits only those where a unit is ready or a hit is due), the unit actions and
+the hits. ``compile_s`` is the first step and features call in a fresh process
+with an empty numba cache (compilation), ``cached_load_s`` the same in a second
+process that loads them from that cache; ``import_before_*`` is the import of
+``critique.battle`` before each. Run as a script to print the table::
 
     .venv/bin/python benchmarks/bench_battle.py
 """
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
 import critique.battle as cb
-from critique.battle import engine
+from critique.battle import _kernels, engine
 
 BATCHES = (1, 64, 1024)
 
@@ -70,9 +83,58 @@ def env_step_seconds(steps: int = 2000, seed: int = 0) -> float:
     return float(np.median(times))
 
 
+def work_per_step(batch: int = 256, seed: int = 0) -> dict[str, float]:
+    """Mean event cycles, unit actions and hits per battle-step of full ``map1`` battles."""
+    gens = [np.random.default_rng([seed, 0, b]) for b in range(batch)]
+    s = engine.start(cb.MAP1, gens)
+    orders = np.random.default_rng([seed, 0]).integers(0, 10, (s.cycle_limit // 20, batch, 5))
+    counts = np.zeros((batch, 3), dtype=np.int64)
+    steps = t = 0
+    while not s.done.all():
+        steps += int((~s.done).sum())
+        out = np.empty(batch), np.empty(batch, bool), np.empty(batch, bool)
+        _kernels.step_all(s.pos, s.hp, s.alive, s.target, s.mode, s.ready, s.hit_at,
+                          s.swing_target, s.cycle, s.done, s.grid, s.damage, s.hits,
+                          s.width + 2, orders[t], 20, s.cycle_limit, 50.0, *out, counts)
+        t += 1
+    events, hits, actions = counts.sum(0) / steps
+    return {"event_cycles": float(events), "unit_actions": float(actions), "hits": float(hits)}
+
+
+_FIRST_CALL = """
+import time
+t0 = time.perf_counter()
+import numpy as np
+import critique.battle as cb
+t1 = time.perf_counter()
+s = cb.start(cb.MAP1, [np.random.default_rng(0)])
+cb.features(s)
+cb.step(s, np.zeros((1, 5), dtype=np.int64))
+print(t1 - t0, time.perf_counter() - t1)
+"""
+
+
+def first_call_seconds() -> dict[str, float]:
+    """The import of ``critique.battle``, then its first step and features: compiling (an
+    empty numba cache), then loading from that cache, each in a fresh process."""
+    root = Path(__file__).resolve().parent.parent
+    out = {}
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache, "PYTHONPATH": str(root)}
+        for name in ("compile_s", "cached_load_s"):
+            imported, first = (float(x) for x in subprocess.run(
+                [sys.executable, "-c", _FIRST_CALL], env=env, check=True, capture_output=True,
+                text=True).stdout.split())
+            out[name] = first
+            out[f"import_before_{name}"] = imported
+    return out
+
+
 def run() -> dict[str, float]:
     """All simulator figures: ``steps_per_s_batch_{1,64,1024}`` (features included),
-    ``engine_only_steps_per_s_batch_1024``, ``simulate_steps_per_s_batch_256``, ``env_step_ms``.
+    ``engine_only_steps_per_s_batch_1024``, ``simulate_steps_per_s_batch_256``, ``env_step_ms``,
+    the work per step (``event_cycles_per_step``, ``unit_actions_per_step``,
+    ``hits_per_step``) and ``compile_s`` / ``cached_load_s``.
     """
     out = {f"steps_per_s_batch_{b}": battle_steps_per_second(b, {1: 20, 64: 5, 1024: 3}[b])
            for b in BATCHES}
@@ -80,6 +142,8 @@ def run() -> dict[str, float]:
                                                                         with_features=False)
     out["simulate_steps_per_s_batch_256"] = simulate_steps_per_second()
     out["env_step_ms"] = 1e3 * env_step_seconds()
+    out.update({f"{k}_per_step": v for k, v in work_per_step().items()})
+    out.update(first_call_seconds())
     return out
 
 
@@ -87,7 +151,8 @@ def main() -> None:
     results = run()
     print(f"{'battle simulator':<34} {'value':>12}")
     for name, value in results.items():
-        print(f"{name:<34} {value:>12,.3f}" if "ms" in name else f"{name:<34} {value:>12,.0f}")
+        small = "ms" in name or name.endswith(("_s", "_per_step"))
+        print(f"{name:<34} {value:>12,.3f}" if small else f"{name:<34} {value:>12,.0f}")
 
 
 if __name__ == "__main__":

@@ -13,11 +13,23 @@ have collapsed (effective sample size about 1), as in most of a fit's evaluation
 feature value, which reads the 43 MB and does nothing else. ``cold_fit_read_floor_s``
 is the cold fit's evaluations times that: what the fit would cost if each
 evaluation did no more than read the features once.
+
+``blas_threads`` is an A/B of the BLAS thread limit (``critique.threads``): in a
+fresh process where OpenBLAS keeps its default thread count (the benchmark's
+own pin to one thread removed), the cold fit with the package's one-thread limit
+(``cold_fit_one_blas_thread_s``) and with the limit switched off
+(``cold_fit_default_blas_threads_s``), alternating, medians; and the cost of
+entering the limit once (``enter_limit_s``).
 """
 
 from __future__ import annotations
 
+import json
+import os
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import numba
 import numpy as np
@@ -78,6 +90,46 @@ def sweep(T: TrajectorySet, C: CritiqueSet, model: UserModel, theta0: np.ndarray
     return iterations
 
 
+_AB = """
+import contextlib, json, sys, time
+import numpy as np
+sys.path.insert(0, sys.argv[1])
+import critique.optimize
+from critique import UserModel, fit
+from critique.threads import blas_threads, one_blas_thread
+from bench_core import workload
+T, C = workload()
+fit(0.5, T, C, UserModel(), l2=1e-2)  # compile
+times = {"cold_fit_one_blas_thread_s": [], "cold_fit_default_blas_threads_s": []}
+for _ in range(int(sys.argv[2])):
+    for name, limit in (("cold_fit_one_blas_thread_s", one_blas_thread),
+                        ("cold_fit_default_blas_threads_s", contextlib.nullcontext)):
+        critique.optimize.one_blas_thread = limit
+        t0 = time.perf_counter()
+        fit(0.5, T, C, UserModel(), l2=1e-2)
+        times[name].append(time.perf_counter() - t0)
+t0 = time.perf_counter()
+for _ in range(1000):
+    with one_blas_thread():
+        pass
+out = {k: float(np.median(v)) for k, v in times.items()}
+out["enter_limit_s"] = (time.perf_counter() - t0) / 1000
+out["default_blas_threads"] = blas_threads()
+print(json.dumps(out))
+"""
+
+
+def blas_threads_ab(repeats: int = 5) -> dict:
+    """Cold fits with and without the one-BLAS-thread limit, OpenBLAS at its default threads."""
+    here = Path(__file__).resolve().parent
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
+    env["PYTHONPATH"] = str(here.parent)
+    res = subprocess.run([sys.executable, "-c", _AB, str(here), str(repeats)], env=env,
+                         check=True, capture_output=True, text=True)
+    return json.loads(res.stdout)
+
+
 def run(repeats: int = 7) -> dict:
     """Measure; returns a dict of medians in seconds plus context."""
     T, C = workload()
@@ -110,5 +162,6 @@ def run(repeats: int = 7) -> dict:
         "cold_fit_read_floor_s": cold.evaluations * t_read,
         "sweep_11_lambdas_s": t_sweep,
         "sweep_iterations": sweep(T, C, model, theta),
+        "blas_threads": blas_threads_ab(),
         "targets": {"value_and_grad_s": 0.010, "cold_fit_s": 0.3, "sweep_11_lambdas_s": 1.5},
     }
