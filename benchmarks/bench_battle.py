@@ -29,6 +29,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import numba
 import numpy as np
 
 import critique.battle as cb
@@ -136,6 +137,15 @@ def run() -> dict[str, float]:
     the work per step (``event_cycles_per_step``, ``unit_actions_per_step``,
     ``hits_per_step``) and ``compile_s`` / ``cached_load_s``.
     """
+    threads = numba.get_num_threads()
+    numba.set_num_threads(1)  # one core: the engine's parallel loop runs on one thread
+    try:
+        return _run()
+    finally:
+        numba.set_num_threads(threads)
+
+
+def _run() -> dict[str, float]:
     out = {f"steps_per_s_batch_{b}": battle_steps_per_second(b, {1: 20, 64: 5, 1024: 3}[b])
            for b in BATCHES}
     out["engine_only_steps_per_s_batch_1024"] = battle_steps_per_second(1024, 3,
