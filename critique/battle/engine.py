@@ -188,7 +188,7 @@ def _counts(batch: int) -> np.ndarray:
 
 def _checked(s: BattleState, actions: np.ndarray) -> np.ndarray:
     actions = np.asarray(actions)
-    if actions.shape != (s.batch, SIDE) or not np.issubdtype(actions.dtype, np.integer):
+    if actions.shape != (s.batch, SIDE) or actions.dtype.kind not in "iu":  # integers
         raise ValueError(f"actions must be ({s.batch}, {SIDE}) integers; got {actions.shape} "
                          f"{actions.dtype}")
     return np.ascontiguousarray(actions, dtype=np.int64)

@@ -168,6 +168,7 @@ def _fill(pos, hp, alive, target, mode, done, diag, out, mask):  # pragma: no co
             Z[k, 11] = 1.0 if on and enemy and live_t[k] and target[b, k] < SIDE else 0.0
         # features 12-26: the pair (u, k)
         for u in range(SIDE):
+            own = hp[b, u] / MAX_HP
             nearest_e = _BIG
             weakest4 = _BIG
             for e in range(SIDE):
@@ -188,7 +189,7 @@ def _fill(pos, hp, alive, target, mode, done, diag, out, mask):  # pragma: no co
                 enemy = k >= SIDE
                 d = dist[u, k]
                 mine = live_t[u] and target[b, u] == k
-                out[b, u, k, 12] = hp[b, u] / MAX_HP if enemy else 0.0
+                out[b, u, k, 12] = own if enemy else 0.0
                 out[b, u, k, 13] = min(d / diag, 1.0)
                 out[b, u, k, 14] = 1.0 if d <= 1 else 0.0
                 out[b, u, k, 15] = 1.0 if 2 <= d <= 4 else 0.0
@@ -204,4 +205,4 @@ def _fill(pos, hp, alive, target, mode, done, diag, out, mask):  # pragma: no co
                 out[b, u, k, 24] = 1.0 if hp[b, k] < hp[b, u] else 0.0
                 out[b, u, k, 25] = (1.0 if enemy and de[k - SIDE] <= 4 and hp[b, k] == weakest4
                                     else 0.0)
-                out[b, u, k, 26] = out[b, u, k, 14] * (1 - hp[b, k] / MAX_HP)
+                out[b, u, k, 26] = out[b, u, k, 14] * (1 - Z[k, 2])  # Z[k, 2] = hp(k) / 60
