@@ -33,13 +33,17 @@ when several units pick the same free tile the lowest slot gets it, the others a
 blocked.
 
 Cycles in which no unit is ready and no hit is due change nothing, so each battle
-jumps from one of its event cycles to the next; one pass of the loop handles the
-next event cycle of every battle at once (battles are independent and need not
-be at the same cycle). The loops are compiled (numba, :mod:`critique.battle._kernels`):
-each battle runs alone from one of its event cycles to the next.
-``tests/battle`` checks them bit for bit against the whole-array numpy engine
-they replace (``tests/battle/engine_reference.py``) and against an independent
-cycle-by-cycle reference implementation.
+jumps from one of its event cycles to the next (battles are independent and need
+not be at the same cycle). The loop is compiled (numba,
+:mod:`critique.battle._kernels`) and plays one battle after the other. From a
+batch of ``PARALLEL_BATCH`` (1,024) battles on, when numba has more than one
+thread (``numba.set_num_threads``, ``NUMBA_NUM_THREADS``), the battles are spread
+over them; a battle's result does not depend on which thread plays it. The first
+call in a new environment compiles the loop (tens of seconds); numba caches it on
+disk beside the module, so later processes only load it. ``tests/battle`` checks
+the engine bit for bit against the whole-array numpy engine it replaces
+(``tests/battle/engine_reference.py``) and against an independent cycle-by-cycle
+reference implementation.
 
 Orders at the start of a step: a legal order (living target, not itself) replaces
 the unit's target; an idle unit acts on it in that cycle, a busy one (mid-swing,
