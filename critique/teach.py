@@ -177,11 +177,16 @@ class TeachingSession:
         self.theta = np.array(self.theta, dtype=np.float64)
         self._stage_start = time.perf_counter()
 
-    def critique_stage(self) -> CritiqueSet:
-        """Line 3: the critic watches one battle of the current policy; its labels join ``C``."""
+    def record_battle(self) -> SimulationResult:
+        """One recorded battle of the current policy: what the critique stage shows the critic."""
+        return simulate(self.theta, self.settings.map, 1, self.rng, record=True)
+
+    def critique_stage(self, recording: SimulationResult | None = None) -> CritiqueSet:
+        """Line 3: the critic watches ``recording`` (a new ``record_battle()`` when None, so a
+        person can be shown the battle first); its labels join ``C``."""
         if self.critic is None:
             raise ValueError("this session has no critic")
-        recording = simulate(self.theta, self.settings.map, 1, self.rng, record=True)
+        recording = self.record_battle() if recording is None else recording
         new = self.critic.critique(recording, rng=self.rng,
                                    labels_so_far=self.critiques.n_labels)
         self.critiques = CritiqueSet.concat([self.critiques, new])
@@ -256,13 +261,14 @@ class TeachingSession:
         return expected_all_loss(theta, self.critiques, self.settings.user_model)[0] / len(
             self.critiques)
 
-    def run_stage(self) -> dict[str, Any]:
+    def run_stage(self, recording: SimulationResult | None = None) -> dict[str, Any]:
         """One loop of Algorithm 1 for this system; returns the history row.
 
-        Without a critic the critique stage is skipped (the critiques are fixed).
+        Without a critic the critique stage is skipped (the critiques are fixed);
+        ``recording`` is passed to ``critique_stage``.
         """
         if self.settings.system != "rl" and self.critic is not None:
-            self.critique_stage()
+            self.critique_stage(recording)
         if self.settings.system != "supervised":
             self.practice_stage()
         return self.select()

@@ -1,0 +1,228 @@
+"""A person as a critic: the labels given to the battle on screen, behind the ``Critic`` seam.
+
+``HumanCritic`` holds one recorded battle (the one the critique stage recorded,
+``TeachingSession.record_battle``) and the labels a person gives it: per decision
+(a friendly unit at a decision step) and target, *good*, *bad* or nothing. Its
+``critique(recording, *, rng, labels_so_far=0)`` returns them as a
+``CritiqueSet``, exactly as a ``SimulatedUser`` does, so ``TeachingSession``
+drives people and simulated users alike.
+
+The rules of a mark (``HumanCritic.mark``): marking a target with the mark it
+already has removes the mark; marking good a target marked bad moves the label
+(never both); an illegal target (the unit itself, a dead unit) cannot be marked
+and the error says why. Every change can be undone (``undo``), last first.
+
+``decision_labels`` turns a ``CritiqueSet`` of a recorded battle back into
+``Label`` s (step, unit, target, good), so a scripted critic (a
+``SimulatedUser``) can give its labels by clicking, like a person.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+
+from critique.battle import SimulationResult
+from critique.battle.state import SIDE
+from critique.data import CritiqueSet
+
+__all__ = ["HumanCritic", "Label", "decision_labels"]
+
+
+@dataclass(frozen=True, order=True)
+class Label:
+    """One label: at decision ``step``, friendly ``unit`` attacking ``target`` is good or bad."""
+
+    step: int
+    unit: int
+    target: int
+    good: bool
+
+
+def _check_recording(recording: SimulationResult) -> None:
+    if not isinstance(recording, SimulationResult):
+        raise TypeError(f"recording must be a SimulationResult; got {type(recording).__name__}")
+    if recording.trajectories is None or recording.states is None:
+        raise ValueError("recording: the battle was not recorded (simulate with record=True)")
+    if len(recording.trajectories) != 1:
+        raise ValueError(f"recording: must hold one battle; got {len(recording.trajectories)}")
+
+
+class HumanCritic:
+    """The labels a person gives to one recorded battle; a ``Critic`` of ``critique.teach``.
+
+    Attributes:
+        recording: the battle on screen (``None`` before ``show``).
+    """
+
+    def __init__(self) -> None:
+        self.recording: SimulationResult | None = None
+        self._rows: dict[tuple[int, int], int] = {}
+        self._marks: dict[tuple[int, int, int], bool] = {}
+        self._changes: list[tuple[tuple[int, int, int], bool | None]] = []
+
+    def show(self, recording: SimulationResult, labels: Iterable[Label] = ()) -> None:
+        """Put ``recording`` on screen with ``labels`` (e.g. of a resumed session); no undo."""
+        _check_recording(recording)
+        self.recording = recording
+        rows = range(recording.trajectories.n_decisions)
+        self._rows = {(int(recording.decision_step[r]), int(recording.decision_unit[r])): r
+                      for r in rows}
+        self._marks, self._changes = {}, []
+        for label in labels:
+            self._legal(label.step, label.unit, label.target)
+            self._marks[(label.step, label.unit, label.target)] = bool(label.good)
+
+    @property
+    def steps(self) -> int:
+        """Decision steps of the battle on screen."""
+        return int(self._shown().lengths[0])
+
+    def decisions(self, step: int) -> list[int]:
+        """The friendly units deciding at ``step`` (the living ones), in slot order."""
+        self._step(step)
+        return [u for u in range(SIDE) if (step, u) in self._rows]
+
+    def row(self, step: int, unit: int) -> int:
+        """The decision's row in ``recording.trajectories``.
+
+        Raises:
+            ValueError: if ``unit`` does not decide at ``step``.
+        """
+        self._step(step)
+        if not (isinstance(unit, int | np.integer) and 0 <= unit < SIDE):
+            raise ValueError(f"unit must be a friendly slot 0..{SIDE - 1}; got {unit!r}")
+        if (step, int(unit)) not in self._rows:
+            raise ValueError(f"unit {unit} does not decide at step {step}: it is dead")
+        return self._rows[(step, int(unit))]
+
+    def legal(self, step: int, unit: int) -> np.ndarray:
+        """``(10,)`` bool: the targets ``unit`` may attack at ``step``."""
+        return self._shown().trajectories.mask[self.row(step, unit)].copy()
+
+    def agent_action(self, step: int, unit: int) -> int:
+        """The target the policy chose for ``unit`` at ``step``."""
+        return int(self._shown().trajectories.actions[self.row(step, unit)])
+
+    def why_illegal(self, step: int, unit: int, target: int) -> str | None:
+        """Why ``target`` cannot be marked for ``unit`` at ``step`` (``None`` if it can)."""
+        if not (isinstance(target, int | np.integer) and 0 <= target < 2 * SIDE):
+            return f"target must be a unit 0..{2 * SIDE - 1}; got {target!r}"
+        if self.legal(step, unit)[target]:
+            return None
+        if target == unit:
+            return f"unit {unit} cannot attack itself"
+        return f"unit {target} is dead at step {step}: it cannot be attacked"
+
+    def mark(self, step: int, unit: int, target: int, good: bool) -> str:
+        """Mark ``target`` good (``good=True``) or bad for ``unit`` at ``step``.
+
+        Returns:
+            What happened: ``"added"``, ``"removed"`` (the same mark again) or
+            ``"moved"`` (the other mark replaced).
+
+        Raises:
+            ValueError: on an illegal target (the message says why), a unit that does
+                not decide at ``step``, or a step out of range.
+        """
+        self._legal(step, unit, target)
+        key = (int(step), int(unit), int(target))
+        before = self._marks.get(key)
+        if before is bool(good):
+            del self._marks[key]
+            outcome = "removed"
+        else:
+            self._marks[key] = bool(good)
+            outcome = "added" if before is None else "moved"
+        self._changes.append((key, before))
+        return outcome
+
+    def undo(self) -> bool:
+        """Undo the last change; ``False`` when there is nothing to undo."""
+        if not self._changes:
+            return False
+        key, before = self._changes.pop()
+        if before is None:
+            self._marks.pop(key, None)
+        else:
+            self._marks[key] = before
+        return True
+
+    def marks(self, step: int, unit: int) -> dict[int, bool]:
+        """``{target: good}`` of one decision."""
+        return {k[2]: v for k, v in self._marks.items() if k[:2] == (step, unit)}
+
+    @property
+    def labels(self) -> list[Label]:
+        """The labels on the battle on screen, in scroll order (step, unit, target)."""
+        return sorted(Label(*k, good=v) for k, v in self._marks.items())
+
+    @property
+    def n_labels(self) -> int:
+        """How many labels the battle on screen holds."""
+        return len(self._marks)
+
+    def critique(self, recording: SimulationResult, *, rng: np.random.Generator | None = None,
+                 labels_so_far: int = 0) -> CritiqueSet:
+        """The person's labels of ``recording`` (the ``Critic`` protocol).
+
+        The labelled decisions come in scroll order. ``rng`` and ``labels_so_far`` are
+        not used (a person draws no random numbers and keeps no budget).
+
+        Raises:
+            ValueError: if ``recording`` is not the battle on screen.
+        """
+        if recording is not self.recording:
+            raise ValueError("recording: not the battle shown to the person (HumanCritic.show)")
+        T = recording.trajectories
+        rows = sorted({self._rows[k[:2]] for k in self._marks})
+        plus = np.zeros((len(rows), T.mask.shape[1]), dtype=bool)
+        minus = np.zeros_like(plus)
+        index = {r: i for i, r in enumerate(rows)}
+        for (step, unit, target), good in self._marks.items():
+            (plus if good else minus)[index[self._rows[(step, unit)]], target] = True
+        return CritiqueSet(T.features[rows], T.mask[rows], plus, minus)
+
+    def _shown(self) -> SimulationResult:
+        if self.recording is None:
+            raise ValueError("no battle on screen yet (HumanCritic.show)")
+        return self.recording
+
+    def _step(self, step: int) -> None:
+        if not (isinstance(step, int | np.integer) and 0 <= step < self.steps):
+            raise ValueError(f"step must be in 0..{self.steps - 1}; got {step!r}")
+
+    def _legal(self, step: int, unit: int, target: int) -> None:
+        why = self.why_illegal(step, unit, target)
+        if why is not None:
+            raise ValueError(f"cannot mark target {target} of unit {unit} at step {step}: {why}")
+
+
+def decision_labels(critiques: CritiqueSet, recording: SimulationResult) -> list[Label]:
+    """The labels of ``critiques``, a critique of ``recording`` in scroll order, as ``Label`` s.
+
+    Each critiqued state is matched to the first decision of the battle, at or after
+    the previous match, with the same features and mask (how a ``SimulatedUser``'s
+    critique is replayed by clicks).
+
+    Raises:
+        ValueError: if a critiqued state is not a decision of ``recording``.
+    """
+    _check_recording(recording)
+    T = recording.trajectories
+    labels, start = [], 0
+    for i in range(len(critiques)):
+        for r in range(start, T.n_decisions):
+            if (np.array_equal(T.mask[r], critiques.mask[i])
+                    and np.array_equal(T.features[r], critiques.features[i])):
+                break
+        else:
+            raise ValueError(f"critiques: state {i} is not a decision of the recording "
+                             "(in scroll order)")
+        step, unit = int(recording.decision_step[r]), int(recording.decision_unit[r])
+        labels += [Label(step, unit, int(a), True) for a in np.flatnonzero(critiques.plus[i])]
+        labels += [Label(step, unit, int(a), False) for a in np.flatnonzero(critiques.minus[i])]
+        start = r + 1
+    return labels

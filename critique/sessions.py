@@ -1,0 +1,296 @@
+"""A teaching session on disk: saved after every change, resumed later, never half written.
+
+A session folder holds numbered versions and a pointer to the current one::
+
+    session/
+      CURRENT              "v000007": the name of the current version
+      v000007/
+        session.json       settings, theta, best value, history, rng state, labels
+        critiques.npz      C  (CritiqueSet.save; loads with CritiqueSet.load)
+        trajectories.npz   T  (TrajectorySet.save)
+        manifest.json      size and SHA-256 of the three files above, written last
+
+Saving writes a complete new version folder (every file through
+``critique.atomic``, flushed to disk), then replaces ``CURRENT`` atomically, then
+removes the older versions. A crash at any moment leaves ``CURRENT`` naming a
+complete version: the set of files changes all at once or not at all. A data
+set that did not change since the last save by the same ``SessionFolder`` is
+hard-linked into the new version instead of written again (a label click does
+not rewrite 40 MB of trajectories).
+
+Loading reads only: it checks the pointer, the manifest and every checksum,
+and any damage raises a ``ValueError`` naming the file. One writer per folder.
+
+The random state saved is the session generator's state *before* the battle on
+screen was recorded: resuming records the same battle again (``simulate`` is
+deterministic), with the labels already given to it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import re
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from critique.atomic import write_text
+from critique.data import CritiqueSet, TrajectorySet
+from critique.human import Label
+from critique.teach import TeachSettings
+from critique.usermodel import UserModel
+
+__all__ = ["SESSION_SCHEMA", "SessionFolder", "SessionRecord", "load_session", "save_session"]
+
+SESSION_SCHEMA = 1
+POINTER = "CURRENT"
+MANIFEST = "manifest.json"
+STATE = "session.json"
+DATA = {"critiques.npz": CritiqueSet, "trajectories.npz": TrajectorySet}
+VERSION = re.compile(r"v(\d{6})")
+
+
+@dataclass
+class SessionRecord:
+    """Everything a session folder holds.
+
+    Attributes:
+        settings: the session's ``TeachSettings``.
+        theta: ``(27,)`` the current policy.
+        best_value: the best validated value so far; ``best_theta`` its policy.
+        history: the ``TeachingSession.history`` rows.
+        critiques: ``C``; trajectories: ``T``.
+        rng_state: the session generator's ``bit_generator.state`` before the battle on
+            screen was recorded.
+        labels: the labels given so far to the battle on screen.
+        label_log: every label that went into ``C``: ``(stage, step, unit, target, good)``.
+    """
+
+    settings: TeachSettings
+    theta: np.ndarray
+    best_value: float
+    best_theta: np.ndarray | None
+    history: list[dict[str, Any]]
+    critiques: CritiqueSet
+    trajectories: TrajectorySet
+    rng_state: dict[str, Any]
+    labels: list[Label] = field(default_factory=list)
+    label_log: list[tuple[int, int, int, int, bool]] = field(default_factory=list)
+
+    def rng(self) -> np.random.Generator:
+        """A generator in ``rng_state``."""
+        name = self.rng_state.get("bit_generator")
+        bit_generator = getattr(np.random, str(name), None)
+        if not (isinstance(bit_generator, type)
+                and issubclass(bit_generator, np.random.BitGenerator)):
+            raise ValueError(f"rng_state: unknown bit generator {name!r}")
+        gen = np.random.Generator(bit_generator())
+        gen.bit_generator.state = self.rng_state
+        return gen
+
+
+def _plain(value: Any) -> Any:
+    """``value`` with numpy scalars and arrays turned into JSON types."""
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple | np.ndarray):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.bool_ | bool):
+        return bool(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.floating):
+        return float(value)
+    return value
+
+
+def _settings_json(settings: TeachSettings) -> dict[str, Any]:
+    if not isinstance(settings.map, str):
+        raise ValueError(f"settings.map: a session folder needs a named map; got "
+                         f"{type(settings.map).__name__}")
+    return _plain(dataclasses.asdict(settings))
+
+
+def _settings(data: dict[str, Any]) -> TeachSettings:
+    kinds = {f.name: f for f in dataclasses.fields(TeachSettings)}
+    unknown = set(data) - set(kinds)
+    if unknown:
+        raise ValueError(f"settings: unknown field(s) {sorted(unknown)}")
+    values = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
+    if "user_model" in values:
+        values["user_model"] = UserModel(**values["user_model"])
+    return TeachSettings(**values)
+
+
+def _state_json(record: SessionRecord) -> str:
+    theta = np.asarray(record.theta, dtype=np.float64)
+    data = {
+        "schema_version": SESSION_SCHEMA, "settings": _settings_json(record.settings),
+        "theta": theta.tolist(), "best_value": float(record.best_value),
+        "best_theta": None if record.best_theta is None else _plain(record.best_theta),
+        "history": _plain(record.history), "rng_state": _plain(record.rng_state),
+        "labels": [[lb.step, lb.unit, lb.target, lb.good] for lb in record.labels],
+        "label_log": _plain(record.label_log)}
+    return json.dumps(data, indent=1) + "\n"
+
+
+def _record(data: Any, critiques: CritiqueSet, trajectories: TrajectorySet) -> SessionRecord:
+    if not isinstance(data, dict):
+        raise ValueError(f"holds a {type(data).__name__}, not an object")
+    if data.get("schema_version") != SESSION_SCHEMA:
+        raise ValueError(f"schema version {data.get('schema_version')!r}; this version of "
+                         f"critique reads version {SESSION_SCHEMA}")
+    missing = {"settings", "theta", "best_value", "best_theta", "history", "rng_state",
+               "labels", "label_log"} - set(data)
+    if missing:
+        raise ValueError(f"missing field(s) {sorted(missing)}")
+    theta = np.asarray(data["theta"], dtype=np.float64)
+    if theta.shape != (critiques.features.shape[2],):
+        raise ValueError(f"theta has shape {theta.shape}")
+    best = data["best_theta"]
+    labels = [Label(int(s), int(u), int(t), bool(g)) for s, u, t, g in data["labels"]]
+    log = [(int(k), int(s), int(u), int(t), bool(g)) for k, s, u, t, g in data["label_log"]]
+    return SessionRecord(
+        settings=_settings(data["settings"]), theta=theta, best_value=float(data["best_value"]),
+        best_theta=None if best is None else np.asarray(best, dtype=np.float64),
+        history=list(data["history"]), critiques=critiques, trajectories=trajectories,
+        rng_state=dict(data["rng_state"]), labels=labels, label_log=log)
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _fsync_dir(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+class SessionFolder:
+    """One session folder (module docstring); remembers what it last wrote, to link it.
+
+    Args:
+        path: the folder (created by the first ``save``).
+    """
+
+    def __init__(self, path: str | os.PathLike) -> None:
+        self.path = Path(path)
+        self._written: dict[str, tuple[object, Path, dict[str, Any]]] = {}
+
+    def exists(self) -> bool:
+        """Whether the folder holds a session (a ``CURRENT`` pointer)."""
+        return (self.path / POINTER).exists()
+
+    def _versions(self) -> list[Path]:
+        if not self.path.is_dir():
+            return []
+        return sorted(p for p in self.path.iterdir() if p.is_dir() and VERSION.fullmatch(p.name))
+
+    def save(self, record: SessionRecord) -> Path:
+        """Write ``record`` as a new version and make it current; returns the version folder."""
+        self.path.mkdir(parents=True, exist_ok=True)
+        versions = self._versions()
+        number = int(VERSION.fullmatch(versions[-1].name).group(1)) + 1 if versions else 1
+        new = self.path / f"v{number:06d}"
+        new.mkdir()
+        files: dict[str, dict[str, Any]] = {}
+        text = _state_json(record)
+        write_text(new / STATE, text, fsync=True)
+        files[STATE] = {"bytes": len(text.encode()), "sha256": hashlib.sha256(
+            text.encode()).hexdigest()}
+        for name, data in (("critiques.npz", record.critiques),
+                           ("trajectories.npz", record.trajectories)):
+            old = self._written.get(name)
+            if old is not None and old[0] is data and old[1].exists():
+                try:
+                    os.link(old[1], new / name)
+                except OSError:
+                    shutil.copyfile(old[1], new / name)
+                files[name] = old[2]
+            else:
+                data.save(new / name)
+                files[name] = {"bytes": (new / name).stat().st_size,
+                               "sha256": _sha256(new / name)}
+            self._written[name] = (data, new / name, files[name])
+        manifest = {"schema_version": SESSION_SCHEMA, "files": files}
+        write_text(new / MANIFEST, json.dumps(manifest, indent=1) + "\n", fsync=True)
+        _fsync_dir(new)
+        write_text(self.path / POINTER, new.name + "\n", fsync=True)
+        _fsync_dir(self.path)
+        for old_version in versions:
+            shutil.rmtree(old_version, ignore_errors=True)
+        return new
+
+    def load(self) -> SessionRecord:
+        """Read the current version (read only).
+
+        Raises:
+            ValueError: naming the file, if the folder holds no session or any file is
+                missing, damaged, changed since it was saved, or of another schema.
+        """
+        pointer = self.path / POINTER
+        if not self.path.is_dir():
+            raise ValueError(f"{self.path}: no such session folder")
+        if not pointer.is_file():
+            raise ValueError(f"{pointer}: missing; {self.path} holds no saved session")
+        try:
+            name = pointer.read_text(encoding="utf-8").strip()
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ValueError(f"{pointer}: unreadable ({exc})") from exc
+        if not VERSION.fullmatch(name):
+            raise ValueError(f"{pointer}: damaged (holds {name[:40]!r}, not a version name)")
+        version = self.path / name
+        manifest_path = version / MANIFEST
+        try:
+            manifest = json.loads(manifest_path.read_text(encoding="utf-8"))
+            files = manifest["files"]
+            if manifest.get("schema_version") != SESSION_SCHEMA:
+                raise ValueError(f"schema version {manifest.get('schema_version')!r}")
+            if set(files) != {STATE, *DATA}:
+                raise ValueError(f"lists {sorted(files)}")
+        except FileNotFoundError as exc:
+            raise ValueError(f"{manifest_path}: missing (the version {name} is incomplete)"
+                             ) from exc
+        except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
+            raise ValueError(f"{manifest_path}: damaged ({exc})") from exc
+        for fname, entry in files.items():
+            path = version / fname
+            if not path.is_file():
+                raise ValueError(f"{path}: missing")
+            if path.stat().st_size != entry.get("bytes") or _sha256(path) != entry.get("sha256"):
+                raise ValueError(f"{path}: damaged (its size or SHA-256 differs from "
+                                 f"{manifest_path})")
+        sets = {fname: kind.load(version / fname) for fname, kind in DATA.items()}
+        state_path = version / STATE
+        try:
+            data = json.loads(state_path.read_text(encoding="utf-8"))
+            record = _record(data, sets["critiques.npz"], sets["trajectories.npz"])
+            record.rng()
+        except (ValueError, KeyError, TypeError) as exc:
+            raise ValueError(f"{state_path}: damaged ({exc})") from exc
+        for fname in DATA:  # the next save links what it read
+            self._written[fname] = (sets[fname], version / fname, files[fname])
+        return record
+
+
+def save_session(path: str | os.PathLike, record: SessionRecord) -> Path:
+    """Save ``record`` to the session folder ``path`` (a new current version); returns it."""
+    return SessionFolder(path).save(record)
+
+
+def load_session(path: str | os.PathLike) -> SessionRecord:
+    """Load the current version of the session folder ``path`` (see ``SessionFolder.load``)."""
+    return SessionFolder(path).load()

@@ -1,0 +1,372 @@
+"""Critique it yourself: Algorithm 1 with a person as the critic, in JupyterLab (ipywidgets).
+
+>>> w = new_session("sessions/me", TeachSettings(system="combined", map="map1"), seed=0)
+>>> w            # display it: scrub the battle, pick a unit, mark targets, click Learn
+>>> w = resume("sessions/me")   # later: the same session, the same battle on screen
+
+The widget shows the battle the critique stage recorded
+(``TeachingSession.record_battle``), frame by frame (slider, step back/forward,
+play), drawn by ``critique.battle.render``: units, HP bars, every unit's target
+as an arrow; the picked unit has a gold ring, the agent's choice a black arrow,
+good marks a green ring, bad marks a red one. Beside the map: the decisions of
+the frame (the living friendly units), the picked unit's targets with a *good*
+and a *bad* button each (the rules of a mark are ``HumanCritic.mark``'s), the
+labels given to this battle with undo. *Learn* runs the rest of one loop of
+Algorithm 1, ``TeachingSession.run_stage(recording)`` (the same code as the
+experiments), in a background thread, then shows the validated value, the
+chosen lambda, the history and the next battle.
+
+After every change the session is saved to its folder (``critique.sessions``).
+``teach_scripted`` gives a ``SimulatedUser``'s labels through the same buttons,
+so a notebook runs headless.
+"""
+
+from __future__ import annotations
+
+import io
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import ipywidgets as widgets
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from critique.battle.render import draw_frame
+from critique.battle.state import MAX_HP, SIDE
+from critique.human import HumanCritic, Label, decision_labels
+from critique.sessions import SessionFolder, SessionRecord
+from critique.teach import TeachingSession, TeachSettings
+
+__all__ = ["CritiqueWidget", "new_session", "resume", "teach_scripted"]
+
+
+def _png(fig: Figure) -> bytes:
+    buffer = io.BytesIO()
+    FigureCanvasAgg(fig).print_png(buffer)
+    return buffer.getvalue()
+
+
+class CritiqueWidget(widgets.VBox):
+    """The interactive critique session (module docstring); build with ``new_session``/``resume``.
+
+    Attributes:
+        session: the ``TeachingSession`` (its critic is ``critic``).
+        critic: the ``HumanCritic`` holding the battle on screen and its labels.
+        folder: the ``SessionFolder`` saved after every change.
+        timings: per Learn, ``turnaround_s`` (click to new policy shown) and ``save_s``.
+    """
+
+    def __init__(self, session: TeachingSession, folder: SessionFolder,
+                 rng_state: dict[str, Any], label_log: list | None = None) -> None:
+        if not isinstance(session.critic, HumanCritic) or session.critic.recording is None:
+            raise ValueError("session: its critic must be a HumanCritic with a battle on screen")
+        self.session, self.critic, self.folder = session, session.critic, folder
+        self.rng_state, self.label_log = rng_state, list(label_log or [])
+        self.timings: list[dict[str, float]] = []
+        self.busy, self.error, self._thread = False, None, None
+        self._updating = False
+        self.status, self.message = widgets.HTML(), widgets.HTML()
+        self.frame = widgets.Image(format="png", layout={"width": "420px"})
+        self.slider = widgets.IntSlider(description="step", min=0, continuous_update=False)
+        self.play = widgets.Play(interval=400, min=0)
+        widgets.jslink((self.play, "value"), (self.slider, "value"))
+        self.back_button = widgets.Button(description="◀", tooltip="step back",
+                                          layout={"width": "40px"})
+        self.forward_button = widgets.Button(description="▶", tooltip="step forward",
+                                             layout={"width": "40px"})
+        self.decision = widgets.ToggleButtons(description="decision", options=[],
+                                              style={"button_width": "64px"})
+        self.good_buttons = [widgets.Button(description="good", layout={"width": "60px"})
+                             for _ in range(2 * SIDE)]
+        self.bad_buttons = [widgets.Button(description="bad", layout={"width": "60px"})
+                            for _ in range(2 * SIDE)]
+        self.target_names = [widgets.HTML(layout={"width": "230px"}) for _ in range(2 * SIDE)]
+        self.table = widgets.HTML()
+        self.undo_button = widgets.Button(description="undo", icon="undo")
+        self.learn_button = widgets.Button(description="Learn", button_style="primary",
+                                           icon="graduation-cap")
+        self.progress = widgets.IntProgress(min=0, max=3, description="learning",
+                                            layout={"visibility": "hidden"})
+        self.result = widgets.HTML()
+        self.history_plot = widgets.Image(format="png", layout={"width": "380px"})
+        for name in ("slider", "back_button", "forward_button", "decision", "undo_button",
+                     "learn_button", "result", "frame", "message", "table"):
+            getattr(self, name).add_class(f"critique-{name.replace('_', '-')}")
+        for k in range(2 * SIDE):
+            self.good_buttons[k].add_class(f"critique-good-{k}")
+            self.bad_buttons[k].add_class(f"critique-bad-{k}")
+            self.good_buttons[k].on_click(lambda _b, k=k: self.mark(k, True))
+            self.bad_buttons[k].on_click(lambda _b, k=k: self.mark(k, False))
+        self.back_button.on_click(lambda _b: self._nudge(-1))
+        self.forward_button.on_click(lambda _b: self._nudge(1))
+        self.undo_button.on_click(lambda _b: self.undo())
+        self.learn_button.on_click(lambda _b: self.learn())
+        self.slider.observe(lambda _c: self._on_step(), "value")
+        self.decision.observe(lambda _c: self._refresh(), "value")
+        targets = widgets.VBox([widgets.HBox([self.target_names[k], self.good_buttons[k],
+                                              self.bad_buttons[k]]) for k in range(2 * SIDE)])
+        scrubber = widgets.HBox([self.play, self.back_button, self.slider, self.forward_button])
+        right = widgets.VBox([self.decision, targets, self.message,
+                              widgets.HBox([self.undo_button, self.learn_button, self.progress]),
+                              self.table])
+        learned = widgets.HBox([self.result, self.history_plot])
+        super().__init__([self.status, scrubber, widgets.HBox([self.frame, right]), learned])
+        self.add_class("critique-widget")
+        self._new_battle()
+        self._show_history()
+
+    # --- what the buttons do -------------------------------------------------------------
+    def mark(self, target: int, good: bool) -> None:
+        """Mark ``target`` good or bad for the picked decision (the good/bad buttons)."""
+        if self.busy or self.error is not None:
+            return self._say("learning: wait for the next battle", error=True)
+        step, unit = self.slider.value, self.decision.value
+        if unit is None:
+            return self._say(f"no friendly unit decides at step {step}", error=True)
+        try:
+            outcome = self.critic.mark(step, unit, target, good)
+        except ValueError as exc:
+            return self._say(str(exc), error=True)
+        self._say(f"step {step}, unit {unit} → {target}: {'good' if good else 'bad'} {outcome}")
+        self._refresh()
+        self.save()
+
+    def undo(self) -> None:
+        """Undo the last mark (the undo button)."""
+        if self.busy or self.error is not None:
+            return self._say("learning: wait for the next battle", error=True)
+        if not self.critic.undo():
+            return self._say("nothing to undo", error=True)
+        self._say("undone")
+        self._refresh()
+        self.save()
+
+    def learn(self) -> None:
+        """Run the rest of one loop of Algorithm 1 in a background thread (the Learn button)."""
+        if self.busy or self.error is not None:
+            return self._say("already learning", error=True)
+        self.busy = True
+        for button in (self.learn_button, self.undo_button, *self.good_buttons,
+                       *self.bad_buttons):
+            button.disabled = True
+        self.progress.value, self.progress.layout.visibility = 0, "visible"
+        self.progress.description = "learning"
+        self._say("learning: practice battles, fits, validation battles …")
+        self._thread = threading.Thread(target=self._learn, args=(time.perf_counter(),),
+                                        daemon=True)
+        self._thread.start()
+
+    def wait(self, timeout: float | None = None) -> None:
+        """Block until a running Learn has finished; re-raise its error."""
+        if self._thread is not None:
+            self._thread.join(timeout)
+        if self.error is not None:
+            raise RuntimeError(f"Learn failed: {self.error}") from self.error
+
+    def _learn(self, start: float) -> None:
+        try:
+            stage = len(self.session.history) + 1
+            labels = self.critic.labels
+            row = self.session.run_stage(self.critic.recording)
+            self.progress.value, self.progress.description = 1, "next battle"
+            self.label_log += [(stage, lb.step, lb.unit, lb.target, lb.good) for lb in labels]
+            self.rng_state = self.session.rng.bit_generator.state
+            self.critic.show(self.session.record_battle())
+            self._new_battle()
+            self._show_history(row)
+            shown = time.perf_counter()
+            self.progress.value, self.progress.description = 2, "saving"
+            self.save()
+            self.timings.append({"turnaround_s": shown - start,
+                                 "save_s": time.perf_counter() - shown})
+            self.progress.value = 3
+            self._say(f"stage {stage} learned in {shown - start:.1f} s: a new battle to critique")
+        except Exception as exc:  # shown, and re-raised by wait()
+            self.error = exc
+            self._say(f"Learn failed ({exc}); the session folder holds the state before this "
+                      "Learn: resume it", error=True)
+        finally:
+            self.busy = False
+            self.progress.layout.visibility = "hidden"
+            for button in (self.learn_button, self.undo_button, *self.good_buttons,
+                           *self.bad_buttons):
+                button.disabled = self.error is not None
+
+    # --- state and saving ----------------------------------------------------------------
+    def record(self) -> SessionRecord:
+        """The session as a ``SessionRecord`` (what ``save`` writes)."""
+        s = self.session
+        return SessionRecord(s.settings, s.theta, s.best_value, s.best_theta, s.history,
+                             s.critiques, s.trajectories, self.rng_state, self.critic.labels,
+                             self.label_log)
+
+    def save(self) -> Path:
+        """Save the session to its folder (a new version; ``critique.sessions``)."""
+        return self.folder.save(self.record())
+
+    # --- drawing -------------------------------------------------------------------------
+    def _say(self, text: str, error: bool = False) -> None:
+        colour = "#b00020" if error else "#1b5e20"
+        self.message.value = f"<span style='color:{colour}'>{text}</span>"
+
+    def _nudge(self, delta: int) -> None:
+        self.slider.value = int(np.clip(self.slider.value + delta, 0, self.slider.max))
+
+    def _new_battle(self) -> None:
+        steps = self.critic.steps
+        self._updating = True
+        self.slider.value = 0
+        self.slider.max = self.play.max = steps - 1
+        self._updating = False
+        self._on_step()
+
+    def _on_step(self) -> None:
+        if self._updating:
+            return
+        step, unit = self.slider.value, self.decision.value
+        units = self.critic.decisions(step)
+        self._updating = True
+        self.decision.options = [(f"unit {u}", u) for u in units]
+        self.decision.value = unit if unit in units else (units[0] if units else None)
+        self._updating = False
+        self._refresh()
+
+    def _refresh(self) -> None:
+        if self._updating:
+            return
+        step, unit = self.slider.value, self.decision.value
+        state = self.critic.recording.state(0, step)
+        marks = self.critic.marks(step, unit) if unit is not None else {}
+        legal = self.critic.legal(step, unit) if unit is not None else np.zeros(2 * SIDE, bool)
+        chosen = self.critic.agent_action(step, unit) if unit is not None else None
+        for k in range(2 * SIDE):
+            side = "friend" if k < SIDE else "enemy"
+            hp = int(state.hp[0, k]) if state.alive[0, k] else 0
+            text = f"unit {k} ({side}, {hp}/{MAX_HP} HP)"
+            text += " ← agent's choice" if k == chosen else ""
+            self.target_names[k].value = (text if legal[k] else
+                                          f"<span style='color:#999'>{text}: illegal</span>")
+            self.good_buttons[k].button_style = "success" if marks.get(k) is True else ""
+            self.bad_buttons[k].button_style = "danger" if marks.get(k) is False else ""
+        self.frame.value = self._draw(step, unit, marks, chosen)
+        rows = "".join(f"<tr><td>{lb.step}</td><td>{lb.unit}</td><td>{lb.target}</td>"
+                       f"<td>{'good' if lb.good else 'bad'}</td></tr>" for lb in self.critic.labels)
+        self.table.value = (f"<b>{self.critic.n_labels} label(s) on this battle</b>"
+                            "<table><tr><th>step</th><th>unit</th><th>target</th><th>label</th>"
+                            f"</tr>{rows}</table>")
+        s = self.session
+        best = f"{s.best_value:.0f}" if np.isfinite(s.best_value) else "none yet"
+        self.status.value = (f"<b>{s.settings.system} on {s.settings.map}</b>: stage "
+                             f"{len(s.history) + 1}; C holds {len(s.critiques)} states, "
+                             f"{s.critiques.n_labels} labels; T holds {len(s.trajectories)} "
+                             f"practice battles; best value {best}; saved in "
+                             f"<code>{self.folder.path}</code>")
+
+    def _draw(self, step: int, unit: int | None, marks: dict[int, bool],
+              chosen: int | None) -> bytes:
+        fig = Figure(figsize=(5.2, 5.2), dpi=80)
+        ax = fig.add_subplot()
+        draw_frame(self.critic.recording, step, ax, crop=2)
+        state = self.critic.recording.state(0, step)
+        pos = state.pos[0]
+        if unit is not None:
+            ax.plot(*pos[unit], marker="o", markersize=17, fillstyle="none", color="gold", mew=2.5)
+            ax.annotate("", xy=tuple(pos[chosen]), xytext=tuple(pos[unit]),
+                        arrowprops={"arrowstyle": "-|>", "color": "black", "lw": 2.2,
+                                    "shrinkA": 6, "shrinkB": 6})
+        for k, good in marks.items():
+            ax.plot(*pos[k], marker="o", markersize=14, fillstyle="none", mew=2.5,
+                    color="tab:green" if good else "crimson")
+        ax.set_title(f"step {step} of {self.critic.steps - 1}: " + ax.get_title(), fontsize=9)
+        return _png(fig)
+
+    def _show_history(self, row: dict[str, Any] | None = None) -> None:
+        frame = self.session.frame()
+        if row is not None:
+            self.result.value = (f"<b>stage {row['stage']}</b>: validated value "
+                                 f"<b class='critique-value'>{row['value']:.1f}</b>, chosen "
+                                 f"lambda = {row['lambda']:.1f}, best so far "
+                                 f"{row['best_value']:.1f}")
+        if frame.empty:
+            self.result.value = "no stage learned yet: give labels, then click Learn"
+            return
+        fig = Figure(figsize=(4.6, 3.0), dpi=80)
+        ax = fig.add_subplot()
+        ax.plot(frame["stage"], frame["value"], "o-", label="validated value")
+        ax.plot(frame["stage"], frame["best_value"], "k--", label="best so far")
+        ax.set(xlabel="stage", ylabel="battle score", title="history")
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        self.history_plot.value = _png(fig)
+
+
+def new_session(path: str | Path, settings: TeachSettings | None = None, *,
+                seed: int = 0) -> CritiqueWidget:
+    """Start a session in the new folder ``path`` and save it (the first battle on screen).
+
+    Raises:
+        ValueError: if ``path`` already holds a session (``resume`` it), or the system
+            has no critique stage (``"rl"``).
+    """
+    settings = settings or TeachSettings()
+    if settings.system == "rl":
+        raise ValueError("settings.system: 'rl' has no critique stage to show a person")
+    folder = SessionFolder(path)
+    if folder.exists():
+        raise ValueError(f"{path}: already holds a session; resume(path) continues it")
+    session = TeachingSession(settings, HumanCritic(), rng=np.random.default_rng(seed))
+    rng_state = session.rng.bit_generator.state
+    session.critic.show(session.record_battle())
+    widget = CritiqueWidget(session, folder, rng_state)
+    widget.save()
+    return widget
+
+
+def resume(path: str | Path) -> CritiqueWidget:
+    """Continue the session saved in ``path``: the same battle on screen, with its labels.
+
+    Raises:
+        ValueError: naming the file, if the folder is damaged (nothing is written).
+    """
+    folder = SessionFolder(path)
+    record = folder.load()
+    session = TeachingSession(record.settings, HumanCritic(), rng=record.rng(),
+                              theta=record.theta, critiques=record.critiques,
+                              trajectories=record.trajectories, history=record.history,
+                              best_value=record.best_value, best_theta=record.best_theta)
+    try:
+        session.critic.show(session.record_battle(), record.labels)
+    except ValueError as exc:
+        raise ValueError(f"{folder.path}: the saved labels do not fit the battle ({exc})"
+                         ) from exc
+    return CritiqueWidget(session, folder, record.rng_state, record.label_log)
+
+
+def teach_scripted(widget: CritiqueWidget, user: Any, rng: np.random.Generator,
+                   stages: int = 1) -> list[list[Label]]:
+    """``stages`` loops in which ``user`` (a ``SimulatedUser``) clicks its labels, then Learn.
+
+    The labels go through the widget's own controls (slider, decision, good/bad
+    buttons, Learn), exactly as a person's clicks do; ``rng`` is the user's own.
+
+    Returns:
+        The labels given in each stage.
+    """
+    given = []
+    for _ in range(stages):
+        recording = widget.critic.recording
+        critiques = user.critique(recording, rng=rng,
+                                  labels_so_far=widget.session.critiques.n_labels)
+        labels = decision_labels(critiques, recording)
+        for label in labels:
+            widget.slider.value = label.step
+            widget.decision.value = label.unit
+            buttons = widget.good_buttons if label.good else widget.bad_buttons
+            buttons[label.target].click()
+        widget.learn_button.click()
+        widget.wait()
+        given.append(labels)
+    return given

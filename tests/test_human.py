@@ -1,0 +1,114 @@
+"""HumanCritic: the rules of a mark, undo, and the Critic seam of TeachingSession."""
+
+import numpy as np
+import pytest
+
+from critique.battle import simulate
+from critique.critics import SimulatedUser
+from critique.human import HumanCritic, Label, decision_labels
+from critique.teach import TeachingSession, TeachSettings
+
+
+@pytest.fixture(scope="module")
+def recording():
+    return simulate(np.zeros(27), "map1", 1, np.random.default_rng(3), record=True)
+
+
+@pytest.fixture
+def critic(recording):
+    c = HumanCritic()
+    c.show(recording)
+    return c
+
+
+def test_mark_adds_removes_and_moves(critic):
+    assert critic.mark(0, 1, 7, True) == "added"
+    assert critic.labels == [Label(0, 1, 7, True)]
+    assert critic.mark(0, 1, 7, False) == "moved"
+    assert critic.labels == [Label(0, 1, 7, False)], "a moved label is never in both sets"
+    assert critic.mark(0, 1, 7, False) == "removed"
+    assert critic.labels == [] and critic.n_labels == 0
+
+
+def test_illegal_targets_cannot_be_marked_and_say_why(critic, recording):
+    with pytest.raises(ValueError, match="unit 2 cannot attack itself"):
+        critic.mark(0, 2, 2, True)
+    last = critic.steps - 1
+    dead = np.flatnonzero(~recording.state(0, last).alive[0])
+    unit = critic.decisions(last)[0]
+    with pytest.raises(ValueError, match=f"unit {dead[0]} is dead at step {last}"):
+        critic.mark(last, unit, int(dead[0]), False)
+    with pytest.raises(ValueError, match="target must be a unit"):
+        critic.mark(0, 0, 10, True)
+    with pytest.raises(ValueError, match="step must be in"):
+        critic.mark(critic.steps, 0, 7, True)
+    assert critic.labels == []
+
+
+def test_a_dead_unit_has_no_decision(critic, recording):
+    last = critic.steps - 1
+    gone = [u for u in range(5) if u not in critic.decisions(last)]
+    assert gone, "in a finished battle of the random policy some friend has died"
+    with pytest.raises(ValueError, match=f"unit {gone[0]} does not decide at step {last}"):
+        critic.mark(last, gone[0], 7, True)
+
+
+def test_undo_reverts_the_changes_last_first(critic):
+    critic.mark(0, 0, 6, True)
+    critic.mark(0, 0, 6, False)  # moved
+    critic.mark(1, 2, 8, True)
+    assert critic.undo() and critic.labels == [Label(0, 0, 6, False)]
+    assert critic.undo() and critic.labels == [Label(0, 0, 6, True)]
+    assert critic.undo() and critic.labels == []
+    assert not critic.undo()
+
+
+def test_critique_returns_the_labelled_decisions_in_scroll_order(critic, recording):
+    critic.mark(3, 2, 8, False)
+    critic.mark(0, 1, 7, True)
+    critic.mark(0, 1, 9, False)
+    c = critic.critique(recording, rng=np.random.default_rng(0))
+    T = recording.trajectories
+    rows = [critic.row(0, 1), critic.row(3, 2)]
+    np.testing.assert_array_equal(c.features, T.features[rows])
+    assert c.plus[0, 7] and c.minus[0, 9] and c.minus[1, 8] and c.n_labels == 3
+    other = simulate(np.zeros(27), "map1", 1, np.random.default_rng(4), record=True)
+    with pytest.raises(ValueError, match="not the battle shown"):
+        critic.critique(other, rng=np.random.default_rng(0))
+
+
+def test_a_simulated_users_labels_replay_to_the_same_critique_set(recording):
+    user = SimulatedUser(look_rate=0.3)
+    expected = user.critique(recording, rng=np.random.default_rng(5))
+    labels = decision_labels(expected, recording)
+    assert len(labels) == expected.n_labels > 0
+    critic = HumanCritic()
+    critic.show(recording)
+    for lb in labels:
+        critic.mark(lb.step, lb.unit, lb.target, lb.good)
+    assert critic.critique(recording) == expected
+
+
+def test_teaching_session_drives_a_human_critic_through_the_shown_battle():
+    settings = TeachSettings(practice_episodes=2, n_eval=2, lambdas=(0.0, 1.0), fit_max_iter=20)
+    critic = HumanCritic()
+    session = TeachingSession(settings, critic, rng=np.random.default_rng(0))
+    recording = session.record_battle()
+    critic.show(recording)
+    critic.mark(0, 0, 7, True)
+    state = session.rng.bit_generator.state
+    new = session.critique_stage(recording)
+    assert session.rng.bit_generator.state == state, "the given battle is not recorded again"
+    assert new.n_labels == 1 and session.critiques.n_labels == 1
+    critic.show(session.record_battle())
+    critic.mark(0, 0, 6, False)
+    row = session.run_stage(critic.recording)
+    assert row["labels"] == 2 and len(session.history) == 1
+
+
+def test_critique_stage_without_a_recording_records_one():
+    settings = TeachSettings(practice_episodes=2, n_eval=2)
+    user = SimulatedUser(look_rate=0.5)
+    a = TeachingSession(settings, user, rng=np.random.default_rng(1))
+    b = TeachingSession(settings, user, rng=np.random.default_rng(1))
+    assert a.critique_stage() == b.critique_stage(b.record_battle())
