@@ -23,9 +23,11 @@ so a notebook runs headless.
 
 from __future__ import annotations
 
+import contextlib
 import io
 import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -67,7 +69,7 @@ class CritiqueWidget(widgets.VBox):
         self.rng_state, self.label_log = rng_state, list(label_log or [])
         self.timings: list[dict[str, float]] = []
         self.busy, self.error, self._thread = False, None, None
-        self._updating = False
+        self._updating, self._held = False, False
         self.status, self.message = widgets.HTML(), widgets.HTML()
         self.frame = widgets.Image(format="png", layout={"width": "420px"})
         self.slider = widgets.IntSlider(description="step", min=0, continuous_update=False)
@@ -158,6 +160,17 @@ class CritiqueWidget(widgets.VBox):
         self._thread = threading.Thread(target=self._learn, args=(time.perf_counter(),),
                                         daemon=True)
         self._thread.start()
+
+    @contextlib.contextmanager
+    def held(self) -> Iterator[None]:
+        """Draw the frame once, at the end, for the changes made inside the block
+        (several programmatic clicks); the handlers run as usual."""
+        self._held = True
+        try:
+            yield
+        finally:
+            self._held = False
+            self._refresh()
 
     def wait(self, timeout: float | None = None) -> None:
         """Block until a running Learn has finished; re-raise its error."""
@@ -251,7 +264,8 @@ class CritiqueWidget(widgets.VBox):
                                           f"<span style='color:#999'>{text}: illegal</span>")
             self.good_buttons[k].button_style = "success" if marks.get(k) is True else ""
             self.bad_buttons[k].button_style = "danger" if marks.get(k) is False else ""
-        self.frame.value = self._draw(step, unit, marks, chosen)
+        if not self._held:
+            self.frame.value = self._draw(step, unit, marks, chosen)
         rows = "".join(f"<tr><td>{lb.step}</td><td>{lb.unit}</td><td>{lb.target}</td>"
                        f"<td>{'good' if lb.good else 'bad'}</td></tr>" for lb in self.critic.labels)
         self.table.value = (f"<b>{self.critic.n_labels} label(s) on this battle</b>"
@@ -361,11 +375,12 @@ def teach_scripted(widget: CritiqueWidget, user: Any, rng: np.random.Generator,
         critiques = user.critique(recording, rng=rng,
                                   labels_so_far=widget.session.critiques.n_labels)
         labels = decision_labels(critiques, recording)
-        for label in labels:
-            widget.slider.value = label.step
-            widget.decision.value = label.unit
-            buttons = widget.good_buttons if label.good else widget.bad_buttons
-            buttons[label.target].click()
+        with widget.held():
+            for label in labels:
+                widget.slider.value = label.step
+                widget.decision.value = label.unit
+                buttons = widget.good_buttons if label.good else widget.bad_buttons
+                buttons[label.target].click()
         widget.learn_button.click()
         widget.wait()
         given.append(labels)

@@ -1,0 +1,155 @@
+"""The critique widget without a browser: its buttons driven programmatically."""
+
+import shutil
+
+import numpy as np
+import pytest
+
+from critique.critics import SimulatedUser
+from critique.human import Label
+from critique.sessions import load_session
+from critique.teach import TeachSettings
+from critique.widget import new_session, resume, teach_scripted
+
+SMALL = TeachSettings(practice_episodes=2, n_eval=2, lambdas=(0.0, 0.5, 1.0), fit_max_iter=20)
+
+
+@pytest.fixture
+def widget(tmp_path):
+    return new_session(tmp_path / "s", SMALL, seed=0)
+
+
+def _pick(w, step, unit):
+    w.slider.value = step
+    w.decision.value = unit
+
+
+def test_a_new_session_is_saved_with_its_battle_on_screen(widget, tmp_path):
+    record = load_session(tmp_path / "s")
+    assert record.labels == [] and record.history == []
+    assert widget.slider.max == widget.critic.steps - 1
+    assert [v for _, v in widget.decision.options] == widget.critic.decisions(0)
+    with pytest.raises(ValueError, match="already holds a session"):
+        new_session(tmp_path / "s", SMALL)
+    with pytest.raises(ValueError, match="'rl' has no critique stage"):
+        new_session(tmp_path / "t", TeachSettings(system="rl"))
+
+
+def test_buttons_mark_unmark_move_and_every_change_is_saved(widget, tmp_path):
+    _pick(widget, 2, 1)
+    widget.good_buttons[7].click()
+    assert load_session(tmp_path / "s").labels == [Label(2, 1, 7, True)]
+    assert widget.good_buttons[7].button_style == "success"
+    widget.bad_buttons[7].click()  # moves the label
+    assert load_session(tmp_path / "s").labels == [Label(2, 1, 7, False)]
+    assert widget.good_buttons[7].button_style == "" and "moved" in widget.message.value
+    widget.bad_buttons[7].click()  # the same mark again removes it
+    assert load_session(tmp_path / "s").labels == []
+    assert "0 label(s)" in widget.table.value
+
+
+def test_an_illegal_target_says_why_and_is_not_marked(widget, tmp_path):
+    _pick(widget, 0, 3)
+    widget.good_buttons[3].click()
+    assert "unit 3 cannot attack itself" in widget.message.value
+    assert widget.critic.labels == [] and load_session(tmp_path / "s").labels == []
+
+
+def test_undo_button(widget, tmp_path):
+    _pick(widget, 0, 0)
+    widget.good_buttons[6].click()
+    widget.bad_buttons[8].click()
+    widget.undo_button.click()
+    assert load_session(tmp_path / "s").labels == [Label(0, 0, 6, True)]
+    assert "<td>6</td><td>good</td>" in widget.table.value
+    widget.undo_button.click()
+    widget.undo_button.click()
+    assert "nothing to undo" in widget.message.value
+
+
+def test_scrubbing_lists_the_decisions_of_the_frame(widget):
+    widget.forward_button.click()
+    widget.forward_button.click()
+    widget.back_button.click()
+    assert widget.slider.value == 1
+    assert [v for _, v in widget.decision.options] == widget.critic.decisions(1)
+    widget.slider.value = widget.slider.max
+    assert [v for _, v in widget.decision.options] == widget.critic.decisions(widget.slider.max)
+
+
+def test_learn_runs_one_loop_and_shows_the_next_battle(widget, tmp_path):
+    _pick(widget, 1, 2)
+    widget.good_buttons[8].click()
+    widget.bad_buttons[5].click()
+    features = widget.critic.recording.trajectories.features[widget.critic.row(1, 2)]
+    first = widget.critic.recording
+    widget.learn_button.click()
+    widget.wait()
+    assert widget.critic.recording is not first and widget.critic.labels == []
+    record = load_session(tmp_path / "s")
+    assert len(record.history) == 1 and record.history[0]["labels"] == 2
+    assert record.label_log == [(1, 1, 2, 5, False), (1, 1, 2, 8, True)]
+    np.testing.assert_array_equal(record.critiques.features[0], features)
+    assert record.critiques.plus[0, 8] and record.critiques.minus[0, 5]
+    assert len(record.trajectories) == SMALL.practice_episodes
+    assert "validated value" in widget.result.value and widget.history_plot.value
+    assert len(widget.timings) == 1 and not widget.learn_button.disabled
+
+
+def test_supervised_learn_has_no_practice(tmp_path):
+    w = new_session(tmp_path / "s", TeachSettings(system="supervised", n_eval=2), seed=1)
+    _pick(w, 0, 0)
+    w.good_buttons[7].click()
+    w.learn_button.click()
+    w.wait()
+    record = load_session(tmp_path / "s")
+    assert record.history[0]["lambda"] == 0.0 and len(record.trajectories) == 0
+
+
+def test_resume_continues_exactly(widget, tmp_path):
+    _pick(widget, 0, 1)
+    widget.good_buttons[9].click()
+    shutil.copytree(tmp_path / "s", tmp_path / "copy")
+    again = resume(tmp_path / "copy")
+    assert again.critic.labels == [Label(0, 1, 9, True)]
+    np.testing.assert_array_equal(again.critic.recording.trajectories.features,
+                                  widget.critic.recording.trajectories.features)
+    for w in (widget, again):
+        w.learn_button.click()
+        w.wait()
+    np.testing.assert_array_equal(again.session.theta, widget.session.theta)
+    assert again.session.history[0]["value"] == widget.session.history[0]["value"]
+
+
+def test_resume_of_a_damaged_folder_names_the_file_and_writes_nothing(widget, tmp_path):
+    version = tmp_path / "s" / (tmp_path / "s" / "CURRENT").read_text().strip()
+    (version / "session.json").write_text("{}")
+    before = {p: p.read_bytes() for p in (tmp_path / "s").rglob("*") if p.is_file()}
+    with pytest.raises(ValueError, match=r"session\.json: damaged"):
+        resume(tmp_path / "s")
+    assert {p: p.read_bytes() for p in (tmp_path / "s").rglob("*") if p.is_file()} == before
+
+
+def test_a_failed_learn_is_shown_and_leaves_the_saved_session(widget, tmp_path, monkeypatch):
+    _pick(widget, 0, 0)
+    widget.good_buttons[7].click()
+
+    def broken():
+        raise ValueError("no fit")
+
+    monkeypatch.setattr(widget.session, "select", broken)
+    widget.learn_button.click()
+    with pytest.raises(RuntimeError, match="Learn failed: no fit"):
+        widget.wait()
+    assert "Learn failed" in widget.message.value and widget.learn_button.disabled
+    widget.good_buttons[6].click()
+    record = load_session(tmp_path / "s")
+    assert record.history == [] and record.labels == [Label(0, 0, 7, True)]
+
+
+def test_a_scripted_user_labels_through_the_buttons(widget, tmp_path):
+    user = SimulatedUser(look_rate=0.1)
+    expected = user.critique(widget.critic.recording, rng=np.random.default_rng(7))
+    given = teach_scripted(widget, user, np.random.default_rng(7), stages=1)
+    assert len(given[0]) == expected.n_labels
+    assert load_session(tmp_path / "s").critiques == expected
