@@ -6,7 +6,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 KERNEL := critique
 
-.PHONY: test reproduce bench bench-full lab lock lint clean-venv
+.PHONY: test test-slow reproduce bench bench-full lab lock lint clean-venv
 
 $(STAMP): requirements.lock pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -20,6 +20,10 @@ lint: $(STAMP)
 
 test: $(STAMP) lint
 	MPLBACKEND=Agg $(BIN)/python -m pytest
+
+# the slow tier: full-size runs and the browser test of the critique widget (needs Chromium)
+test-slow: $(STAMP)
+	MPLBACKEND=Agg $(BIN)/python -m pytest -m slow
 
 reproduce: $(STAMP)
 	$(BIN)/python -m critique.reproduce
