@@ -85,7 +85,7 @@ class CritiqueWidget(widgets.VBox):
                              for _ in range(2 * SIDE)]
         self.bad_buttons = [widgets.Button(description="bad", layout={"width": "60px"})
                             for _ in range(2 * SIDE)]
-        self.target_names = [widgets.HTML(layout={"width": "230px"}) for _ in range(2 * SIDE)]
+        self.target_names = [widgets.HTML(layout={"width": "250px"}) for _ in range(2 * SIDE)]
         self.table = widgets.HTML()
         self.undo_button = widgets.Button(description="undo", icon="undo")
         self.learn_button = widgets.Button(description="Learn", button_style="primary",
@@ -259,7 +259,7 @@ class CritiqueWidget(widgets.VBox):
             side = "friend" if k < SIDE else "enemy"
             hp = int(state.hp[0, k]) if state.alive[0, k] else 0
             text = f"unit {k} ({side}, {hp}/{MAX_HP} HP)"
-            text += " ← agent's choice" if k == chosen else ""
+            text += " ← chosen" if k == chosen else ""
             self.target_names[k].value = (text if legal[k] else
                                           f"<span style='color:#999'>{text}: illegal</span>")
             self.good_buttons[k].button_style = "success" if marks.get(k) is True else ""
