@@ -65,6 +65,7 @@ class SessionRecord:
         theta: ``(27,)`` the current policy.
         best_value: the best validated value so far; ``best_theta`` its policy.
         history: the ``TeachingSession.history`` rows.
+        candidates: the ``TeachingSession.candidates`` rows (every validated lambda).
         critiques: ``C``; trajectories: ``T``.
         rng_state: the session generator's ``bit_generator.state`` before the battle on
             screen was recorded.
@@ -77,6 +78,7 @@ class SessionRecord:
     best_value: float
     best_theta: np.ndarray | None
     history: list[dict[str, Any]]
+    candidates: list[dict[str, Any]]
     critiques: CritiqueSet
     trajectories: TrajectorySet
     rng_state: dict[str, Any]
@@ -134,7 +136,8 @@ def _state_json(record: SessionRecord) -> str:
         "schema_version": SESSION_SCHEMA, "settings": _settings_json(record.settings),
         "theta": theta.tolist(), "best_value": float(record.best_value),
         "best_theta": None if record.best_theta is None else _plain(record.best_theta),
-        "history": _plain(record.history), "rng_state": _plain(record.rng_state),
+        "history": _plain(record.history), "candidates": _plain(record.candidates),
+        "rng_state": _plain(record.rng_state),
         "labels": [[lb.step, lb.unit, lb.target, lb.good] for lb in record.labels],
         "label_log": _plain(record.label_log)}
     return json.dumps(data, indent=1) + "\n"
@@ -146,7 +149,8 @@ def _record(data: Any, critiques: CritiqueSet, trajectories: TrajectorySet) -> S
     if data.get("schema_version") != SESSION_SCHEMA:
         raise ValueError(f"schema version {data.get('schema_version')!r}; this version of "
                          f"critique reads version {SESSION_SCHEMA}")
-    missing = {"settings", "theta", "best_value", "best_theta", "history", "rng_state",
+    missing = {"settings", "theta", "best_value", "best_theta", "history", "candidates",
+               "rng_state",
                "labels", "label_log"} - set(data)
     if missing:
         raise ValueError(f"missing field(s) {sorted(missing)}")
@@ -159,7 +163,7 @@ def _record(data: Any, critiques: CritiqueSet, trajectories: TrajectorySet) -> S
     return SessionRecord(
         settings=_settings(data["settings"]), theta=theta, best_value=float(data["best_value"]),
         best_theta=None if best is None else np.asarray(best, dtype=np.float64),
-        history=list(data["history"]), critiques=critiques, trajectories=trajectories,
+        history=list(data["history"]), candidates=list(data["candidates"]), critiques=critiques, trajectories=trajectories,
         rng_state=dict(data["rng_state"]), labels=labels, label_log=log)
 
 

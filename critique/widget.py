@@ -213,7 +213,7 @@ class CritiqueWidget(widgets.VBox):
         """The session as a ``SessionRecord`` (what ``save`` writes)."""
         s = self.session
         return SessionRecord(s.settings, s.theta, s.best_value, s.best_theta, s.history,
-                             s.critiques, s.trajectories, self.rng_state, self.critic.labels,
+                             s.candidates, s.critiques, s.trajectories, self.rng_state, self.critic.labels,
                              self.label_log)
 
     def save(self) -> Path:
@@ -350,6 +350,7 @@ def resume(path: str | Path) -> CritiqueWidget:
     session = TeachingSession(record.settings, HumanCritic(), rng=record.rng(),
                               theta=record.theta, critiques=record.critiques,
                               trajectories=record.trajectories, history=record.history,
+                              candidates=record.candidates,
                               best_value=record.best_value, best_theta=record.best_theta)
     try:
         session.critic.show(session.record_battle(), record.labels)

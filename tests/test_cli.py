@@ -23,11 +23,7 @@ import pytest
 
 from critique import __main__ as cli
 from critique.data import CritiqueSet
-
-try:
-    from critique.tables import write_table
-except ImportError:  # before the split of critique.results
-    from critique.results import write_table
+from critique.tables import write_table
 
 CSV = ("table", "runs", "cells", "rl_long", "collection", "work")
 

@@ -26,7 +26,8 @@ def _record(trajectories, seed=0):
     return SessionRecord(
         settings=settings, theta=rng.normal(size=27), best_value=-np.inf, best_theta=None,
         history=[{"stage": 1, "value": 1.5, "critique_loss_before": float("nan"),
-                  "U[0.0]": np.float64(1.5)}],
+                  "fits": np.int64(2)}],
+        candidates=[{"stage": 1, "lambda": 0.0, "value": np.float64(1.5)}],
         critiques=random_critiques(rng, M=4, A=10, d=27), trajectories=trajectories,
         rng_state=rng.bit_generator.state, labels=[Label(3, 1, 7, True), Label(4, 0, 9, False)],
         label_log=[(1, 0, 2, 6, True)])
