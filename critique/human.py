@@ -26,7 +26,7 @@ import numpy as np
 
 from critique.battle import SimulationResult
 from critique.battle.state import SIDE
-from critique.data import CritiqueSet
+from critique.data import CritiqueSet, TrajectorySet
 
 __all__ = ["HumanCritic", "Label", "decision_labels"]
 
@@ -41,13 +41,17 @@ class Label:
     good: bool
 
 
-def _check_recording(recording: SimulationResult) -> None:
+def _check_recording(recording: SimulationResult,
+                     ) -> tuple[TrajectorySet, np.ndarray, np.ndarray]:
+    """``(trajectories, decision_step, decision_unit)`` of a recorded battle."""
     if not isinstance(recording, SimulationResult):
         raise TypeError(f"recording must be a SimulationResult; got {type(recording).__name__}")
-    if recording.trajectories is None or recording.states is None:
+    T, step, unit = recording.trajectories, recording.decision_step, recording.decision_unit
+    if T is None or step is None or unit is None or recording.states is None:
         raise ValueError("recording: the battle was not recorded (simulate with record=True)")
-    if len(recording.trajectories) != 1:
-        raise ValueError(f"recording: must hold one battle; got {len(recording.trajectories)}")
+    if len(T) != 1:
+        raise ValueError(f"recording: must hold one battle; got {len(T)}")
+    return T, step, unit
 
 
 class HumanCritic:
@@ -65,11 +69,10 @@ class HumanCritic:
 
     def show(self, recording: SimulationResult, labels: Iterable[Label] = ()) -> None:
         """Put ``recording`` on screen with ``labels`` (e.g. of a resumed session); no undo."""
-        _check_recording(recording)
+        T, decision_step, decision_unit = _check_recording(recording)
         self.recording = recording
-        rows = range(recording.trajectories.n_decisions)
-        self._rows = {(int(recording.decision_step[r]), int(recording.decision_unit[r])): r
-                      for r in rows}
+        self._rows = {(int(decision_step[r]), int(decision_unit[r])): r
+                      for r in range(T.n_decisions)}
         self._marks, self._changes = {}, []
         for label in labels:
             self._legal(label.step, label.unit, label.target)
@@ -100,11 +103,11 @@ class HumanCritic:
 
     def legal(self, step: int, unit: int) -> np.ndarray:
         """``(10,)`` bool: the targets ``unit`` may attack at ``step``."""
-        return self._shown().trajectories.mask[self.row(step, unit)].copy()
+        return self._decisions().mask[self.row(step, unit)].copy()
 
     def agent_action(self, step: int, unit: int) -> int:
         """The target the policy chose for ``unit`` at ``step``."""
-        return int(self._shown().trajectories.actions[self.row(step, unit)])
+        return int(self._decisions().actions[self.row(step, unit)])
 
     def why_illegal(self, step: int, unit: int, target: int) -> str | None:
         """Why ``target`` cannot be marked for ``unit`` at ``step`` (``None`` if it can)."""
@@ -164,7 +167,7 @@ class HumanCritic:
         """How many labels the battle on screen holds."""
         return len(self._marks)
 
-    def critique(self, recording: SimulationResult, *, rng: np.random.Generator | None = None,
+    def critique(self, recording: SimulationResult, *, rng: np.random.Generator,
                  labels_so_far: int = 0) -> CritiqueSet:
         """The person's labels of ``recording`` (the ``Critic`` protocol).
 
@@ -176,9 +179,9 @@ class HumanCritic:
         """
         if recording is not self.recording:
             raise ValueError("recording: not the battle shown to the person (HumanCritic.show)")
-        T = recording.trajectories
+        T = self._decisions()
         rows = sorted({self._rows[k[:2]] for k in self._marks})
-        plus = np.zeros((len(rows), T.mask.shape[1]), dtype=bool)
+        plus = np.zeros((len(rows), T.mask.shape[1]), dtype=np.bool_)
         minus = np.zeros_like(plus)
         index = {r: i for i, r in enumerate(rows)}
         for (step, unit, target), good in self._marks.items():
@@ -189,6 +192,11 @@ class HumanCritic:
         if self.recording is None:
             raise ValueError("no battle on screen yet (HumanCritic.show)")
         return self.recording
+
+    def _decisions(self) -> TrajectorySet:
+        T = self._shown().trajectories
+        assert T is not None, "show() admits recorded battles only"
+        return T
 
     def _step(self, step: int) -> None:
         if not (isinstance(step, int | np.integer) and 0 <= step < self.steps):
@@ -210,8 +218,7 @@ def decision_labels(critiques: CritiqueSet, recording: SimulationResult) -> list
     Raises:
         ValueError: if a critiqued state is not a decision of ``recording``.
     """
-    _check_recording(recording)
-    T = recording.trajectories
+    T, decision_step, decision_unit = _check_recording(recording)
     labels, start = [], 0
     for i in range(len(critiques)):
         for r in range(start, T.n_decisions):
@@ -221,7 +228,7 @@ def decision_labels(critiques: CritiqueSet, recording: SimulationResult) -> list
         else:
             raise ValueError(f"critiques: state {i} is not a decision of the recording "
                              "(in scroll order)")
-        step, unit = int(recording.decision_step[r]), int(recording.decision_unit[r])
+        step, unit = int(decision_step[r]), int(decision_unit[r])
         labels += [Label(step, unit, int(a), True) for a in np.flatnonzero(critiques.plus[i])]
         labels += [Label(step, unit, int(a), False) for a in np.flatnonzero(critiques.minus[i])]
         start = r + 1

@@ -1,73 +1,7 @@
-"""Shared helpers: random instances of the data sets and a finite-difference check."""
-
-from __future__ import annotations
+"""Fixtures shared by the tests (helpers live in ``tests/helpers.py``)."""
 
 import numpy as np
 import pytest
-
-from critique import CritiqueSet, TrajectorySet
-from critique.policy import log_probs, sample
-
-
-def random_critiques(
-    rng: np.random.Generator, M: int = 12, A: int = 6, d: int = 5, p_mask: float = 0.25,
-    empty_plus: bool = False, empty_minus: bool = False, scale: float = 1.0,
-) -> CritiqueSet:
-    """A random critique set with masked actions and, per state, random c+ and c-."""
-    X = scale * rng.normal(size=(M, A, d))
-    mask = rng.random((M, A)) > p_mask
-    mask[np.arange(M), rng.integers(0, A, M)] = True
-    label = rng.integers(0, 4, (M, A))
-    plus = (label == 1) & mask & (not empty_plus)
-    minus = (label == 2) & mask & (not empty_minus)
-    return CritiqueSet(X, mask, plus, minus)
-
-
-def consistent_critiques(
-    rng: np.random.Generator, M: int = 25, A: int = 6, d: int = 4, p_mask: float = 0.25,
-) -> CritiqueSet:
-    """A random critique set whose labels agree with a hidden linear scorer ``w``:
-    per state, up to 2 of the best legal actions under ``w`` are in c+ and up to 2
-    of the worst in c- (as a consistent teacher would label them)."""
-    X = rng.normal(size=(M, A, d))
-    mask = rng.random((M, A)) > p_mask
-    mask[np.arange(M), rng.integers(0, A, M)] = True
-    w = rng.normal(size=d)
-    plus, minus = np.zeros((M, A), bool), np.zeros((M, A), bool)
-    for i in range(M):
-        legal = np.flatnonzero(mask[i])
-        order = legal[np.argsort(-(X[i, legal] @ w))]  # best first
-        n_plus = min(int(rng.integers(0, 3)), max(len(order) - 1, 1))
-        n_minus = min(int(rng.integers(0, 3)), len(order) - max(n_plus, 1))  # one not in c-
-        plus[i, order[:n_plus]] = True
-        minus[i, order[len(order) - n_minus:]] = n_minus > 0
-    return CritiqueSet(X, mask, plus, minus)
-
-
-def random_trajectories(
-    rng: np.random.Generator, J: int = 8, A: int = 6, d: int = 5, max_len: int = 7,
-    behaviour: np.ndarray | None = None, p_mask: float = 0.25,
-) -> TrajectorySet:
-    """Random ragged trajectories whose actions are drawn from ``behaviour`` (default theta = 0)."""
-    lengths = rng.integers(1, max_len + 1, J)
-    N = int(lengths.sum())
-    X = rng.normal(size=(N, A, d))
-    mask = rng.random((N, A)) > p_mask
-    mask[np.arange(N), rng.integers(0, A, N)] = True
-    theta_b = np.zeros(d) if behaviour is None else behaviour
-    actions = sample(theta_b, X, mask, rng=rng)
-    logp = log_probs(theta_b, X, mask)[np.arange(N), actions]
-    offsets = np.concatenate([[0], np.cumsum(lengths)])
-    return TrajectorySet(X, mask, actions, logp, offsets, rng.normal(size=J) * 10)
-
-
-def check_gradient(f, theta: np.ndarray, h: float = 1e-6, rtol: float = 1e-5) -> None:
-    """Central differences against the analytic gradient of ``f(theta) -> (value, grad)``."""
-    _, grad = f(theta)
-    numeric = np.array([(f(theta + h * e)[0] - f(theta - h * e)[0]) / (2 * h)
-                        for e in np.eye(len(theta))])
-    np.testing.assert_allclose(grad, numeric, rtol=rtol, atol=1e-6 * max(1.0, abs(f(theta)[0])),
-                               err_msg="analytic gradient differs from central differences")
 
 
 @pytest.fixture

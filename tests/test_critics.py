@@ -13,6 +13,7 @@ from critique.critics import (
     decision_states,
 )
 from critique.data import CritiqueSet
+from critique.human import HumanCritic
 from critique.teach import Critic
 
 
@@ -140,13 +141,30 @@ def _package_critics():
     return found
 
 
-# one instance of every critic of the package, for the behavioural check
-CRITICS = {SimulatedUser: SimulatedUser(look_rate=1.0, budget=30)}
+def _human_critic(recording):
+    """A person who has marked the first five decisions of ``recording``: target 5 good on
+    decisions 0-2, target 6 bad on decisions 3-4 (or, where illegal, any legal enemy)."""
+    critic = HumanCritic()
+    critic.show(recording)
+    marked = 0
+    for step in range(critic.steps):
+        for unit in critic.decisions(step):
+            legal = np.flatnonzero(critic.legal(step, unit)[5:]) + 5
+            if marked < 5 and len(legal):
+                critic.mark(step, unit, int(legal[0]), good=marked < 3)
+                marked += 1
+    return critic
+
+
+# for every critic of the package: how to make one ready to critique a recording, and the
+# labels it gives to the first recording with 0 and with 25 labels already in the session
+CRITICS = {SimulatedUser: (lambda rec: SimulatedUser(look_rate=1.0, budget=30), None, 5),
+           HumanCritic: (_human_critic, 5, 5)}
 
 
 def test_every_critic_satisfies_the_critic_protocol(recordings):
-    assert _package_critics() == set(CRITICS), "add an instance of the new critic to CRITICS"
-    for cls, critic in CRITICS.items():
+    assert _package_critics() == set(CRITICS), "add the new critic to CRITICS"
+    for cls, (make, first, later) in CRITICS.items():
         sig = inspect.signature(cls.critique)
         params = list(sig.parameters.values())
         assert [p.name for p in params] == ["self", "recording", "rng", "labels_so_far"], cls
@@ -154,12 +172,17 @@ def test_every_critic_satisfies_the_critic_protocol(recordings):
         assert params[2].kind == params[2].KEYWORD_ONLY and params[2].default is params[2].empty
         assert params[3].kind == params[3].KEYWORD_ONLY and params[3].default == 0
         assert typing.get_type_hints(cls.critique)["return"] is CritiqueSet, cls
-        assert isinstance(critic, Critic)
+        critic = make(recordings[0])
+        assert isinstance(critic, Critic), cls
+        counts = []
         for labels_so_far in (0, 25):
             C = critic.critique(recordings[0], rng=np.random.default_rng(0),
                                 labels_so_far=labels_so_far)
-            assert isinstance(C, CritiqueSet) and len(C) > 0
-        assert C.n_labels == 5  # the budget counts the session's earlier labels
+            assert isinstance(C, CritiqueSet) and len(C) > 0, cls
+            counts.append(C.n_labels)
+        if first is not None:
+            assert counts[0] == first, (cls, counts)
+        assert counts[1] == later, (cls, counts)  # a budget counts the session's earlier labels
 
 
 def test_label_probabilities_are_the_probabilities_of_the_known_sets(recordings):

@@ -9,7 +9,7 @@ import pytest
 
 from critique import CritiqueSet, TrajectorySet
 from critique.data import SCHEMA_VERSION
-from tests.conftest import random_critiques, random_trajectories
+from tests.helpers import random_critiques, random_trajectories
 
 
 def test_roundtrip_and_frozen(rng, tmp_path):

@@ -86,7 +86,7 @@ def test_a_simulated_users_labels_replay_to_the_same_critique_set(recording):
     critic.show(recording)
     for lb in labels:
         critic.mark(lb.step, lb.unit, lb.target, lb.good)
-    assert critic.critique(recording) == expected
+    assert critic.critique(recording, rng=np.random.default_rng(0)) == expected
 
 
 def test_teaching_session_drives_a_human_critic_through_the_shown_battle():

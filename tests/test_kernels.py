@@ -5,7 +5,7 @@ import pytest
 
 from critique.kernels import row_dots, score_sum, shifted_logits, weighted_row_sum
 from critique.objectives import trajectory_utility
-from tests.conftest import random_trajectories
+from tests.helpers import random_trajectories
 
 
 @pytest.mark.parametrize("shape", [(0, 4, 3), (1, 1, 1), (7, 10, 27), (50, 6, 5)])

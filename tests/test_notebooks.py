@@ -1,6 +1,9 @@
 """Every notebook executes in QUICK mode (parameters injected as papermill does, outputs
 to a temporary folder) without an error or anything on stderr; the committed notebooks
-carry a complete run; and the values the notebooks computed are checked."""
+carry a complete run; and the values the notebooks computed are checked.
+
+The QUICK executions take minutes, so the tests that use them are in the slow tier
+(``make test-slow``); the checks of the committed notebooks are fast."""
 
 from pathlib import Path
 
@@ -31,6 +34,7 @@ def test_there_are_seven_notebooks():
     assert [p.stem[:2] for p in NOTEBOOKS] == ["00", "01", "02", "03", "04", "05", "06"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
 def test_quick_run_has_no_stderr(quick_runs, path):
     _, executed = quick_runs
@@ -54,6 +58,7 @@ def test_committed_notebook_is_a_complete_run(path):
         assert all(o.get("output_type") != "error" for o in cell.get("outputs", []))
 
 
+@pytest.mark.slow
 def test_quick_table1_keeps_the_papers_layout_and_checks_every_finding(quick_runs):
     out, _ = quick_runs
     table = pd.read_csv(out / "data/results/table1_quick_table.csv", index_col=[0, 1, 2])
@@ -66,6 +71,7 @@ def test_quick_table1_keeps_the_papers_layout_and_checks_every_finding(quick_run
     assert findings["evidence"].str.len().gt(0).all()
 
 
+@pytest.mark.slow
 def test_quick_table2_has_the_papers_layout(quick_runs):
     out, _ = quick_runs
     from critique import paper
@@ -83,6 +89,7 @@ def test_quick_table2_has_the_papers_layout(quick_runs):
         assert (n.xs("both maps", level=0) == 10).all()
 
 
+@pytest.mark.slow
 def test_quick_figures_written(quick_runs):
     out, _ = quick_runs
     names = {p.stem for p in (out / "figures").glob("*.png")}
@@ -94,6 +101,7 @@ def test_quick_figures_written(quick_runs):
         assert (out / "figures" / f"{p.stem}.svg").exists()
 
 
+@pytest.mark.slow
 def test_quick_battle_studies_are_repeated_over_collections(quick_runs):
     out, _ = quick_runs
     battle = pd.read_csv(out / "data/results/naive_vs_all_battle.csv")

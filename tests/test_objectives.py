@@ -11,7 +11,7 @@ from critique.objectives import (
     trajectory_utility,
 )
 from critique.policy import log_probs, probs, sample
-from tests.conftest import check_gradient, random_critiques, random_trajectories
+from tests.helpers import check_gradient, random_critiques, random_trajectories
 
 MODELS = [UserModel(), UserModel(0.1, 0.2, 0.3), UserModel(0.0, 0.3, 0.9)]
 

@@ -4,7 +4,7 @@ import pytest
 from critique import UserModel, fit, fit_ccp
 from critique.objectives import combined_objective, expected_all_loss
 from critique.optimize import fit_critiques
-from tests.conftest import consistent_critiques, random_critiques, random_trajectories
+from tests.helpers import consistent_critiques, random_critiques, random_trajectories
 
 L2 = 0.05
 

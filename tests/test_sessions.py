@@ -11,7 +11,7 @@ from critique.human import Label
 from critique.sessions import SessionFolder, SessionRecord, load_session, save_session
 from critique.teach import TeachSettings
 from critique.usermodel import UserModel
-from tests.conftest import random_critiques
+from tests.helpers import random_critiques
 
 
 @pytest.fixture(scope="module")
@@ -46,7 +46,8 @@ def test_round_trip(tmp_path, trajectories):
     assert back.best_value == -np.inf and back.best_theta is None
     assert back.critiques == record.critiques and back.trajectories == record.trajectories
     assert back.labels == record.labels and back.label_log == record.label_log
-    assert back.history[0]["U[0.0]"] == 1.5 and np.isnan(back.history[0]["critique_loss_before"])
+    assert back.history[0]["fits"] == 2 and back.candidates == record.candidates
+    assert np.isnan(back.history[0]["critique_loss_before"])
     assert back.rng().random() == record.rng().random()
 
 

@@ -7,7 +7,7 @@ from threadpoolctl import threadpool_info, threadpool_limits
 import critique.optimize
 from critique.optimize import fit, fit_critiques
 from critique.threads import blas_threads, one_blas_thread
-from tests.conftest import random_critiques, random_trajectories
+from tests.helpers import random_critiques, random_trajectories
 
 
 def blas_limits():

@@ -3,7 +3,7 @@ import pytest
 
 from critique import UserModel
 from critique.policy import probs
-from tests.conftest import random_critiques
+from tests.helpers import random_critiques
 
 MODELS = [UserModel(), UserModel(0.1, 0.2, 0.3), UserModel(0.0, 0.0, 0.0), UserModel(1, 1, 1),
           UserModel(0.3, 0.05, 0.9)]
