@@ -17,6 +17,7 @@ $(STAMP): requirements.lock pyproject.toml
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
+	$(BIN)/mypy
 
 test: $(STAMP) lint
 	MPLBACKEND=Agg $(BIN)/python -m pytest
