@@ -29,7 +29,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import numbers
-from typing import Any, ClassVar
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -70,15 +70,16 @@ class BattleEnv(gym.Env):
         ValueError: for a bad ``render_mode``, map, ``cycle_limit`` or ``kill_bonus``.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 4}
+    # gymnasium.Env declares `metadata` without ClassVar, and a ClassVar may not override it
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 4}  # noqa: RUF012
 
     def __init__(self, map: MapSpec = "map1", render_mode: str | None = None,
                  cycle_limit: int = CYCLE_LIMIT, kill_bonus: float = KILL_BONUS) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array'; got {render_mode!r}")
         _check_settings(cycle_limit, kill_bonus)
-        self._random = isinstance(map, str) and map == "random"
-        self._map = None if self._random else get_map(map)
+        random = isinstance(map, str) and map == "random"
+        self._map = None if random else get_map(map)  # None: a new random map each reset
         self.render_mode = render_mode
         self.cycle_limit = cycle_limit
         self.kill_bonus = kill_bonus
@@ -93,7 +94,7 @@ class BattleEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None,
               ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
-        battle_map = random_map(self.np_random) if self._random else self._map
+        battle_map = random_map(self.np_random) if self._map is None else self._map
         self.state = engine.start(battle_map, [self.np_random], cycle_limit=self.cycle_limit)
         self._ended = ""
         return self._observe(), self._info()
@@ -123,6 +124,7 @@ class BattleEnv(gym.Env):
 
     def _observe(self) -> np.ndarray:
         s = self.state
+        assert s is not None, "called only after reset()"
         obs = np.empty((UNITS, 6), dtype=np.float32)
         obs[:, 0] = np.maximum(s.pos[0, :, 0], 0) / (s.width - 1)
         obs[:, 1] = np.maximum(s.pos[0, :, 1], 0) / (s.height - 1)
@@ -133,9 +135,11 @@ class BattleEnv(gym.Env):
         return obs
 
     def _info(self) -> dict[str, Any]:
-        X, mask = features(self.state)
-        scores, wins = score(self.state)
-        return {"features": X[0], "action_mask": mask[0], "cycle": int(self.state.cycle[0]),
+        s = self.state
+        assert s is not None, "called only after reset()"
+        X, mask = features(s)
+        scores, wins = score(s)
+        return {"features": X[0], "action_mask": mask[0], "cycle": int(s.cycle[0]),
                 "score": float(scores[0]), "win": bool(wins[0])}
 
 

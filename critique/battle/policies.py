@@ -81,7 +81,7 @@ def log_linear(theta: np.ndarray, temperature: float | np.ndarray = 1.0) -> Poli
         B, S = X.shape[:2]
         actions = np.zeros((B, S), dtype=np.int64)
         logp = np.zeros((B, S))
-        rows = mask.any(-1)
+        rows = np.any(mask, axis=-1)
         if rows.any():
             if scaled.ndim == 1:
                 lp = _log_probs(scaled, X, mask, rows)
@@ -136,13 +136,13 @@ def focus_fire_actions(state: BattleState, *, naive: bool = False) -> np.ndarray
     total = (dist * alive_f[:, :, None]).sum(1)  # (B, 5 enemies)
     team = np.where(alive_e, (state.hp[:, SIDE:] * 4096 + total) * 16 + slot, _NONE).argmin(1)
     if naive:
-        return np.where(alive_f & alive_e.any(1)[:, None], SIDE + team[:, None], -1)
+        return np.where(alive_f & np.any(alive_e, axis=1)[:, None], SIDE + team[:, None], -1)
     ahead = np.where(live, d2 * 16 + slot, _NONE).argmin(2)  # (B, 5) nearest by squared distance
     contact = ((dist <= ai.REACT_ENEMY) & live).any((1, 2))
     choice = np.where(contact[:, None], team[:, None], ahead)
     adjacent = np.where((dist <= 1) & live, state.hp[:, None, SIDE:] * 16 + slot, _NONE)
     choice = np.where((adjacent < _NONE).any(2), adjacent.argmin(2), choice)
-    return np.where(alive_f & alive_e.any(1)[:, None], SIDE + choice, -1)
+    return np.where(alive_f & np.any(alive_e, axis=1)[:, None], SIDE + choice, -1)
 
 
 def focus_fire(state: BattleState, X: np.ndarray, mask: np.ndarray, uniforms: np.ndarray,
