@@ -62,12 +62,13 @@ def decision_states(recording: SimulationResult, episode: int = 0
         the friendly slot ``(n,)`` deciding, and the decisions' rows ``(n,)`` in
         ``recording.trajectories``.
     """
-    if recording.trajectories is None or recording.states is None:
+    T, states, offsets = recording.trajectories, recording.states, recording.state_offsets
+    step, unit = recording.decision_step, recording.decision_unit
+    if T is None or states is None or offsets is None or step is None or unit is None:
         raise ValueError("the recording has no trajectories (simulate with record=True)")
-    lo, hi = recording.trajectories.offsets[episode: episode + 2]
+    lo, hi = T.offsets[episode: episode + 2]
     rows = np.arange(lo, hi)
-    snap = recording.state_offsets[episode] + recording.decision_step[rows]
-    return recording.states.take(snap), recording.decision_unit[rows], rows
+    return states.take(offsets[episode] + step[rows]), unit[rows], rows
 
 
 @dataclass(frozen=True)
@@ -232,6 +233,7 @@ class SimulatedUser:
         oracle's ``O(s)`` inside the mask."""
         states, units, rows = decision_states(recording)
         T = recording.trajectories
+        assert T is not None, "decision_states checked it"
         mask = T.mask[rows]
         good = self.oracle.good_actions(states, units, rng) & mask
         return T.features[rows], mask, T.actions[rows], good, rows
@@ -282,8 +284,9 @@ class SimulatedUser:
         if rng.random() < self.p_good:
             cand = np.flatnonzero(good & ~np.isin(np.arange(len(mask)), bad))
             if len(cand):
-                intended = [int(rng.choice(cand))] if rng.random() < self.p_single else list(cand)
-                out = [k for k in np.flatnonzero(mask & ~good) if k not in bad]
+                intended = ([int(rng.choice(cand))] if rng.random() < self.p_single
+                            else [int(k) for k in cand])
+                out = [int(k) for k in np.flatnonzero(mask & ~good) if k not in bad]
                 for k in intended:
                     if rng.random() < self.eps_plus_true:
                         if out:

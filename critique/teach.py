@@ -180,6 +180,7 @@ class TeachingSession:
         thetas = np.repeat(self.theta[None], s.practice_episodes, axis=0)
         batch = simulate(thetas, s.map, s.practice_episodes, self.rng,
                          temperature=temperature).trajectories
+        assert batch is not None, "simulate records by default"
         self.trajectories = TrajectorySet.concat([self.trajectories, batch])
         return batch
 

@@ -36,6 +36,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from critique.battle import SimulationResult
 from critique.battle.render import draw_frame
 from critique.battle.state import MAX_HP, SIDE
 from critique.human import HumanCritic, Label, decision_labels
@@ -68,7 +69,9 @@ class CritiqueWidget(widgets.VBox):
         self.session, self.critic, self.folder = session, session.critic, folder
         self.rng_state, self.label_log = rng_state, list(label_log or [])
         self.timings: list[dict[str, float]] = []
-        self.busy, self.error, self._thread = False, None, None
+        self.busy = False
+        self.error: Exception | None = None  # what the last Learn raised
+        self._thread: threading.Thread | None = None
         self._updating, self._held = False, False
         self.status, self.message = widgets.HTML(), widgets.HTML()
         self.frame = widgets.Image(format="png", layout={"width": "420px"})
@@ -186,7 +189,7 @@ class CritiqueWidget(widgets.VBox):
             row = self.session.run_stage(self.critic.recording)
             self.progress.value, self.progress.description = 1, "next battle"
             self.label_log += [(stage, lb.step, lb.unit, lb.target, lb.good) for lb in labels]
-            self.rng_state = self.session.rng.bit_generator.state
+            self.rng_state = dict(self.session.rng.bit_generator.state)
             self.critic.show(self.session.record_battle())
             self._new_battle()
             self._show_history(row)
@@ -213,12 +216,17 @@ class CritiqueWidget(widgets.VBox):
         """The session as a ``SessionRecord`` (what ``save`` writes)."""
         s = self.session
         return SessionRecord(s.settings, s.theta, s.best_value, s.best_theta, s.history,
-                             s.candidates, s.critiques, s.trajectories, self.rng_state, self.critic.labels,
-                             self.label_log)
+                             s.candidates, s.critiques, s.trajectories, self.rng_state,
+                             self.critic.labels, self.label_log)
 
     def save(self) -> Path:
         """Save the session to its folder (a new version; ``critique.sessions``)."""
         return self.folder.save(self.record())
+
+    def _recording(self) -> SimulationResult:
+        recording = self.critic.recording
+        assert recording is not None, "__init__ and Learn keep a battle on screen"
+        return recording
 
     # --- drawing -------------------------------------------------------------------------
     def _say(self, text: str, error: bool = False) -> None:
@@ -251,7 +259,7 @@ class CritiqueWidget(widgets.VBox):
         if self._updating:
             return
         step, unit = self.slider.value, self.decision.value
-        state = self.critic.recording.state(0, step)
+        state = self._recording().state(0, step)
         marks = self.critic.marks(step, unit) if unit is not None else {}
         legal = self.critic.legal(step, unit) if unit is not None else np.zeros(2 * SIDE, bool)
         chosen = self.critic.agent_action(step, unit) if unit is not None else None
@@ -283,8 +291,9 @@ class CritiqueWidget(widgets.VBox):
               chosen: int | None) -> bytes:
         fig = Figure(figsize=(5.2, 5.2), dpi=80)
         ax = fig.add_subplot()
-        draw_frame(self.critic.recording, step, ax, crop=2)
-        state = self.critic.recording.state(0, step)
+        recording = self._recording()
+        draw_frame(recording, step, ax, crop=2)
+        state = recording.state(0, step)
         pos = state.pos[0]
         if unit is not None:
             ax.plot(*pos[unit], marker="o", markersize=17, fillstyle="none", color="gold", mew=2.5)
@@ -331,9 +340,10 @@ def new_session(path: str | Path, settings: TeachSettings | None = None, *,
     folder = SessionFolder(path)
     if folder.exists():
         raise ValueError(f"{path}: already holds a session; resume(path) continues it")
-    session = TeachingSession(settings, HumanCritic(), rng=np.random.default_rng(seed))
-    rng_state = session.rng.bit_generator.state
-    session.critic.show(session.record_battle())
+    critic = HumanCritic()
+    session = TeachingSession(settings, critic, rng=np.random.default_rng(seed))
+    rng_state = dict(session.rng.bit_generator.state)
+    critic.show(session.record_battle())
     widget = CritiqueWidget(session, folder, rng_state)
     widget.save()
     return widget
@@ -347,13 +357,14 @@ def resume(path: str | Path) -> CritiqueWidget:
     """
     folder = SessionFolder(path)
     record = folder.load()
-    session = TeachingSession(record.settings, HumanCritic(), rng=record.rng(),
+    critic = HumanCritic()
+    session = TeachingSession(record.settings, critic, rng=record.rng(),
                               theta=record.theta, critiques=record.critiques,
                               trajectories=record.trajectories, history=record.history,
                               candidates=record.candidates,
                               best_value=record.best_value, best_theta=record.best_theta)
     try:
-        session.critic.show(session.record_battle(), record.labels)
+        critic.show(session.record_battle(), record.labels)
     except ValueError as exc:
         raise ValueError(f"{folder.path}: the saved labels do not fit the battle ({exc})"
                          ) from exc
@@ -372,7 +383,7 @@ def teach_scripted(widget: CritiqueWidget, user: Any, rng: np.random.Generator,
     """
     given = []
     for _ in range(stages):
-        recording = widget.critic.recording
+        recording = widget._recording()
         critiques = user.critique(recording, rng=rng,
                                   labels_so_far=widget.session.critiques.n_labels)
         labels = decision_labels(critiques, recording)
