@@ -16,7 +16,7 @@ import os
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 __all__ = ["atomic_write", "write_bytes", "write_text"]
 
@@ -68,7 +68,8 @@ def atomic_write(path: str | os.PathLike, mode: str = "wb", *, fsync: bool = Fal
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.{os.getpid()}.",
                                suffix=".tmp")
     try:
-        kwargs = {} if mode == "wb" else {"encoding": encoding or "utf-8", "newline": ""}
+        kwargs: dict[str, Any] = ({} if mode == "wb"
+                                  else {"encoding": encoding or "utf-8", "newline": ""})
         with os.fdopen(fd, mode, **kwargs) as fh:
             yield fh
             fh.flush()

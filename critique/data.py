@@ -63,11 +63,12 @@ def _float_field(name: str, value: Any) -> np.ndarray:
 
 def _read_only(arr: np.ndarray) -> bool:
     """Whether nobody can write ``arr``'s memory through it or any array it views."""
-    while isinstance(arr, np.ndarray):
-        if arr.flags.writeable:
+    base: object = arr
+    while isinstance(base, np.ndarray):
+        if base.flags.writeable:
             return False
-        arr = arr.base
-    return arr is None or isinstance(arr, bytes)
+        base = base.base
+    return base is None or isinstance(base, bytes)
 
 
 def _freeze(obj: Any, **arrays: np.ndarray) -> None:

@@ -145,8 +145,12 @@ def collect_task(user: str, settings: ExperimentSettings, *, rng: np.random.Gene
                  ) -> dict[str, Any]:
     """Table 1: a user teaches the combined system until it has given its labels."""
     p = get_profile(user)
+    budget = p.user.budget
+    if budget is None:
+        raise ValueError(f"user {user!r}: has no label budget (collect_task needs a Table 1 "
+                         "user)")
     session = TeachingSession(settings.teach("combined", p.map), p.user, rng=rng)
-    while session.critiques.n_labels < p.user.budget and len(session.history) < \
+    while session.critiques.n_labels < budget and len(session.history) < \
             settings.collect_max_stages:
         session.run_stage()
     return {"critiques": session.critiques, "history": session.frame()}
@@ -156,8 +160,9 @@ def practice_task(map: str, critiques: CritiqueSet | None, stages: int,
                   settings: ExperimentSettings, *, rng: np.random.Generator) -> pd.DataFrame:
     """Table 1: practice from fixed critiques (``None``: pure RL); one row per ``|T|``."""
     system = "rl" if critiques is None else "combined"
-    kwargs = {} if critiques is None else {"critiques": critiques}
-    session = TeachingSession(settings.teach(system, map), None, rng=rng, **kwargs)
+    teach = settings.teach(system, map)
+    session = (TeachingSession(teach, None, rng=rng) if critiques is None
+               else TeachingSession(teach, None, rng=rng, critiques=critiques))
     tracker = _BestTracker(session, settings.n_test, rng)
     if critiques is None:  # |T| = 0: the initial (uniform random) policy
         session.baseline()

@@ -124,7 +124,7 @@ def _settings(data: dict[str, Any]) -> TeachSettings:
     unknown = set(data) - set(kinds)
     if unknown:
         raise ValueError(f"settings: unknown field(s) {sorted(unknown)}")
-    values = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
+    values: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
     if "user_model" in values:
         values["user_model"] = UserModel(**values["user_model"])
     return TeachSettings(**values)
@@ -163,7 +163,8 @@ def _record(data: Any, critiques: CritiqueSet, trajectories: TrajectorySet) -> S
     return SessionRecord(
         settings=_settings(data["settings"]), theta=theta, best_value=float(data["best_value"]),
         best_theta=None if best is None else np.asarray(best, dtype=np.float64),
-        history=list(data["history"]), candidates=list(data["candidates"]), critiques=critiques, trajectories=trajectories,
+        history=list(data["history"]), candidates=list(data["candidates"]),
+        critiques=critiques, trajectories=trajectories,
         rng_state=dict(data["rng_state"]), labels=labels, label_log=log)
 
 
@@ -207,7 +208,8 @@ class SessionFolder:
         """Write ``record`` as a new version and make it current; returns the version folder."""
         self.path.mkdir(parents=True, exist_ok=True)
         versions = self._versions()
-        number = int(VERSION.fullmatch(versions[-1].name).group(1)) + 1 if versions else 1
+        last = VERSION.fullmatch(versions[-1].name) if versions else None  # _versions matched
+        number = int(last.group(1)) + 1 if last else 1
         new = self.path / f"v{number:06d}"
         new.mkdir()
         files: dict[str, dict[str, Any]] = {}
@@ -277,11 +279,13 @@ class SessionFolder:
             if path.stat().st_size != entry.get("bytes") or _sha256(path) != entry.get("sha256"):
                 raise ValueError(f"{path}: damaged (its size or SHA-256 differs from "
                                  f"{manifest_path})")
-        sets = {fname: kind.load(version / fname) for fname, kind in DATA.items()}
+        critiques = CritiqueSet.load(version / "critiques.npz")
+        trajectories = TrajectorySet.load(version / "trajectories.npz")
+        sets: dict[str, object] = {"critiques.npz": critiques, "trajectories.npz": trajectories}
         state_path = version / STATE
         try:
             data = json.loads(state_path.read_text(encoding="utf-8"))
-            record = _record(data, sets["critiques.npz"], sets["trajectories.npz"])
+            record = _record(data, critiques, trajectories)
             record.rng()
         except (ValueError, KeyError, TypeError) as exc:
             raise ValueError(f"{state_path}: damaged ({exc})") from exc

@@ -59,7 +59,9 @@ def versions() -> dict[str, str | None]:
 
 def provenance(settings: Any, seed: int, **extra: Any) -> dict[str, Any]:
     """The provenance record of a result: settings, seed, versions, git commit."""
-    return {"settings": asdict(settings) if is_dataclass(settings) else settings,
+    if is_dataclass(settings) and not isinstance(settings, type):  # an instance
+        settings = asdict(settings)
+    return {"settings": settings,
             "seed": seed, "versions": versions(), "git_commit": _git_commit(), **extra}
 
 
