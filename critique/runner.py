@@ -18,8 +18,8 @@ of Python and of the libraries in the provenance records
 reused); an interrupted experiment run again only computes what is missing. An
 entry that cannot be used (unreadable, damaged, another task's) is reported on
 stderr with its path and recomputed; an entry that cannot be written (a full
-disk, a folder in its place) is reported once per run with its path, and the
-run goes on without it.
+disk, a folder in its place) is reported with its path, once per ``run_tasks``
+call, and the run goes on without it.
 
 Local workers (``make_executor``) are started on demand, so never more than the
 tasks queued; they ignore SIGINT (the main process handles it), are ended when the
