@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 import critique.battle as cb
-from critique.battle import _kernels, engine
+from critique.battle import _kernels, engine, policies
 from critique.battle.state import CYCLE_LIMIT, NEVER
+from critique.policy import log_probs
 from tests.battle import engine_reference
 
 POLICIES = {"builtin": cb.builtin, "focus_fire": cb.focus_fire,
@@ -139,3 +140,21 @@ def test_orders_of_the_wrong_shape_or_type_are_rejected(call, bad):
 def test_a_map_with_overlapping_units_is_rejected():
     with pytest.raises(ValueError, match="shares its tile"):
         cb.load_map({"width": 5, "height": 5, "friends": [[1, 1]], "enemies": [[1, 1]]})
+
+
+def test_log_linear_policy_keeps_its_errors_and_its_samples():
+    with pytest.raises(ValueError, match="theta is not finite at component 0"):
+        cb.simulate(np.full(27, np.inf), "map1", 2, np.random.default_rng(0))
+    huge = np.zeros(27)
+    huge[[0, 2]] = 1e308
+    with pytest.raises(ValueError, match=r"the logit theta \. f overflows"):
+        cb.simulate(huge, "map1", 2, np.random.default_rng(0))
+    # the rows' log-probabilities are those of critique.policy.log_probs on copied rows
+    s = engine.start(cb.MAP2, [np.random.default_rng(x) for x in range(6)])
+    for _ in range(5):
+        engine.step(s, np.random.default_rng(0).integers(0, 10, (6, 5)))
+    X, mask = cb.features(s)
+    theta = np.random.default_rng(4).normal(size=27)
+    rows = mask.any(-1)
+    np.testing.assert_array_equal(policies._log_probs(theta, X, mask, rows),
+                                  log_probs(theta, X[rows], mask[rows]))
