@@ -114,6 +114,13 @@ def _fill(pos, hp, alive, target, mode, done, diag, out, mask):  # pragma: no co
     de = np.empty(SIDE, dtype=np.int64)
     for b in range(B):
         running = not done[b]
+        if not running:  # an ended battle: no legal target, every feature 0
+            for u in range(SIDE):
+                for k in range(UNITS):
+                    mask[b, u, k] = False
+                    for f in range(N_FEATURES):
+                        out[b, u, k, f] = 0.0
+            continue
         for i in range(UNITS):
             dist[i, i] = 0
             for k in range(i + 1, UNITS):  # symmetric: (-dx)^2 = dx^2
