@@ -276,7 +276,7 @@ def make_executor(workers: int | None = None, scheduler: str | None = None, *,
         ValueError: if ``workers`` < 1.
         ConnectionError: if the scheduler does not answer within ``timeout``.
 
-    Local workers are started with ``spawn`` and one BLAS thread each, so that
+    Local workers are started with ``spawn`` and one BLAS and one numba thread each, so that
     ``workers`` processes use ``workers`` cores. If the block raises (a failed task,
     Ctrl-C, ``SystemExit`` from a SIGTERM handler), the queue is cancelled and the
     workers are terminated rather than waited for.
@@ -296,7 +296,8 @@ def make_executor(workers: int | None = None, scheduler: str | None = None, *,
     if workers > cores:
         _say(f"warning: {workers} workers on {cores} cores: tasks will share the cores"
              + (f"; using {MAX_WORKERS}" if workers > MAX_WORKERS else ""))
-    saved = {v: os.environ.get(v) for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")}
+    saved = {v: os.environ.get(v)
+             for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMBA_NUM_THREADS")}
     os.environ.update(dict.fromkeys(saved, "1"))  # inherited by the spawned workers
     try:
         pool = ProcessPoolExecutor(min(workers, MAX_WORKERS), initializer=_worker_init,

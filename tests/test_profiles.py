@@ -49,3 +49,8 @@ def test_profiles_give_their_label_totals(user):
 def test_unknown_profile():
     with pytest.raises(ValueError, match="unknown user 'User 9'; known users: User 1"):
         get_profile("User 9")
+
+
+def test_collect_task_needs_a_table1_user():
+    with pytest.raises(ValueError, match="user 'P01': has no label budget"):
+        collect_task("P01", CHEAP, rng=np.random.default_rng(0))

@@ -111,14 +111,14 @@ def start(
     grid[:, 1:-1, 1:-1] = 0
     b, u = np.nonzero(alive)
     grid[b, pos[b, u, 1] + 1, pos[b, u, 0] + 1] = u + 1
-    grid = grid.reshape(B, -1)
+    flat_grid = grid.reshape(B, -1)
     full = np.full((B, UNITS), NEVER)
     return BattleState(
         pos=pos, hp=np.where(alive, MAX_HP, 0).astype(np.int64), alive=alive,
         target=np.full((B, UNITS), -1, dtype=np.int64), mode=np.zeros((B, UNITS), np.int8),
         ready=np.where(alive, 0, NEVER), hit_at=full.copy(),
         swing_target=np.full((B, UNITS), -1, dtype=np.int64), cycle=np.zeros(B, np.int64),
-        done=np.zeros(B, dtype=bool), grid=grid, damage=damage_streams(rngs),
+        done=np.zeros(B, dtype=bool), grid=flat_grid, damage=damage_streams(rngs),
         hits=np.zeros(B, dtype=np.int64), width=W, height=H, cycle_limit=cycle_limit)
 
 

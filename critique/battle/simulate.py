@@ -80,14 +80,15 @@ class SimulationResult:
 
 def score(state: BattleState) -> tuple[np.ndarray, np.ndarray]:
     """``(scores, wins)``, both ``(B,)``, of the battles in their current state."""
-    f_alive = state.alive[:, :SIDE].any(1)
-    wins = f_alive & ~state.alive[:, SIDE:].any(1)
+    f_alive = np.any(state.alive[:, :SIDE], axis=1)
+    wins = f_alive & ~np.any(state.alive[:, SIDE:], axis=1)
     hp = np.where(state.alive, state.hp, 0)
     scores = np.where(wins, hp[:, :SIDE].sum(1), -hp[:, SIDE:].sum(1))
     return scores.astype(np.float64), wins
 
 
-def episode_rngs(rng: np.random.Generator, episodes: int) -> list[np.random.Generator]:
+def episode_rngs(rng: np.random.Generator | None, episodes: int
+                 ) -> list[np.random.Generator]:
     """The per-battle generators of ``episodes`` battles (module docstring)."""
     if not isinstance(rng, np.random.Generator):
         raise ValueError("an explicit rng=np.random.Generator is required")
@@ -101,7 +102,7 @@ def run(
     policy: Policy,
     map: MapSpec,
     episodes: int,
-    rng: np.random.Generator,
+    rng: np.random.Generator | None,
     *,
     record: bool = False,
     batch_size: int = 256,
@@ -145,7 +146,7 @@ def simulate(
     theta: np.ndarray,
     map: MapSpec,
     episodes: int,
-    rng: np.random.Generator,
+    rng: np.random.Generator | None,
     temperature: float | np.ndarray = 1.0,
     record: bool = True,
     **kwargs: Any,
@@ -247,8 +248,9 @@ def _play(policy: Policy, maps: list[BattleMap], gens: list[np.random.Generator]
             log["r"].append(out.reward[running])
         t += 1
     scores, wins = score(state)
-    part = {"scores": scores, "wins": wins, "timeouts": ~wins & state.alive[:, :SIDE].any(1)
-            & state.alive[:, SIDE:].any(1), "returns": returns, "lengths": lengths}
+    timeouts = ~wins & state.alive[:, :SIDE].any(1) & state.alive[:, SIDE:].any(1)
+    part: dict[str, Any] = {"scores": scores, "wins": wins, "timeouts": timeouts,
+                            "returns": returns, "lengths": lengths}
     if record:
         ep = np.concatenate(log["ep"])
         order = np.argsort(ep, kind="stable")  # (battle, step, slot) order
@@ -263,7 +265,7 @@ def _play(policy: Policy, maps: list[BattleMap], gens: list[np.random.Generator]
 
 
 def _merge(parts: list[dict[str, Any]], record: bool) -> SimulationResult:
-    cat = {k: np.concatenate([p[k] for p in parts])
+    cat: dict[str, Any] = {k: np.concatenate([p[k] for p in parts])
            for k in ("scores", "wins", "timeouts", "returns", "lengths")}
     if not record:
         return SimulationResult(**cat)
