@@ -17,9 +17,14 @@ def blas_limits():
 
 @pytest.fixture
 def two_threads():
-    """BLAS at 2 threads (whatever the environment pinned), so a missing limit shows."""
+    """BLAS at 2 threads where it can go there, so a missing limit shows.
+
+    An OpenBLAS loaded while ``OPENBLAS_NUM_THREADS=1`` was set (the worker pool sets it
+    for its children while it runs) stays at one thread whatever it is asked; at least one
+    library must reach two, or the test could not see a missing limit.
+    """
     with threadpool_limits(2, user_api="blas"):
-        assert {n for _, n in blas_limits()} == {2}
+        assert 2 in {n for _, n in blas_limits()}, blas_limits()
         yield
 
 
