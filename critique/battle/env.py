@@ -38,7 +38,7 @@ from critique.battle import engine
 from critique.battle.features import features
 from critique.battle.maps import get_map, random_map
 from critique.battle.render import rgb_frame
-from critique.battle.simulate import MapSpec, score
+from critique.battle.simulate import MapSpec
 from critique.battle.state import (
     CYCLE_LIMIT,
     DECISION_CYCLES,
@@ -123,24 +123,31 @@ class BattleEnv(gym.Env):
         return rgb_frame(self.state)
 
     def _observe(self) -> np.ndarray:
+        # ten rows of six numbers: plain Python on lists costs less than numpy calls here
         s = self.state
         assert s is not None, "called only after reset()"
-        obs = np.empty((UNITS, 6), dtype=np.float32)
-        obs[:, 0] = np.maximum(s.pos[0, :, 0], 0) / (s.width - 1)
-        obs[:, 1] = np.maximum(s.pos[0, :, 1], 0) / (s.height - 1)
-        obs[:, 2] = s.hp[0] / MAX_HP
-        obs[:, 3] = s.alive[0]
-        obs[:, 4] = s.alive[0] & (s.mode[0] == SWING)
-        obs[:, 5] = np.where(s.alive[0], s.target[0] + 1, 0) / UNITS
-        return obs
+        wx, wy = s.width - 1, s.height - 1
+        rows = [(max(x, 0) / wx, max(y, 0) / wy, hp / MAX_HP, float(alive),
+                 float(alive and mode == SWING), (target + 1) / UNITS if alive else 0.0)
+                for (x, y), hp, alive, mode, target in zip(
+                    s.pos[0].tolist(), s.hp[0].tolist(), s.alive[0].tolist(),
+                    s.mode[0].tolist(), s.target[0].tolist(), strict=True)]
+        return np.array(rows, dtype=np.float32)
 
     def _info(self) -> dict[str, Any]:
         s = self.state
         assert s is not None, "called only after reset()"
         X, mask = features(s)
-        scores, wins = score(s)
         return {"features": X[0], "action_mask": mask[0], "cycle": int(s.cycle[0]),
-                "score": float(scores[0]), "win": bool(wins[0])}
+                **_score(s.hp[0].tolist(), s.alive[0].tolist())}
+
+
+def _score(hp: list[int], alive: list[bool]) -> dict[str, Any]:
+    """``score`` and ``win`` of one battle (as :func:`critique.battle.score`), on lists."""
+    win = any(alive[:SIDE]) and not any(alive[SIDE:])
+    friends = sum(h for h, a in zip(hp[:SIDE], alive[:SIDE], strict=True) if a)
+    enemies = sum(h for h, a in zip(hp[SIDE:], alive[SIDE:], strict=True) if a)
+    return {"score": float(friends if win else -enemies), "win": bool(win)}
 
 
 def _check_settings(cycle_limit: Any, kill_bonus: Any) -> None:

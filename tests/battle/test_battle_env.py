@@ -157,3 +157,27 @@ def test_integer_actions_of_any_dtype_and_no_order():
     env.reset(seed=0)
     env.action_space.seed(0)
     env.step(env.action_space.sample())  # MultiDiscrete samples: an int64 array
+
+
+def test_observation_and_score_are_the_states_own():
+    """The list-based observation and score equal the array formulas of the module docstring
+    and of ``critique.battle.score`` at every step of random battles."""
+    from critique.battle import score
+    from critique.battle.state import MAX_HP, SWING
+
+    for seed in range(4):
+        env = cb.BattleEnv("random")
+        obs, info = env.reset(seed=seed)
+        rng = np.random.default_rng(seed)
+        while True:
+            s = env.state
+            expected = np.stack([np.maximum(s.pos[0, :, 0], 0) / (s.width - 1),
+                                 np.maximum(s.pos[0, :, 1], 0) / (s.height - 1),
+                                 s.hp[0] / MAX_HP, s.alive[0], s.alive[0] & (s.mode[0] == SWING),
+                                 np.where(s.alive[0], s.target[0] + 1, 0) / 10], axis=1)
+            np.testing.assert_array_equal(obs, expected.astype(np.float32))
+            scores, wins = score(s)
+            assert info["score"] == scores[0] and info["win"] == wins[0]
+            obs, _, terminated, truncated, info = env.step(rng.integers(-1, 10, 5))
+            if terminated or truncated:
+                break
