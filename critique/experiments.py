@@ -5,7 +5,10 @@ combined system on its map until it has given its label total; its critique data
 is cut, in order, at 25, 50, 75 and 100% of its labels (whole states; a state is
 kept when the labels up to and including it fit the share). From each cut, a
 fresh combined system (``theta = 0``) practises ``stages`` x ``practice_episodes``
-= 100 episodes with no new critiques. A cell is the value of the best policy found
+= 100 episodes with no new critiques. Its ``|T| = 0`` point is pure supervised: the
+fit of Table 2's supervised system (lambda = 0, one candidate,
+``TeachingSession.select(system="supervised")``); the practice stages then validate
+every lambda. A cell is the value of the best policy found
 up to ``|T|`` episodes (best by the validation of Algorithm 1), averaged over
 ``runs`` runs. The value is measured on ``n_test`` fresh battles, not the
 validation battles that chose it, so the maximum over stages is not biased
@@ -17,15 +20,27 @@ supervised system for 30 minutes on its map and the combined system for 60
 minutes on the other, on a modelled clock: watching a battle costs the profile's
 ``seconds_per_watch``, each label ``seconds_per_label``, a supervised update
 ``UPDATE_SECONDS`` and a practice stage ``PRACTICE_SECONDS`` during which a
-*captive* user waits (the paper: 3-7 minutes). A session stops at the first
-critique stage that ends past its time. A user who is not captive leaves during
-practice: practice costs them nothing, and they give the combined system the
-same 30 minutes as the supervised one. A cell of the table is the fraction of
-participants whose best policy (measured on ``n_test`` fresh battles) reaches the
-performance level.
+*captive* user waits (the paper: 3-7 minutes). No stage starts, and nothing is
+fitted, past the session's time (``SessionClock``): a critique stage starts only if
+its battle can be watched before the limit; one whose labels would end past the
+limit is cut off at the limit and its labels are not fitted; a practice stage (or a
+supervised update) that would end past the limit does not start, so the labels of
+the critique stage before it are not fitted either. The participant rows count the
+fitted labels (``labels``) and the unfitted ones (``labels_unfitted``). A user who
+is not captive leaves during practice: practice costs them nothing, and they give
+the combined system the same 30 minutes as the supervised one. A cell of the table
+is the fraction of participants whose best policy (measured on ``n_test`` fresh
+battles) reaches the performance level.
 
 Every task's randomness comes from ``SeedSequence(seed, spawn_key=key)``
-(``critique.runner``), so the tables do not depend on the executor.
+(``critique.runner``), so the tables do not depend on the executor; the first key
+element is the experiment's prefix in ``critique.runner.SEED_STREAMS``.
+
+Every table reports the battles it played, counted where they are simulated:
+``critique_battles`` (recorded for a critic), ``practice_battles``,
+``validation_battles`` (``n_eval`` per candidate and stage) and ``test_battles``
+(``n_test`` per measurement of a new best policy). The choices the paper leaves
+open are listed in ``docs/protocol.md``.
 """
 
 from __future__ import annotations
@@ -40,17 +55,20 @@ import pandas as pd
 from critique.battle import evaluate_policies
 from critique.data import CritiqueSet
 from critique.profiles import PARTICIPANTS, TABLE1_USERS, get_profile
-from critique.runner import Task, run_tasks
+from critique.runner import Task, run_tasks, stream
 from critique.stats import group_means
 from critique.teach import LAMBDA_GRID, TeachingSession, TeachSettings
 
-__all__ = ["LEVELS", "PERCENTS", "PRACTICE_SECONDS", "UPDATE_SECONDS", "ExperimentSettings",
-           "critique_segments", "table1", "table1_findings", "table2"]
+__all__ = ["BATTLES", "LEVELS", "PERCENTS", "PRACTICE_SECONDS", "UPDATE_SECONDS",
+           "ExperimentSettings", "SessionClock", "critique_segments", "table1", "table1_findings",
+           "table2"]
 
 PERCENTS = (25, 50, 75, 100)
 LEVELS = (-50, 0, 50, 80, 100)
 PRACTICE_SECONDS = 300.0
 UPDATE_SECONDS = 10.0
+BATTLES = ("critique_battles", "practice_battles", "validation_battles", "test_battles")
+"""The battle counters every table reports."""
 
 
 @dataclass(frozen=True)
@@ -122,21 +140,61 @@ def critique_segments(critiques: CritiqueSet, percents=PERCENTS) -> list[Critiqu
             for p in percents]
 
 
+@dataclass
+class SessionClock:
+    """Table 2's modelled clock of one session: nothing may end past ``limit`` seconds.
+
+    Attributes:
+        limit: the session's length in seconds.
+        used: the seconds used so far (never above ``limit``).
+    """
+
+    limit: float
+    used: float = 0.0
+
+    def fits(self, seconds: float) -> bool:
+        """Whether something lasting ``seconds`` would end by the limit."""
+        return self.used + seconds <= self.limit
+
+    def spend(self, seconds: float) -> None:
+        """Advance the clock by ``seconds``.
+
+        Raises:
+            ValueError: if that would end past the limit (check ``fits`` first).
+        """
+        if not self.fits(seconds):
+            raise ValueError(f"clock: {seconds:g} s from {self.used:g} s would end past the "
+                             f"session's {self.limit:g} s")
+        self.used += seconds
+
+    def stop(self) -> None:
+        """End the session at the limit (a stage was cut off by it)."""
+        self.used = self.limit
+
+
 class _BestTracker:
-    """Measures the best-so-far policy of a session on ``n_test`` fixed fresh battles."""
+    """Measures the best-so-far policy of a session on ``n_test`` fixed fresh battles
+    (the current policy while nothing has been validated); counts ``test_battles``."""
 
     def __init__(self, session: TeachingSession, n_test: int, rng: np.random.Generator):
         self.session, self.seed, self.n_test = session, int(rng.integers(2**63)), n_test
         self.theta: np.ndarray | None = None
         self.value = float("nan")
+        self.test_battles = 0
 
     def update(self) -> float:
         best = self.session.best_theta
-        if best is not None and (self.theta is None or not np.array_equal(best, self.theta)):
-            self.theta = best
+        best = self.session.theta if best is None else best
+        if self.theta is None or not np.array_equal(best, self.theta):
+            self.theta = best.copy()
+            self.test_battles += self.n_test
             self.value = float(evaluate_policies(best, self.session.settings.map, self.n_test,
                                                  self.seed)[0])
         return self.value
+
+    def battles(self) -> dict[str, int]:
+        """Every battle played so far: the session's and the test battles."""
+        return {**self.session.battles(), "test_battles": self.test_battles}
 
 
 # ---- tasks (module level, so that worker processes can run them) ----------------------
@@ -167,45 +225,69 @@ def practice_task(map: str, critiques: CritiqueSet | None, stages: int,
     if critiques is None:  # |T| = 0: the initial (uniform random) policy
         session.baseline()
         first = {"lambda": np.nan, "fits": 0}
-    else:  # |T| = 0: pure supervised, lambda chosen among the candidates without practice
-        first = session.select()
+    else:  # |T| = 0: pure supervised, Table 2's supervised fit (lambda = 0, one candidate)
+        first = session.select(system="supervised")
     rows = [{"episodes": 0, "value": tracker.update(), "lambda": first["lambda"],
-             "fits": first["fits"]}]
+             "fits": first["fits"], **tracker.battles()}]
     for _ in range(stages):
         row = session.run_stage()
         rows.append({"episodes": row["episodes"], "value": tracker.update(),
-                     "lambda": row["lambda"], "fits": row["fits"]})
+                     "lambda": row["lambda"], "fits": row["fits"], **tracker.battles()})
     return pd.DataFrame(rows)
 
 
 def participant_task(user: str, system: str, settings: ExperimentSettings, *,
                      rng: np.random.Generator) -> dict[str, Any]:
-    """Table 2: one participant teaches one system on a modelled clock.
+    """Table 2: one participant teaches one system on a modelled clock (``SessionClock``).
 
-    ``labels`` counts every label the participant gave, including those of the
-    last critique stage, which ended past the session's time and was not fitted."""
+    A critique stage starts only if its battle can be watched by the limit; if its
+    labels would end past the limit it is cut off there and its labels are not
+    fitted. After it, the supervised update (``UPDATE_SECONDS``) or the practice
+    stage (``PRACTICE_SECONDS`` for a captive user, nothing for one who leaves)
+    starts only if it ends by the limit; if not, the session ends and the labels
+    just given are not fitted.
+
+    Returns:
+        ``user``, ``system``, ``map``, ``labels`` (the labels fitted),
+        ``labels_unfitted`` (given but never fitted), ``stages`` (fitted stages),
+        ``episodes`` (practice episodes), ``minutes`` (used, at most
+        ``minutes_limit``), the battle counters ``BATTLES`` and ``best_value``.
+
+    Raises:
+        ValueError: if the profile's ``seconds_per_watch`` is not > 0.
+    """
     p = get_profile(user)
+    if not p.seconds_per_watch > 0:
+        raise ValueError(f"user {user!r}: seconds_per_watch must be > 0; got "
+                         f"{p.seconds_per_watch!r}")
     map = p.map if system == "supervised" else p.other_map
     captive = settings.captive or system == "supervised"
     minutes = settings.supervised_minutes if system == "supervised" or not captive \
         else settings.combined_minutes
+    update = UPDATE_SECONDS if system == "supervised" else PRACTICE_SECONDS if captive else 0.0
     session = TeachingSession(settings.teach(system, map), p.user, rng=rng)
     tracker = _BestTracker(session, settings.n_test, rng)
-    clock = 0.0
-    while True:
+    clock, fitted = SessionClock(60.0 * minutes), 0
+    while clock.fits(p.seconds_per_watch):
         new = session.critique_stage()
-        clock += p.seconds_per_watch + new.n_labels * p.seconds_per_label
-        if clock > 60 * minutes:
+        critique_seconds = p.seconds_per_watch + new.n_labels * p.seconds_per_label
+        if not clock.fits(critique_seconds):
+            clock.stop()  # cut off at the limit: these labels are not fitted
             break
+        clock.spend(critique_seconds)
+        if not clock.fits(update):
+            break  # the practice stage / update would end past the limit: it does not start
         if system == "combined":
             session.practice_stage()
-            clock += PRACTICE_SECONDS if captive else 0.0
-        else:
-            clock += UPDATE_SECONDS
+        clock.spend(update)
         session.select()
-    return {"user": user, "system": system, "map": map, "labels": session.critiques.n_labels,
+        fitted = session.critiques.n_labels
+    best_value = tracker.update()
+    return {"user": user, "system": system, "map": map, "labels": fitted,
+            "labels_unfitted": session.critiques.n_labels - fitted,
             "stages": len(session.history), "episodes": len(session.trajectories),
-            "best_value": tracker.update()}
+            "minutes": clock.used / 60.0, "minutes_limit": float(minutes),
+            **tracker.battles(), "best_value": best_value}
 
 
 # ---- the tables --------------------------------------------------------------------
@@ -217,16 +299,21 @@ def table1(settings: ExperimentSettings, seed: int = 0, executor=None, cache_dir
     Returns:
         ``{"table", "runs", "cells", "rl_long", "collection", "work"}``: the table in
         the paper's layout (rows ``(map, user, percent)``, columns ``|T|``), the long
-        per-run results, the cells with bootstrap 95% CIs, the long pure-RL curve, the
-        labels of each cut of the collected critiques, and the number of tasks and
-        fits of each phase.
+        per-run results (with the battles each run had played up to each ``|T|``:
+        ``practice_battles``, ``validation_battles``, ``test_battles``), the cells with
+        bootstrap 95% CIs, the long pure-RL curve, the labels of each cut of the
+        collected critiques, and the tasks, fits and battles (``BATTLES``) of each
+        phase.
     """
     users = list(TABLE1_USERS)
     maps = sorted({TABLE1_USERS[u].map for u in users})
-    collect = [Task(collect_task, (u, settings), (1, i), seed) for i, u in enumerate(users)]
-    rl = [Task(practice_task, (m, None, settings.stages, settings), (2, mi, r), seed)
+    collect = [Task(collect_task, (u, settings), (stream("table1 collect"), i), seed)
+               for i, u in enumerate(users)]
+    rl = [Task(practice_task, (m, None, settings.stages, settings),
+               (stream("table1 rl"), mi, r), seed)
           for mi, m in enumerate(maps) for r in range(settings.runs)]
-    rl_long = [Task(practice_task, (m, None, settings.rl_long_stages, settings), (3, mi, r), seed)
+    rl_long = [Task(practice_task, (m, None, settings.rl_long_stages, settings),
+                    (stream("table1 rl_long"), mi, r), seed)
                for mi, m in enumerate(maps) for r in range(settings.runs)]
     # the practice runs need the collected critiques; everything else runs beside them
     collected = run_tasks(collect, executor, cache_dir, "table1 collect", progress)
@@ -236,7 +323,8 @@ def table1(settings: ExperimentSettings, seed: int = 0, executor=None, cache_dir
             labels.append({"user": u, "percent": PERCENTS[k], "states": len(seg),
                            "labels": seg.n_labels})
             practice += [Task(practice_task, (TABLE1_USERS[u].map, seg, settings.stages,
-                                              settings), (4, i, k, r), seed)
+                                              settings),
+                              (stream("table1 practice"), i, k, r), seed)
                          for r in range(settings.runs)]
     done = run_tasks(rl_long + rl + practice, executor, cache_dir, "table1 practice", progress)
     long_frames, second = done[: len(rl_long)], done[len(rl_long):]
@@ -247,7 +335,7 @@ def table1(settings: ExperimentSettings, seed: int = 0, executor=None, cache_dir
         pct = 0 if crit is None else PERCENTS[t.key[2]]
         long_rows.append(frame.assign(map=map, user=user, percent=pct, run=t.key[-1]))
     runs = pd.concat(long_rows, ignore_index=True)[
-        ["map", "user", "percent", "run", "episodes", "lambda", "fits", "value"]]
+        ["map", "user", "percent", "run", "episodes", "lambda", "fits", *BATTLES[1:], "value"]]
     cells = group_means(runs, ["map", "user", "percent", "episodes"], "value", seed)
     table = cells.pivot_table(index=["map", "user", "percent"], columns="episodes",
                               values="mean", sort=False)
@@ -255,15 +343,23 @@ def table1(settings: ExperimentSettings, seed: int = 0, executor=None, cache_dir
     long = pd.concat([f.assign(map=t.args[0], run=t.key[-1])
                       for t, f in zip(rl_long, long_frames, strict=True)])
     rl_long_cells = group_means(long, ["map", "episodes"], "value", seed)
+    ends = [c["history"].iloc[-1] for c in collected]  # the counters are cumulative
     work = pd.DataFrame([
         {"phase": "collect", "tasks": len(collect),
-         "fits": int(sum(c["history"]["fits"].sum() for c in collected))},
-        {"phase": "rl", "tasks": len(rl), "fits": int(runs[runs.user == "RL"]["fits"].sum())},
-        {"phase": "rl_long", "tasks": len(rl_long), "fits": int(long["fits"].sum())},
-        {"phase": "practice", "tasks": len(practice),
-         "fits": int(runs[runs.user != "RL"]["fits"].sum())}])
+         "fits": int(sum(c["history"]["fits"].sum() for c in collected)),
+         **{b: int(sum(e.get(b, 0) for e in ends)) for b in BATTLES}},
+        _work("rl", second[: len(rl)]), _work("rl_long", long_frames),
+        _work("practice", second[len(rl):])])
     return {"table": table, "runs": runs, "cells": cells, "rl_long": rl_long_cells,
             "collection": pd.DataFrame(labels), "work": work}
+
+
+def _work(phase: str, frames: list[pd.DataFrame]) -> dict[str, Any]:
+    """A ``work`` row of Table 1: the tasks, fits and battles of ``practice_task`` frames
+    (whose battle counters are cumulative, so each frame's last row holds its total)."""
+    return {"phase": phase, "tasks": len(frames), "fits": int(sum(f["fits"].sum() for f in frames)),
+            "critique_battles": 0,
+            **{b: int(sum(f[b].iloc[-1] for f in frames)) for b in BATTLES[1:]}}
 
 
 def table2(settings: ExperimentSettings, seed: int = 0, executor=None, cache_dir=None,
@@ -273,10 +369,11 @@ def table2(settings: ExperimentSettings, seed: int = 0, executor=None, cache_dir
     Returns:
         ``{"table": ..., "participants": ...}``: the fractions ``k/n`` of participants
         reaching each level per map and system (the paper's layout), and one row per
-        participant and system.
+        participant and system (``participant_task``: fitted and unfitted labels,
+        minutes used, battles played).
     """
     names = list(PARTICIPANTS)
-    tasks = [Task(participant_task, (u, s, settings), (5, i, j), seed)
+    tasks = [Task(participant_task, (u, s, settings), (stream("table2"), i, j), seed)
              for i, u in enumerate(names) for j, s in enumerate(("supervised", "combined"))]
     per = pd.DataFrame(run_tasks(tasks, executor, cache_dir, "table2", progress))
     columns = {}

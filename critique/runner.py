@@ -8,6 +8,29 @@ whichever worker runs it, in whatever order, on one process, many, or a dask
 cluster (whose workers have the same kind of CPU and the same libraries: the
 compiled kernels' last bits depend on the CPU).
 
+Seed streams. The first element of every key names the experiment (``SEED_STREAMS``),
+so that no two experiments run with the same seed draw from the same stream:
+
+====== ========================= =================================================
+prefix experiment                task keys
+====== ========================= =================================================
+1      table1 collect            ``(1, user)``: a Table 1 user's critique collection
+2      table1 rl                 ``(2, map, run)``: pure RL, 100 episodes
+3      table1 rl_long            ``(3, map, run)``: pure RL, 500 episodes
+4      table1 practice           ``(4, user, percent, run)``: practice from a cut
+5      table2                    ``(5, participant, system)``; captive and not captive
+                                 share it on purpose (common random numbers: the two
+                                 clocks see the same sessions)
+6      user_model_variants       ``(6, user, repeat)`` (``repeated_study``)
+7      misspecification          ``(7, user, repeat)``
+8      naive_vs_all_battle       ``(8, user, repeat)``
+9      naive_vs_all_synthetic    ``(9, p_single, noise, seed)`` (``studies``)
+10     lambda_stability          ``(10, user, run)`` (``studies.stability_study``)
+11     table1_robustness         reserved: Table 1 over fresh collections
+12     table2_robustness         reserved: Table 2 over fresh draws of the sessions
+13-19  (reserved)                free for new experiments: add them to ``SEED_STREAMS``
+====== ========================= =================================================
+
 A finished task is written to ``cache_dir/<name>-<hash>.npz`` (the format, which
 cannot run code when read, is described in ``critique.cache``), where the hash
 covers the function, its arguments (every array's dtype, shape and bytes), the
@@ -54,10 +77,20 @@ from tqdm import tqdm
 import critique
 from critique.cache import EntryError, fingerprint, read_entry, write_entry
 
-__all__ = ["MAX_WORKERS", "Task", "make_executor", "repeated_study", "run_tasks", "task_rng"]
+__all__ = ["MAX_WORKERS", "SEED_STREAMS", "Task", "make_executor", "repeated_study", "run_tasks",
+           "stream", "task_rng"]
 
 MAX_WORKERS = 1024
 """The most local worker processes ``make_executor`` starts (each holds a Python and numpy)."""
+
+SEED_STREAMS: dict[str, int] = {
+    "table1 collect": 1, "table1 rl": 2, "table1 rl_long": 3, "table1 practice": 4,
+    "table2": 5, "user_model_variants": 6, "misspecification": 7, "naive_vs_all_battle": 8,
+    "naive_vs_all_synthetic": 9, "lambda_stability": 10, "table1_robustness": 11,
+    "table2_robustness": 12}
+"""The first key element of every experiment's tasks (the table in the module docstring)."""
+
+_DEFAULT_STREAM = {"user_model_task": "user_model_variants", "loss_task": "naive_vs_all_battle"}
 
 
 @dataclass(frozen=True)
@@ -317,9 +350,20 @@ def make_executor(workers: int | None = None, scheduler: str | None = None, *,
                 os.environ[var] = value
 
 
+def stream(name: str) -> int:
+    """The seed-stream prefix of the experiment ``name`` (``SEED_STREAMS``).
+
+    Raises:
+        ValueError: naming the known experiments if ``name`` is not one of them.
+    """
+    if name not in SEED_STREAMS:
+        raise ValueError(f"stream: unknown experiment {name!r}; known: {', '.join(SEED_STREAMS)}")
+    return SEED_STREAMS[name]
+
+
 def repeated_study(task: Callable[..., pd.DataFrame], users: Mapping[Any, Any],
                    args: tuple, repeats: int, seed: int = 0, executor=None, cache_dir=None,
-                   progress: bool = False) -> pd.DataFrame:
+                   progress: bool = False, study: str | None = None) -> pd.DataFrame:
     """``task(user, *args, rng=...)`` for every user and ``repeats`` fresh collections.
 
     Args:
@@ -329,18 +373,28 @@ def repeated_study(task: Callable[..., pd.DataFrame], users: Mapping[Any, Any],
             that becomes the ``user`` column.
         args: the task's arguments after the user.
         repeats: critique collections per user.
-        seed: the study's seed; task ``(i, r)`` (user ``i``, repeat ``r``) draws from
-            ``SeedSequence(seed, spawn_key=(i, r))``.
+        seed: the study's seed; task ``(p, i, r)`` (user ``i``, repeat ``r``) draws from
+            ``SeedSequence(seed, spawn_key=(p, i, r))``, where ``p`` is the study's prefix.
         executor, cache_dir, progress: as in :func:`run_tasks`.
+        study: the study's name in ``SEED_STREAMS``, which gives the prefix ``p``; by
+            default ``"user_model_variants"`` for ``user_model_task`` and
+            ``"naive_vs_all_battle"`` for ``loss_task`` (another study with the same
+            task, such as ``"misspecification"``, must name itself).
 
     Returns:
         The tasks' rows with the columns ``user`` and ``repeat`` added.
     """
     if repeats < 1:
         raise ValueError(f"repeats must be >= 1; got {repeats}")
+    if study is None:
+        if task.__name__ not in _DEFAULT_STREAM:
+            raise ValueError(f"study: {task.__name__} has no default study; name one of "
+                             f"{', '.join(SEED_STREAMS)}")
+        study = _DEFAULT_STREAM[task.__name__]
+    prefix = stream(study)
     keys = list(users)
-    tasks = [Task(task, (users[k], *args), (i, r), seed)
+    tasks = [Task(task, (users[k], *args), (prefix, i, r), seed)
              for i, k in enumerate(keys) for r in range(repeats)]
     done = run_tasks(tasks, executor, cache_dir, task.__name__, progress)
-    return pd.concat([frame.assign(user=keys[t.key[0]], repeat=t.key[1])
+    return pd.concat([frame.assign(user=keys[t.key[1]], repeat=t.key[2])
                       for t, frame in zip(tasks, done, strict=True)], ignore_index=True)

@@ -24,6 +24,7 @@ from critique.critics import SimulatedUser
 from critique.data import CritiqueSet
 from critique.optimize import CRITIQUE_LOSSES, fit_critiques
 from critique.policy import probs
+from critique.runner import stream, task_rng
 from critique.teach import TeachingSession, TeachSettings
 from critique.usermodel import PAPER_USER_MODEL, UserModel
 
@@ -70,8 +71,9 @@ def naive_vs_expected_all(p_single: Sequence[float], noise: Sequence[float], see
                           train: int = 200, test: int = 2000, seed: int = 0) -> pd.DataFrame:
     """Held-out ``pi(O(s))`` of each critique loss on synthetic any-label problems.
 
-    For every ``(p_single, noise, seed)``: a fresh problem; the agent's action is
-    uniform over the legal ones; a ``SimulatedUser`` that looks at every state
+    For every ``(p_single, noise, seed)``: a fresh problem (drawn from the stream
+    ``(9, 1000 p_single, 1000 noise, seed)`` of ``critique.runner.SEED_STREAMS``);
+    the agent's action is uniform over the legal ones; a ``SimulatedUser`` that looks at every state
     labels it (``p_single`` = probability of marking one good action rather than
     all of ``O(s)``; ``noise`` = ``eps_plus_true = eps_minus_true``). Each loss is
     fitted with ``l2 = 0.01``; expected ALL twice, with the paper's model and with
@@ -84,7 +86,8 @@ def naive_vs_expected_all(p_single: Sequence[float], noise: Sequence[float], see
     for ps in p_single:
         for eps in noise:
             for r in range(seeds):
-                rng = np.random.default_rng([seed, int(ps * 1000), int(eps * 1000), r])
+                rng = task_rng(seed, (stream("naive_vs_all_synthetic"), round(ps * 1000),
+                                      round(eps * 1000), r))
                 X, mask, good = any_label_problem(rng, train + test)
                 tr, te = slice(0, train), slice(train, None)
                 acts = np.array([rng.choice(np.flatnonzero(m)) for m in mask[tr]])
@@ -160,7 +163,8 @@ def loss_task(user: SimulatedUser, map: str, stages: int, n_test: int, *,
 
 def stability_study(users: Mapping[str, SimulatedUser], stages: int, settings: TeachSettings,
                     seeds: int, seed: int = 0) -> dict[str, pd.DataFrame]:
-    """Combined-system sessions of every user, ``seeds`` runs each.
+    """Combined-system sessions of every user, ``seeds`` runs each (run ``r`` of the
+    ``i``-th user draws from the stream ``(10, i, r)`` of ``critique.runner.SEED_STREAMS``).
 
     Returns:
         ``"candidates"``: every validated candidate in long form
@@ -172,9 +176,10 @@ def stability_study(users: Mapping[str, SimulatedUser], stages: int, settings: T
         often practice returns a policy that disagrees more with the critiques.
     """
     histories, candidates = [], []
-    for name, user in users.items():
+    prefix = stream("lambda_stability")
+    for i, (name, user) in enumerate(users.items()):
         for r in range(seeds):
-            session = TeachingSession(settings, user, rng=np.random.default_rng([seed, r]))
+            session = TeachingSession(settings, user, rng=task_rng(seed, (prefix, i, r)))
             session.run(stages)
             cands = session.candidates_frame()
             histories.append(_beside(session.frame(), cands).assign(user=name, run=r))

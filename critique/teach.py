@@ -28,6 +28,11 @@ lambdas, whose optima are close, cost few iterations.
 Validation (line 9): every candidate ``theta_i`` is scored by the mean battle score
 of ``n_eval`` battles. All candidates of a stage play the same ``n_eval`` battle
 seeds (common random numbers), so the choice of lambda compares policies, not luck.
+
+A session counts the battles it plays where they are simulated: ``critique_battles``
+(the recorded battles a critic watches), ``practice_battles`` (the trajectories of
+``T``) and ``validation_battles`` (``n_eval`` per candidate and stage). Every choice
+the paper leaves open is listed, with the paper's words, in ``docs/protocol.md``.
 """
 
 from __future__ import annotations
@@ -45,11 +50,24 @@ from critique.objectives import expected_all_loss
 from critique.optimize import fit
 from critique.usermodel import PAPER_USER_MODEL, UserModel
 
-__all__ = ["LAMBDA_GRID", "SYSTEMS", "Critic", "TeachSettings", "TeachingSession"]
+__all__ = ["LAMBDA_GRID", "SYSTEMS", "Critic", "TeachSettings", "TeachingSession", "system_grid"]
 
 LAMBDA_GRID: tuple[float, ...] = tuple(round(float(x), 10) for x in np.linspace(0.0, 1.0, 11))
 SYSTEMS = ("combined", "supervised", "rl")
 N_ACTIONS = 10
+BATTLE_COUNTERS = ("critique_battles", "practice_battles", "validation_battles")
+
+
+def system_grid(system: str, lambdas: tuple[float, ...] = LAMBDA_GRID) -> tuple[float, ...]:
+    """The lambdas a system validates: ``(1.0,)`` for ``"rl"``, ``(0.0,)`` for
+    ``"supervised"``, ``lambdas`` for ``"combined"`` (Section 5's three systems).
+
+    Raises:
+        ValueError: if ``system`` is not one of ``SYSTEMS``.
+    """
+    if system not in SYSTEMS:
+        raise ValueError(f"system must be one of {SYSTEMS}; got {system!r}")
+    return {"rl": (1.0,), "supervised": (0.0,)}.get(system, tuple(lambdas))
 
 
 @runtime_checkable
@@ -115,7 +133,7 @@ class TeachSettings:
     @property
     def grid(self) -> tuple[float, ...]:
         """The lambdas this system validates: ``(1.0,)`` for RL, ``(0.0,)`` for supervised."""
-        return {"rl": (1.0,), "supervised": (0.0,)}.get(self.system, tuple(self.lambdas))
+        return system_grid(self.system, self.lambdas)
 
 
 @dataclass
@@ -133,6 +151,9 @@ class TeachingSession:
         history: one dict per ``select`` (see ``frame``).
         candidates: one dict per ``select`` and validated lambda (see ``candidates_frame``).
         best_value: the best validated value so far, and ``best_theta`` its parameters.
+        critique_battles, practice_battles, validation_battles: the battles played so
+            far, counted where they are simulated (recorded for a critic, practice
+            trajectories, validation of candidates and of ``baseline``).
     """
 
     settings: TeachSettings
@@ -147,6 +168,9 @@ class TeachingSession:
     candidates: list[dict[str, Any]] = field(default_factory=list)
     best_value: float = -np.inf
     best_theta: np.ndarray | None = None
+    critique_battles: int = 0
+    practice_battles: int = 0
+    validation_battles: int = 0
 
     def __post_init__(self) -> None:
         if not isinstance(self.rng, np.random.Generator):
@@ -158,6 +182,7 @@ class TeachingSession:
 
     def record_battle(self) -> SimulationResult:
         """One recorded battle of the current policy: what the critique stage shows the critic."""
+        self.critique_battles += 1
         return simulate(self.theta, self.settings.map, 1, self.rng, record=True)
 
     def critique_stage(self, recording: SimulationResult | None = None) -> CritiqueSet:
@@ -181,12 +206,15 @@ class TeachingSession:
         batch = simulate(thetas, s.map, s.practice_episodes, self.rng,
                          temperature=temperature).trajectories
         assert batch is not None, "simulate records by default"
+        self.practice_battles += s.practice_episodes
         self.trajectories = TrajectorySet.concat([self.trajectories, batch])
         return batch
 
     def evaluate(self, thetas: np.ndarray, seed: int) -> np.ndarray:
         """Mean scores ``(K,)`` of the policies ``thetas`` ``(K, 27)``, each over the same
         ``n_eval`` battles drawn from ``seed`` (simulated as one batch)."""
+        thetas = np.atleast_2d(thetas)
+        self.validation_battles += len(thetas) * self.settings.n_eval
         return evaluate_policies(thetas, self.settings.map, self.settings.n_eval, seed)
 
     def baseline(self) -> float:
@@ -199,18 +227,29 @@ class TeachingSession:
             self.best_value, self.best_theta = value, self.theta.copy()
         return value
 
-    def select(self) -> dict[str, Any]:
+    def battles(self) -> dict[str, int]:
+        """The battles played so far: ``critique_battles``, ``practice_battles`` and
+        ``validation_battles``."""
+        return {name: int(getattr(self, name)) for name in BATTLE_COUNTERS}
+
+    def select(self, system: str | None = None) -> dict[str, Any]:
         """Lines 6-12: ``theta_i = argmax J_lambda_i`` for each lambda, scored, best kept.
+
+        Args:
+            system: fit the lambdas of this system (``system_grid``) instead of the
+                session's own: ``"supervised"`` is the pure supervised fit (lambda = 0,
+                one candidate), the ``|T| = 0`` point of Table 1.
 
         Returns:
             The history row of this stage (also appended to ``history``); the value of
             every candidate is appended to ``candidates``.
         """
         s = self.settings
+        grid = s.grid if system is None else system_grid(system, s.lambdas)
         seed = int(self.rng.integers(2**63))  # the same battles for every candidate
         thetas, iterations = [], []
         start = self.theta
-        for lam in s.grid:  # continuation: each fit starts where the previous lambda's ended
+        for lam in grid:  # continuation: each fit starts where the previous lambda's ended
             res = fit(lam, self.trajectories, self.critiques, s.user_model, theta0=start,
                       l2=s.l2, max_iter=s.fit_max_iter, ftol=s.fit_ftol)
             start = res.theta
@@ -226,14 +265,14 @@ class TeachingSession:
         stage = len(self.history) + 1
         row = {"stage": stage, "critique_states": len(self.critiques),
                "labels": self.critiques.n_labels, "episodes": len(self.trajectories),
-               "lambda": s.grid[best], "value": values[best], "best_value": self.best_value,
+               "lambda": grid[best], "value": values[best], "best_value": self.best_value,
                "critique_loss_before": before, "critique_loss_after": after,
-               "fits": len(s.grid), "fit_iterations": sum(iterations),
-               "wall_time_s": now - self._stage_start}
+               "fits": len(grid), "fit_iterations": sum(iterations),
+               **self.battles(), "wall_time_s": now - self._stage_start}
         self.candidates.extend(
             {"stage": stage, "lambda": lam, "value": value, "fit_iterations": its,
              "chosen": i == best}
-            for i, (lam, value, its) in enumerate(zip(s.grid, values, iterations, strict=True)))
+            for i, (lam, value, its) in enumerate(zip(grid, values, iterations, strict=True)))
         self._stage_start = now
         self.history.append(row)
         return row
@@ -269,7 +308,9 @@ class TeachingSession:
         labels so far, ``|T|`` (episodes), the chosen lambda, its value, the best value
         so far, the critique loss per state of the policy before and after the stage
         (``critique_loss_before`` / ``_after``, on all critiques given up to the end of
-        the stage), the number of fits and their iterations, and the wall time. The
+        the stage), the number of fits and their iterations, the battles played up to the
+        end of the stage (``critique_battles``, ``practice_battles``,
+        ``validation_battles``), and the wall time. The
         value of every candidate is in ``candidates_frame``."""
         return pd.DataFrame(self.history)
 
