@@ -364,3 +364,97 @@ def test_workers_exit_when_their_parent_is_killed(tmp_path):
         proc.kill()
         proc.wait()
     assert not _wait_dead(pids, 60)
+
+
+# ---- seed streams: one prefix per experiment ------------------------------------------
+
+def test_every_experiment_has_its_own_seed_stream(monkeypatch):
+    import critique.experiments as experiments
+    import critique.studies as studies
+    from critique.critics import SimulatedUser
+    from critique.experiments import ExperimentSettings
+    from critique.teach import TeachSettings
+
+    assert len(set(runner.SEED_STREAMS.values())) == len(runner.SEED_STREAMS)
+    used: dict[str, set[int]] = {}
+
+    class Stop(Exception):
+        pass
+
+    def capture(name):
+        def fake(tasks, *args, **kw):
+            used.setdefault(name, set()).update(t.key[0] for t in tasks)
+            raise Stop
+        return fake
+
+    settings = ExperimentSettings.quick()
+    for name, call in (("table1", lambda: experiments.table1(settings, progress=False)),
+                       ("table2", lambda: experiments.table2(settings, progress=False))):
+        monkeypatch.setattr(experiments, "run_tasks", capture(name))
+        with pytest.raises(Stop):
+            call()
+    user = SimulatedUser(look_rate=0.2)
+    for study, task in (("user_model_variants", studies.user_model_task),
+                        ("misspecification", studies.user_model_task),
+                        ("naive_vs_all_battle", studies.loss_task)):
+        monkeypatch.setattr(runner, "run_tasks", capture(study))
+        with pytest.raises(Stop):
+            runner.repeated_study(task, {"u": user}, (), 2,
+                                  study=None if study != "misspecification" else study)
+
+    def keys_of(name):
+        def fake(seed, key):
+            used.setdefault(name, set()).add(key[0])
+            raise Stop
+        return fake
+
+    for name, call in (
+            ("lambda_stability", lambda: studies.stability_study(
+                {"u": user}, 1, TeachSettings(), 1)),
+            ("naive_vs_all_synthetic", lambda: studies.naive_vs_expected_all([0.5], [0.0], 1))):
+        monkeypatch.setattr(studies, "task_rng", keys_of(name))
+        with pytest.raises(Stop):
+            call()
+    # Table 1 collects before it practises: its first run_tasks call is the collection
+    assert used.pop("table1") == {runner.SEED_STREAMS["table1 collect"]}
+    assert used.pop("table2") == {runner.SEED_STREAMS["table2"]}
+    for name, prefixes in used.items():
+        assert prefixes == {runner.SEED_STREAMS[name]}, name
+
+
+def test_table1_phases_draw_from_their_own_streams(monkeypatch):
+    import critique.experiments as experiments
+    from critique.experiments import ExperimentSettings
+    from tests.test_experiments import _small_collection
+
+    C = _small_collection()
+    seen: list[tuple[int, ...]] = []
+    frame = pd.DataFrame({"episodes": [0], "lambda": [0.0], "fits": [1],
+                          "practice_battles": [0], "validation_battles": [2],
+                          "test_battles": [3], "value": [1.0]})
+
+    def fake(tasks, *args, **kw):
+        seen.extend(t.key for t in tasks)
+        if tasks[0].fn is experiments.collect_task:
+            return [{"critiques": C, "history": pd.DataFrame({"fits": [1]})} for _ in tasks]
+        return [frame for _ in tasks]
+
+    monkeypatch.setattr(experiments, "run_tasks", fake)
+    experiments.table1(ExperimentSettings.quick(), progress=False)
+    by_fn = {}
+    for key in seen:
+        by_fn.setdefault(key[0], []).append(key)
+    streams = runner.SEED_STREAMS
+    assert sorted(by_fn) == sorted(streams[f"table1 {p}"]
+                                   for p in ("collect", "rl", "rl_long", "practice"))
+    assert len(set(seen)) == len(seen), "every task has its own key"
+
+
+def test_a_study_must_name_its_stream():
+    def custom_task(user, *, rng):
+        return pd.DataFrame({"x": [1]})
+
+    with pytest.raises(ValueError, match="study: custom_task has no default study"):
+        runner.repeated_study(custom_task, {"u": 1}, (), 1)
+    with pytest.raises(ValueError, match="stream: unknown experiment 'nope'"):
+        runner.repeated_study(custom_task, {"u": 1}, (), 1, study="nope")

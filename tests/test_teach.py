@@ -94,3 +94,61 @@ def test_evaluate_policies_plays_every_policy_on_the_same_battles():
     values = evaluate_policies(np.stack([theta, theta, theta + 1.0]), "map1", 3, seed=5)
     assert values.shape == (3,) and values[0] == values[1]
     np.testing.assert_array_equal(evaluate_policies(theta, "map1", 3, seed=5), values[:1])
+
+
+def _count_battles(monkeypatch):
+    """Wrap the simulator calls of ``critique.teach`` and count the battles they play."""
+    import critique.teach as teach
+
+    played = {"recorded": 0, "practice": 0, "evaluated": 0}
+    simulate, evaluate = teach.simulate, teach.evaluate_policies
+
+    def counting_simulate(thetas, map, n, rng, **kw):
+        played["recorded" if kw.get("record") else "practice"] += n
+        return simulate(thetas, map, n, rng, **kw)
+
+    def counting_evaluate(thetas, map, n, seed):
+        played["evaluated"] += len(np.atleast_2d(thetas)) * n
+        return evaluate(thetas, map, n, seed)
+
+    monkeypatch.setattr(teach, "simulate", counting_simulate)
+    monkeypatch.setattr(teach, "evaluate_policies", counting_evaluate)
+    return played
+
+
+@pytest.mark.parametrize("system", ["combined", "supervised", "rl"])
+def test_the_battle_counters_count_what_was_simulated(monkeypatch, system):
+    played = _count_battles(monkeypatch)
+    s = _session(system, seed=2)
+    if system == "rl":
+        s.baseline()
+    frame = s.run(2)
+    assert s.battles() == {"critique_battles": played["recorded"],
+                           "practice_battles": played["practice"],
+                           "validation_battles": played["evaluated"]}
+    grid = len(s.settings.grid)
+    assert s.critique_battles == (0 if system == "rl" else 2)
+    assert s.practice_battles == (0 if system == "supervised" else 2 * TINY["practice_episodes"])
+    assert s.validation_battles == (2 * grid + (system == "rl")) * TINY["n_eval"]
+    last = frame.iloc[-1]  # the history carries the counters so far
+    assert [last[k] for k in s.battles()] == list(s.battles().values())
+
+
+def test_select_as_the_supervised_system_is_the_supervised_fit(rng):
+    combined = _session("combined", seed=5)
+    combined.critique_stage()
+    critiques = combined.critiques
+    row = combined.select(system="supervised")
+    assert row["lambda"] == 0.0 and row["fits"] == 1
+    assert list(combined.candidates_frame()["lambda"]) == [0.0]
+    # the same fit as the supervised system's first stage on the same critiques
+    supervised = TeachingSession(TeachSettings(system="supervised", **TINY), None,
+                                 rng=np.random.default_rng(5), critiques=critiques)
+    supervised.select()
+    np.testing.assert_array_equal(combined.theta, supervised.theta)
+    expect = fit(0.0, supervised.trajectories, critiques, supervised.settings.user_model,
+                 theta0=np.zeros(27), l2=supervised.settings.l2,
+                 max_iter=supervised.settings.fit_max_iter, ftol=supervised.settings.fit_ftol)
+    np.testing.assert_array_equal(combined.theta, expect.theta)
+    with pytest.raises(ValueError, match="system must be one of"):
+        combined.select(system="magic")
