@@ -1,5 +1,8 @@
 """Experiments of Tables 1 and 2 (``critique.experiments``) on cheap settings."""
 
+import dataclasses
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -223,8 +226,7 @@ def test_no_participant_session_exceeds_its_minutes(monkeypatch, captive):
 
     draws = np.random.default_rng(7)
     _Stub(monkeypatch, lambda _: int(draws.integers(0, 11)))
-    settings = ExperimentSettings.quick()
-    settings = ExperimentSettings(**{**settings.__dict__, "captive": captive})
+    settings = dataclasses.replace(ExperimentSettings.quick(), captive=captive)
     for user in PARTICIPANTS:
         for system in ("supervised", "combined"):
             row = experiments.participant_task(user, system, settings,
@@ -250,3 +252,30 @@ def test_a_real_participant_session_reports_what_it_fitted_and_played():
         assert row["practice_battles"] == row["episodes"] == (
             0 if system == "supervised" else 2 * row["stages"])
         assert row["test_battles"] == 3 and row["stages"] >= 1
+
+
+def test_protocol_md_quotes_the_codes_constants():
+    from critique import experiments
+    from critique.battle.state import CYCLE_LIMIT, DECISION_CYCLES, KILL_BONUS
+    from critique.runner import SEED_STREAMS
+    from critique.teach import LAMBDA_GRID, TeachSettings
+
+    text = (Path(__file__).resolve().parent.parent / "docs" / "protocol.md").read_text()
+    t, e = TeachSettings(), ExperimentSettings()
+    quoted = {
+        "practice_episodes": t.practice_episodes, "explore_prob": t.explore_prob,
+        "explore_divisor": t.explore_divisor, "n_eval": t.n_eval, "fit_max_iter": t.fit_max_iter,
+        "fit_ftol": f"{t.fit_ftol:.0e}".replace("e-0", "e-"),
+        "l2": f"{t.l2:.0e}".replace("e-0", "e-"), "KILL_BONUS": KILL_BONUS,
+        "PRACTICE_SECONDS": experiments.PRACTICE_SECONDS,
+        "UPDATE_SECONDS": experiments.UPDATE_SECONDS, "n_test": e.n_test, "runs": e.runs,
+        "stages": e.stages, "rl_long_stages": e.rl_long_stages,
+        "collect_max_stages": e.collect_max_stages, "supervised_minutes": e.supervised_minutes,
+        "combined_minutes": e.combined_minutes, "DECISION_CYCLES": DECISION_CYCLES,
+        "CYCLE_LIMIT": CYCLE_LIMIT}
+    for name, value in quoted.items():
+        assert f"`{name} = {value}`" in text, name
+    assert len(LAMBDA_GRID) == 11 and "11 x 20 = 220" in text and t.n_eval == 20
+    prefixes = [int(line.split(" | ")[0][2:]) for line in text.splitlines()
+                if line.startswith("| ") and line.split(" | ")[0][2:].isdigit()]
+    assert prefixes == sorted(SEED_STREAMS.values())  # one row per prefix in use
