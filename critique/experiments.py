@@ -53,6 +53,7 @@ import numpy as np
 import pandas as pd
 
 from critique.battle import evaluate_policies
+from critique.clock import PRACTICE_SECONDS, UPDATE_SECONDS, SessionClock
 from critique.data import CritiqueSet
 from critique.profiles import PARTICIPANTS, TABLE1_USERS, get_profile
 from critique.runner import Task, run_tasks, stream
@@ -65,8 +66,6 @@ __all__ = ["BATTLES", "LEVELS", "PERCENTS", "PRACTICE_SECONDS", "UPDATE_SECONDS"
 
 PERCENTS = (25, 50, 75, 100)
 LEVELS = (-50, 0, 50, 80, 100)
-PRACTICE_SECONDS = 300.0
-UPDATE_SECONDS = 10.0
 BATTLES = ("critique_battles", "practice_battles", "validation_battles", "test_battles")
 """The battle counters every table reports."""
 
@@ -138,38 +137,6 @@ def critique_segments(critiques: CritiqueSet, percents=PERCENTS) -> list[Critiqu
     total = critiques.n_labels
     return [critiques.prefix(int(np.searchsorted(cum, total * p / 100, side="right")))
             for p in percents]
-
-
-@dataclass
-class SessionClock:
-    """Table 2's modelled clock of one session: nothing may end past ``limit`` seconds.
-
-    Attributes:
-        limit: the session's length in seconds.
-        used: the seconds used so far (never above ``limit``).
-    """
-
-    limit: float
-    used: float = 0.0
-
-    def fits(self, seconds: float) -> bool:
-        """Whether something lasting ``seconds`` would end by the limit."""
-        return self.used + seconds <= self.limit
-
-    def spend(self, seconds: float) -> None:
-        """Advance the clock by ``seconds``.
-
-        Raises:
-            ValueError: if that would end past the limit (check ``fits`` first).
-        """
-        if not self.fits(seconds):
-            raise ValueError(f"clock: {seconds:g} s from {self.used:g} s would end past the "
-                             f"session's {self.limit:g} s")
-        self.used += seconds
-
-    def stop(self) -> None:
-        """End the session at the limit (a stage was cut off by it)."""
-        self.used = self.limit
 
 
 class _BestTracker:

@@ -154,6 +154,12 @@ def test_the_session_clock_never_passes_its_limit():
     assert clock.used == 60.0
     clock.stop()
     assert clock.used == 100.0 and not clock.fits(1e-9)
+    with pytest.raises(ValueError, match="clock: seconds must be >= 0"):
+        SessionClock(100.0).spend(-1.0)
+    with pytest.raises(ValueError, match="clock: limit must be > 0"):
+        SessionClock(0.0)
+    with pytest.raises(ValueError, match=r"clock: used must be in \[0, limit\]"):
+        SessionClock(10.0, used=11.0)
 
 
 class _Stub:
