@@ -178,6 +178,10 @@ class TeachingSession:
         if self.critic is None and self.settings.system != "rl" and not len(self.critiques):
             raise ValueError(f"the {self.settings.system!r} system needs a critic or critiques")
         self.theta = np.array(self.theta, dtype=np.float64)
+        if self.history and not any(self.battles().values()):  # a session resumed from its
+            last = self.history[-1]  # history (critique.sessions) goes on counting from it
+            for name in BATTLE_COUNTERS:
+                setattr(self, name, int(last.get(name, 0)))
         self._stage_start = time.perf_counter()
 
     def record_battle(self) -> SimulationResult:

@@ -152,3 +152,14 @@ def test_select_as_the_supervised_system_is_the_supervised_fit(rng):
     np.testing.assert_array_equal(combined.theta, expect.theta)
     with pytest.raises(ValueError, match="system must be one of"):
         combined.select(system="magic")
+
+
+def test_a_session_resumed_from_its_history_goes_on_counting():
+    s = _session("combined", seed=3)
+    s.run(1)
+    resumed = TeachingSession(s.settings, USER, rng=np.random.default_rng(4), theta=s.theta,
+                              critiques=s.critiques, trajectories=s.trajectories,
+                              history=list(s.history))
+    assert resumed.battles() == s.battles() and resumed.practice_battles == 3
+    resumed.run_stage()
+    assert resumed.history[-1]["practice_battles"] == 6
