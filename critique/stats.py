@@ -1,40 +1,141 @@
 """Statistics of the results: confidence intervals, group means and paired differences.
 
-A leaf module (numpy and pandas only): ``bootstrap_ci`` and ``group_means`` for the
-tables and studies, ``paired_differences`` for methods scored on the same data,
-and ``summarize``, the normal-approximation interval of a set of battle scores.
+A leaf module (numpy, scipy and pandas only): ``bootstrap_interval`` (and
+``bootstrap_ci``, its two bounds) and ``group_means`` for the tables and studies,
+``proportion_ci`` for shares of successes (how often a finding holds),
+``paired_differences`` for methods scored on the same data, and ``summarize``,
+the normal-approximation interval of a set of battle scores.
+
+The bootstrap intervals are ``scipy.stats.bootstrap``'s BCa (bias-corrected and
+accelerated) intervals of the mean wherever BCa is defined. It is not defined, and
+the interval falls back to the percentile bootstrap, named in the result's
+``method`` (``group_means``' ``ci_method`` column), in exactly these cases:
+
+* ``n == 2``: the jackknife has two values, the acceleration is 0 and the bias
+  correction is only resampling noise, so BCa is the percentile interval;
+* all values equal: the jackknife variance is 0 and the acceleration 0/0, so BCa
+  is undefined; the percentile interval is the single value ``[v, v]``;
+* any other case where scipy's BCa bounds come out NaN (a degenerate jackknife,
+  e.g. values equal up to rounding).
+
+With fewer than two values there is no interval: ``(nan, nan)`` and method ``"none"``.
+
+Coverage on normal data (``tests/test_stats.py`` measures it by simulation): BCa
+is no wider than the percentile bootstrap on symmetric data, and like it too
+narrow with few values, because neither widens for the uncertainty of the
+standard deviation as Student's t does. In 2,000 samples per size (9,999
+resamples), a nominal 95% interval covered the mean in 84.5% (BCa), 84.6%
+(percentile) and 95.7% (t) of the samples of 5 values, and 90.2%, 90.2% and
+95.6% of the samples of 10. Read the intervals of 5 runs or 10 collections
+with that in mind.
 """
 
 from __future__ import annotations
 
-from typing import Any
+import warnings
+from typing import Any, NamedTuple
 
 import numpy as np
 import pandas as pd
+import scipy.stats
 
-__all__ = ["bootstrap_ci", "group_means", "paired_differences", "summarize"]
+__all__ = ["Interval", "bootstrap_ci", "bootstrap_interval", "group_means",
+           "paired_differences", "proportion_ci", "summarize"]
+
+N_BOOT = 9999
+"""Bootstrap resamples per interval (scipy's default)."""
 
 
-def bootstrap_ci(values: np.ndarray, *, rng: np.random.Generator, n_boot: int = 2000,
-                 level: float = 0.95) -> tuple[float, float]:
-    """Percentile bootstrap confidence interval of the mean of ``values`` ``(n,)``.
+class Interval(NamedTuple):
+    """A confidence interval and the method that produced it."""
 
-    With few values the percentile bootstrap is too narrow: on normal data a
-    nominal 95% interval covered the mean in 84% of 2,000 trials with ``n = 5``
-    and in 90% with ``n = 10`` (``n_boot = 1000``). Read the intervals of the
-    tables (5 runs per cell, 10 collections per study) with that in mind.
+    low: float
+    high: float
+    method: str
+    """``"BCa"``, ``"percentile"`` (the fallbacks in the module docstring), ``"none"``
+    (fewer than two values) or, for proportions, ``"wilson"``."""
 
-    Returns ``(nan, nan)`` for fewer than two values.
+
+def _check_level(n_boot: int, level: float) -> None:
+    if isinstance(n_boot, bool) or not isinstance(n_boot, int | np.integer) or n_boot < 1:
+        raise ValueError(f"n_boot must be an integer >= 1; got {n_boot!r}")
+    if not 0 < level < 1:
+        raise ValueError(f"level must be in (0, 1); got {level!r}")
+
+
+def bootstrap_interval(values: np.ndarray, *, rng: np.random.Generator, n_boot: int = N_BOOT,
+                       level: float = 0.95) -> Interval:
+    """Bootstrap confidence interval of the mean of ``values`` ``(n,)``: BCa, or the
+    percentile bootstrap where BCa is undefined (see the module docstring).
+
+    Args:
+        values: the sample, finite numbers.
+        rng: the resamples' generator (the same generator state gives the same interval).
+        n_boot: bootstrap resamples.
+        level: confidence level.
+
+    Returns:
+        ``Interval(low, high, method)``; ``(nan, nan, "none")`` for fewer than two values.
+
+    Raises:
+        ValueError: if ``n_boot`` < 1, ``level`` is not in (0, 1), ``values`` is not
+            one-dimensional or holds a NaN or an infinity.
     """
-    if int(n_boot) < 1 or not 0 < level < 1:
-        raise ValueError(f"need n_boot >= 1 and 0 < level < 1; got {n_boot} and {level}")
+    _check_level(n_boot, level)
     values = np.asarray(values, dtype=np.float64)
+    if values.ndim != 1:
+        raise ValueError(f"values must be one-dimensional; got shape {values.shape}")
+    if not np.isfinite(values).all():
+        raise ValueError(f"values: element {int(np.flatnonzero(~np.isfinite(values))[0])} "
+                         "is not finite")
     if len(values) < 2:
-        return float("nan"), float("nan")
-    means = values[rng.integers(0, len(values), (n_boot, len(values)))].mean(axis=1)
-    alpha = (1 - level) / 2
-    low, high = np.quantile(means, [alpha, 1 - alpha])
-    return float(low), float(high)
+        return Interval(float("nan"), float("nan"), "none")
+
+    def run(method: str) -> tuple[float, float]:
+        with warnings.catch_warnings():  # BCa's NaN is handled below, openly
+            warnings.simplefilter("ignore", scipy.stats.DegenerateDataWarning)
+            warnings.simplefilter("ignore", RuntimeWarning)
+            res = scipy.stats.bootstrap((values,), np.mean, n_resamples=int(n_boot),
+                                        vectorized=True, confidence_level=level,
+                                        method=method, rng=rng)
+        return float(res.confidence_interval.low), float(res.confidence_interval.high)
+
+    if len(values) > 2 and np.ptp(values) > 0:
+        low, high = run("BCa")
+        if np.isfinite(low) and np.isfinite(high):
+            return Interval(low, high, "BCa")
+    low, high = run("percentile")
+    return Interval(low, high, "percentile")
+
+
+def bootstrap_ci(values: np.ndarray, *, rng: np.random.Generator, n_boot: int = N_BOOT,
+                 level: float = 0.95) -> tuple[float, float]:
+    """The bounds ``(low, high)`` of :func:`bootstrap_interval` (BCa where defined)."""
+    low, high, _ = bootstrap_interval(values, rng=rng, n_boot=n_boot, level=level)
+    return low, high
+
+
+def proportion_ci(successes: int, trials: int, level: float = 0.95) -> Interval:
+    """Wilson score interval of a proportion ``successes / trials``.
+
+    Wilson's interval stays inside [0, 1] and, unlike the normal (Wald) interval,
+    does not collapse to a point at 0 or ``trials`` successes, which matters for
+    the shares of 10 collections in which a finding holds.
+
+    Raises:
+        ValueError: if ``trials`` < 1, ``successes`` is not in ``[0, trials]`` or
+            ``level`` is not in (0, 1).
+    """
+    if isinstance(trials, bool) or not isinstance(trials, int | np.integer) or trials < 1:
+        raise ValueError(f"trials must be an integer >= 1; got {trials!r}")
+    if isinstance(successes, bool) or not isinstance(successes, int | np.integer) \
+            or not 0 <= successes <= trials:
+        raise ValueError(f"successes must be an integer in [0, trials={trials}]; "
+                         f"got {successes!r}")
+    if not 0 < level < 1:
+        raise ValueError(f"level must be in (0, 1); got {level!r}")
+    ci = scipy.stats.binomtest(int(successes), int(trials)).proportion_ci(level, "wilson")
+    return Interval(float(ci.low), float(ci.high), "wilson")
 
 
 def group_means(frame: pd.DataFrame, by: list[str], value: str = "value", seed: int = 0
@@ -45,16 +146,19 @@ def group_means(frame: pd.DataFrame, by: list[str], value: str = "value", seed: 
     ``default_rng([seed, 7, i])``, so the result does not depend on row order.
 
     Returns:
-        One row per group: the ``by`` columns, ``mean``, ``ci_low``, ``ci_high``, ``n``.
+        One row per group: the ``by`` columns, ``mean``, ``ci_low``, ``ci_high``, ``n``
+        and ``ci_method``, the interval's method (``"BCa"``, or ``"percentile"`` /
+        ``"none"`` where BCa is undefined; see :func:`bootstrap_interval`).
     """
     missing = [c for c in [*by, value] if c not in frame.columns]
     if missing:
         raise ValueError(f"group_means: no column(s) {missing} in the frame")
     rows = []
     for i, (keys, group) in enumerate(frame.groupby(by, sort=True)):
-        low, high = bootstrap_ci(group[value].to_numpy(), rng=np.random.default_rng([seed, 7, i]))
+        ci = bootstrap_interval(group[value].to_numpy(), rng=np.random.default_rng([seed, 7, i]))
         rows.append({**dict(zip(by, keys, strict=True)), "mean": group[value].mean(),
-                     "ci_low": low, "ci_high": high, "n": len(group)})
+                     "ci_low": ci.low, "ci_high": ci.high, "n": len(group),
+                     "ci_method": ci.method})
     return pd.DataFrame(rows)
 
 
@@ -98,7 +202,11 @@ def paired_differences(frame: pd.DataFrame, pairs: list[str], column: str, value
 
 
 def summarize(scores: np.ndarray) -> tuple[float, float, float]:
-    """Mean and normal-approximation 95% confidence interval ``(mean, low, high)``."""
+    """Mean and normal-approximation 95% confidence interval ``(mean, low, high)``.
+
+    For many values (the 100-200 battles of a score); with few values use
+    :func:`bootstrap_interval`, or better a t-interval: ``1.96`` ignores the
+    uncertainty of the standard deviation."""
     scores = np.asarray(scores, dtype=np.float64)
     mean = float(scores.mean())
     half = 1.96 * float(scores.std(ddof=1)) / np.sqrt(len(scores)) if len(scores) > 1 else np.nan

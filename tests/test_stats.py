@@ -3,8 +3,16 @@
 import numpy as np
 import pandas as pd
 import pytest
+import scipy.stats
 
-from critique.stats import bootstrap_ci, group_means, paired_differences, summarize
+from critique.stats import (
+    bootstrap_ci,
+    bootstrap_interval,
+    group_means,
+    paired_differences,
+    proportion_ci,
+    summarize,
+)
 
 
 def test_group_means_by_hand_and_independent_of_row_order():
@@ -12,6 +20,7 @@ def test_group_means_by_hand_and_independent_of_row_order():
     out = group_means(frame, ["g"], "v", seed=1)
     assert out["mean"].tolist() == [2.0, 15.0] and out["n"].tolist() == [3, 2]
     assert (out.ci_low <= out["mean"]).all() and (out["mean"] <= out.ci_high).all()
+    assert out["ci_method"].tolist() == ["BCa", "percentile"]  # b has two values
     shuffled = group_means(frame.sample(frac=1, random_state=0), ["g"], "v", seed=1)
     pd.testing.assert_frame_equal(out, shuffled)
     with pytest.raises(ValueError, match="no column"):
@@ -23,6 +32,79 @@ def test_bootstrap_ci_covers_the_mean_and_needs_two_values():
     low, high = bootstrap_ci(rng.normal(5, 1, 200), rng=rng)
     assert low < 5 < high and high - low < 0.5
     assert np.isnan(bootstrap_ci(np.ones(1), rng=rng)).all()
+    assert bootstrap_interval(np.ones(1), rng=rng).method == "none"
+
+
+def test_bootstrap_interval_is_scipys_bca_and_deterministic():
+    x = np.array([1.0, 2.0, 3.0, 10.0, 4.0, 0.5])
+    got = bootstrap_interval(x, rng=np.random.default_rng(3), n_boot=999)
+    ref = scipy.stats.bootstrap((x,), np.mean, n_resamples=999, method="BCa",
+                                rng=np.random.default_rng(3)).confidence_interval
+    assert got == (ref.low, ref.high, "BCa")
+    assert got == bootstrap_interval(x, rng=np.random.default_rng(3), n_boot=999)
+    pct = scipy.stats.bootstrap((x,), np.mean, n_resamples=999, method="percentile",
+                                rng=np.random.default_rng(3)).confidence_interval
+    assert (got.low, got.high) != (pct.low, pct.high)  # skewed data: BCa moves the interval
+
+
+def test_bootstrap_falls_back_to_percentile_where_bca_is_undefined():
+    rng = np.random.default_rng(0)
+    assert bootstrap_interval(np.full(5, 2.5), rng=rng) == (2.5, 2.5, "percentile")
+    low, high, method = bootstrap_interval(np.array([1.0, 3.0]), rng=rng)
+    assert method == "percentile" and (low, high) == (1.0, 3.0)
+    assert bootstrap_interval(np.array([1.0, 3.0, 2.0]), rng=rng).method == "BCa"
+
+
+@pytest.mark.parametrize(("kwargs", "match"), [
+    ({"values": np.array([1.0, np.nan])}, "element 1 is not finite"),
+    ({"values": np.ones((2, 2))}, "one-dimensional"),
+    ({"n_boot": 0}, "n_boot"), ({"level": 1.0}, "level")])
+def test_bootstrap_interval_rejects_bad_input(kwargs, match):
+    args = {"values": np.arange(4.0), **kwargs}
+    with pytest.raises(ValueError, match=match):
+        bootstrap_interval(args.pop("values"), rng=np.random.default_rng(0), **args)
+
+
+def _coverage(n, reps, rng):
+    """Shares of ``reps`` normal samples of ``n`` values whose nominal 95% interval covers
+    the mean: ``(bootstrap_interval, percentile bootstrap, Student's t)``."""
+    hits = np.zeros(3)
+    t = scipy.stats.t.ppf(0.975, n - 1)
+    for _ in range(reps):
+        x = rng.normal(0.0, 1.0, n)
+        low, high, _ = bootstrap_interval(x, rng=rng, n_boot=1000)
+        pct = scipy.stats.bootstrap((x,), np.mean, n_resamples=1000, method="percentile",
+                                    rng=rng).confidence_interval
+        half = t * x.std(ddof=1) / np.sqrt(n)
+        hits += [low <= 0 <= high, pct.low <= 0 <= pct.high, abs(x.mean()) <= half]
+    return hits / reps
+
+
+@pytest.mark.parametrize("n", [5, 10])
+def test_coverage_of_the_intervals_on_normal_data(n):
+    """Measured once with 2,000 samples of each size and 9,999 resamples: BCa 84.5%,
+    percentile 84.6%, t 95.7% with 5 values; 90.2%, 90.2%, 95.6% with 10. With few
+    values a bootstrap interval is too narrow (it ignores the uncertainty of the
+    spread). The bounds below only catch a broken interval (too narrow, or never
+    missing), with 300 samples (standard error about 2 points)."""
+    bca, pct, t = _coverage(n, 300, np.random.default_rng(n))
+    print(f"n = {n}: coverage BCa {bca:.3f}, percentile {pct:.3f}, t {t:.3f}")
+    assert 0.75 <= bca <= 0.98 and 0.75 <= pct <= 0.98
+    assert 0.90 <= t <= 0.99
+    assert bca < t  # the bootstrap's known shortfall with few values
+
+
+def test_proportion_ci_is_wilsons_interval():
+    low, high, method = proportion_ci(10, 10)
+    assert method == "wilson" and high == pytest.approx(1.0) and 0.65 < low < 0.75
+    low, high, _ = proportion_ci(3, 10)  # Wilson (1927): (p + z^2/2n -+ ...) / (1 + z^2/n)
+    z, p, n = scipy.stats.norm.ppf(0.975), 0.3, 10
+    centre, half = (p + z**2 / (2 * n)), z * np.sqrt(p * (1 - p) / n + z**2 / (4 * n**2))
+    assert (low, high) == pytest.approx(((centre - half) / (1 + z**2 / n),
+                                         (centre + half) / (1 + z**2 / n)))
+    for args, match in [((11, 10), "successes"), ((0, 0), "trials"), ((1, 2, 0.0), "level")]:
+        with pytest.raises(ValueError, match=match):
+            proportion_ci(*args)
 
 
 def test_paired_differences_subtract_the_baseline_within_each_pair():
