@@ -1,0 +1,250 @@
+"""How much Tables 1 and 2 move with the draw: the findings over fresh collections and draws.
+
+Table 1 (Section 6.1) rests on one critique collection per user, and Table 2
+(Section 6.2) on one draw of each participant's sessions; a single cell, or even a
+finding, can move with the draw. This module repeats both experiments on fresh
+draws and reports how often each result holds.
+
+Table 1 (:func:`table1_robustness`). Collection ``c`` gives every user of
+``critique.profiles.TABLE1_USERS`` a fresh critique collection (``collect_task``)
+and practises ``runs`` runs from each of its four cuts (``practice_task``), which
+makes one Table 1: its 16 user rows plus the pure-RL rows. Pure RL uses no
+critiques, so one set of ``rl_runs`` pure-RL runs per map is shared by every
+collection's table; finding 1 (pure RL) therefore holds in every collection or in
+none, and the pure-RL cells' intervals are over those runs. The five findings of
+``critique.experiments.table1_findings`` are checked on each collection's table
+and reported as the share of collections in which each holds, with a 95% Wilson
+score interval (``critique.stats.proportion_ci``); each cell as the mean over the
+collections (a collection's cell being the mean of its runs) with a bootstrap 95%
+CI over the collections (``critique.stats.group_means``). With ``runs = 1`` a
+collection's cell is one run, noisier than the paper's mean of 5, so a finding
+that compares cells holds less often than it would with more runs.
+
+Table 2 (:func:`table2_robustness`). Draw ``d`` runs every participant of
+``critique.profiles.PARTICIPANTS`` with both systems (``participant_task``) and
+counts who reaches ``level`` (+50), per map and system and over both maps. Over
+the draws: the mean fraction with a bootstrap CI, the difference combined minus
+supervised paired by draw, and the share of draws in which supervised does
+better (the paper's direction: 9/10 against 6/10) with a Wilson interval.
+
+Seed keys (``critique.runner``): Table 1 robustness uses first key element 7
+(``(7, 0, user, c)`` collections, ``(7, 1, map, r)`` pure RL, ``(7, 2, user, c,
+cut, r)`` practice), Table 2 robustness 8 (``(8, d, participant, system)``), so no
+task shares a stream with Table 1, Table 2 or the studies.
+"""
+
+from __future__ import annotations
+
+import numbers
+from dataclasses import dataclass, field
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+
+from critique.experiments import (
+    PERCENTS,
+    ExperimentSettings,
+    collect_task,
+    critique_segments,
+    participant_task,
+    practice_task,
+    table1_findings,
+)
+from critique.profiles import PARTICIPANTS, TABLE1_USERS
+from critique.runner import Task, run_tasks
+from critique.stats import group_means, paired_differences, proportion_ci
+
+__all__ = ["MAX_REPEATS", "TABLE1_KEY", "TABLE2_KEY", "RobustnessSettings",
+           "plot_finding_shares", "table1_robustness", "table2_robustness"]
+
+TABLE1_KEY = 7
+"""First element of every Table 1 robustness task's seed key."""
+TABLE2_KEY = 8
+"""First element of every Table 2 robustness task's seed key."""
+MAX_REPEATS = 1000
+"""The most collections, draws or runs a study may ask for."""
+SYSTEMS = ("supervised", "combined")
+MAPS = ("map1", "map2", "both maps")
+
+
+@dataclass(frozen=True)
+class RobustnessSettings:
+    """Settings of the robustness studies of Tables 1 and 2."""
+
+    collections: int = 10
+    """Table 1: fresh critique collections per user (each makes one Table 1)."""
+    runs: int = 1
+    """Table 1: practice runs per cut of each collection (Table 1 itself: 5)."""
+    rl_runs: int = 5
+    """Table 1: pure-RL runs per map, shared by every collection's table."""
+    draws: int = 10
+    """Table 2: fresh draws of every participant's two sessions."""
+    level: float = 50.0
+    """Table 2: the performance level compared."""
+    experiment: ExperimentSettings = field(default_factory=ExperimentSettings)
+    """The settings of each task (stages, battles, fits, session minutes)."""
+
+    def __post_init__(self) -> None:
+        for name, low in (("collections", 2), ("draws", 2), ("runs", 1), ("rl_runs", 1)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, numbers.Integral) \
+                    or not low <= int(value) <= MAX_REPEATS:
+                raise ValueError(f"RobustnessSettings.{name} must be an integer in "
+                                 f"[{low}, {MAX_REPEATS}]; got {value!r}")
+        if not isinstance(self.experiment, ExperimentSettings):
+            raise TypeError(f"RobustnessSettings.experiment must be an ExperimentSettings; "
+                            f"got {type(self.experiment).__name__}")
+        if not np.isfinite(self.level):
+            raise ValueError(f"RobustnessSettings.level must be finite; got {self.level!r}")
+
+    @classmethod
+    def quick(cls) -> RobustnessSettings:
+        """Smoke settings: 2 collections, 2 draws, 1 pure-RL run, ``ExperimentSettings.quick()``."""
+        return cls(collections=2, draws=2, rl_runs=1, experiment=ExperimentSettings.quick())
+
+
+def _paper_layout(cells: pd.DataFrame) -> pd.DataFrame:
+    """Cells ``(map, user, percent, episodes, value)`` as a Table 1: pure RL first per map."""
+    table = cells.pivot_table(index=["map", "user", "percent"], columns="episodes",
+                              values="value", sort=False)
+    return table.reindex(sorted(table.index, key=lambda k: (k[0], k[1] != "RL", k[1], k[2])))
+
+
+def table1_robustness(settings: RobustnessSettings, seed: int = 0, executor=None,
+                      cache_dir=None, progress: bool = True) -> dict[str, pd.DataFrame]:
+    """Table 1's five findings and cells over ``settings.collections`` fresh collections.
+
+    Args:
+        settings: the study's settings.
+        seed: the study's seed.
+        executor, cache_dir, progress: as in :func:`critique.runner.run_tasks`.
+
+    Returns:
+        ``{"findings", "per_collection", "cells", "runs", "collection"}``: per finding
+        the collections in which it holds (``holds``), their ``share`` and its Wilson
+        95% interval (``ci_low``, ``ci_high``, ``ci_method``); the findings of each
+        collection (``table1_findings``' rows with a ``collection`` column); the cells
+        (``map, user, percent, episodes``) as the mean over collections with a
+        bootstrap CI (pure RL: over its shared runs); every run's values; the labels
+        of each cut of each collection.
+    """
+    s, exp = settings, settings.experiment
+    users = list(TABLE1_USERS)
+    maps = sorted({TABLE1_USERS[u].map for u in users})
+    collect = [Task(collect_task, (u, exp), (TABLE1_KEY, 0, i, c), seed)
+               for i, u in enumerate(users) for c in range(s.collections)]
+    rl = [Task(practice_task, (m, None, exp.stages, exp), (TABLE1_KEY, 1, mi, r), seed)
+          for mi, m in enumerate(maps) for r in range(s.rl_runs)]
+    collected = run_tasks(collect, executor, cache_dir, "table1 robustness collect", progress)
+    practice, labels = [], []
+    for t, c in zip(collect, collected, strict=True):
+        i, col = t.key[2], t.key[3]
+        for k, seg in enumerate(critique_segments(c["critiques"])):
+            labels.append({"collection": col, "user": users[i], "percent": PERCENTS[k],
+                           "states": len(seg), "labels": seg.n_labels})
+            practice += [Task(practice_task, (TABLE1_USERS[users[i]].map, seg, exp.stages, exp),
+                              (TABLE1_KEY, 2, i, col, k, r), seed) for r in range(s.runs)]
+    done = run_tasks(rl + practice, executor, cache_dir, "table1 robustness practice", progress)
+    frames = []
+    for t, frame in zip(rl + practice, done, strict=True):
+        if t.key[1] == 1:
+            frames.append(frame.assign(map=t.args[0], user="RL", percent=0, collection=-1,
+                                       run=t.key[-1]))
+        else:
+            frames.append(frame.assign(map=t.args[0], user=users[t.key[2]],
+                                       percent=PERCENTS[t.key[4]], collection=t.key[3],
+                                       run=t.key[-1]))
+    runs = pd.concat(frames, ignore_index=True)[
+        ["map", "user", "percent", "collection", "run", "episodes", "value"]]
+    keys = ["map", "user", "percent", "episodes"]
+    rl_cells = runs[runs.user == "RL"].groupby(keys, as_index=False)["value"].mean()
+    per_collection = (runs[runs.user != "RL"]
+                      .groupby([*keys, "collection"], as_index=False)["value"].mean())
+    checks = []
+    for col, cells in per_collection.groupby("collection", sort=True):
+        table = _paper_layout(pd.concat([rl_cells, cells.drop(columns="collection")]))
+        checks.append(table1_findings(table).assign(collection=col))
+    per = pd.concat(checks, ignore_index=True)[["collection", "finding", "holds", "evidence"]]
+    findings = []
+    for finding, g in per.groupby("finding", sort=False):
+        ci = proportion_ci(int(g["holds"].sum()), len(g))
+        findings.append({"finding": finding, "holds": int(g["holds"].sum()),
+                         "collections": len(g), "share": float(g["holds"].mean()),
+                         "ci_low": ci.low, "ci_high": ci.high, "ci_method": ci.method})
+    cells = pd.concat([group_means(runs[runs.user == "RL"], keys, "value", seed),
+                       group_means(per_collection, keys, "value", seed)], ignore_index=True)
+    return {"findings": pd.DataFrame(findings), "per_collection": per, "cells": cells,
+            "runs": runs, "collection": pd.DataFrame(labels)}
+
+
+def table2_robustness(settings: RobustnessSettings, seed: int = 0, executor=None,
+                      cache_dir=None, progress: bool = True) -> dict[str, pd.DataFrame]:
+    """Table 2's comparison at ``settings.level`` over ``settings.draws`` fresh draws.
+
+    Args:
+        settings: the study's settings (``experiment.captive`` as in Table 2).
+        seed: the study's seed.
+        executor, cache_dir, progress: as in :func:`critique.runner.run_tasks`.
+
+    Returns:
+        ``{"levels", "comparison", "per_draw", "participants"}``: per map (``map1``,
+        ``map2``, ``both maps``) and system the mean fraction of participants reaching
+        the level over the draws, with a bootstrap CI; per map the difference
+        combined minus supervised (paired by draw, bootstrap CI), the draws in which
+        supervised does better, worse or the same, and the share in which it does
+        better with a Wilson 95% interval; each draw's fractions; every session's row
+        (``participant_task``'s, with a ``draw`` column).
+    """
+    s = settings
+    names = list(PARTICIPANTS)
+    tasks = [Task(participant_task, (u, system, s.experiment), (TABLE2_KEY, d, i, j), seed)
+             for d in range(s.draws) for i, u in enumerate(names)
+             for j, system in enumerate(SYSTEMS)]
+    done = run_tasks(tasks, executor, cache_dir, "table2 robustness", progress)
+    sessions = pd.DataFrame([{**row, "draw": t.key[1]} for t, row in zip(tasks, done, strict=True)])
+    rows = []
+    for d, g in sessions.groupby("draw", sort=True):
+        for map in MAPS:
+            for system in SYSTEMS:
+                sel = g[(g["system"] == system) & ((g["map"] == map) | (map == "both maps"))]
+                reached = int((sel["best_value"] >= s.level).sum())
+                rows.append({"draw": d, "map": map, "system": system, "reached": reached,
+                             "participants": len(sel), "fraction": reached / len(sel)})
+    per_draw = pd.DataFrame(rows)
+    levels = group_means(per_draw, ["map", "system"], "fraction", seed).assign(level=s.level)
+    diffs = paired_differences(per_draw, ["map", "draw"], "system", "fraction", "supervised")
+    comparison = group_means(diffs, ["map"], "fraction", seed).rename(
+        columns={"mean": "combined_minus_supervised"})
+    wide = per_draw.pivot(index=["map", "draw"], columns="system", values="fraction")
+    counts = []
+    for map, g in wide.groupby(level="map", sort=True):
+        better = int((g["supervised"] > g["combined"]).sum())
+        ci = proportion_ci(better, len(g))
+        counts.append({"map": map, "supervised_better": better,
+                       "combined_better": int((g["combined"] > g["supervised"]).sum()),
+                       "ties": int((g["combined"] == g["supervised"]).sum()),
+                       "share_supervised_better": better / len(g),
+                       "share_low": ci.low, "share_high": ci.high, "share_method": ci.method})
+    comparison = comparison.merge(pd.DataFrame(counts), on="map").assign(level=s.level)
+    return {"levels": levels, "comparison": comparison, "per_draw": per_draw,
+            "participants": sessions}
+
+
+def plot_finding_shares(findings: pd.DataFrame, ax: plt.Axes | None = None) -> plt.Axes:
+    """The share of collections in which each finding holds, with its 95% interval.
+
+    Args:
+        findings: ``table1_robustness(...)["findings"]``.
+        ax: where to draw.
+    """
+    ax = ax or plt.subplots(figsize=(7, 3))[1]
+    y = np.arange(len(findings))[::-1]
+    share = findings["share"].to_numpy()
+    err = np.vstack([share - findings["ci_low"].to_numpy(), findings["ci_high"].to_numpy() - share])
+    ax.barh(y, share, xerr=err, color="tab:blue", alpha=0.7, capsize=3)
+    ax.set_yticks(y, [f"{i + 1}. {f}" for i, f in enumerate(findings["finding"])], fontsize=8)
+    n = int(findings["collections"].max()) if len(findings) else 0
+    ax.set(xlim=(0, 1.02), xlabel=f"share of {n} collections in which the finding holds "
+           "(95% Wilson interval)")
+    return ax
