@@ -36,7 +36,7 @@ task shares a stream with Table 1, Table 2 or the studies.
 from __future__ import annotations
 
 import numbers
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -100,8 +100,10 @@ class RobustnessSettings:
 
     @classmethod
     def quick(cls) -> RobustnessSettings:
-        """Smoke settings: 2 collections, 2 draws, 1 pure-RL run, ``ExperimentSettings.quick()``."""
-        return cls(collections=2, draws=2, rl_runs=1, experiment=ExperimentSettings.quick())
+        """Smoke settings: 2 collections, 2 draws, 1 pure-RL run, and
+        ``ExperimentSettings.quick()`` with 4 practice stages (|T| up to 40) instead of 10."""
+        return cls(collections=2, draws=2, rl_runs=1,
+                   experiment=replace(ExperimentSettings.quick(), stages=4))
 
 
 def _paper_layout(cells: pd.DataFrame) -> pd.DataFrame:

@@ -27,7 +27,9 @@ def test_settings_out_of_range_name_the_field(field, value):
 
 def test_quick_settings_are_small_and_valid():
     q = RobustnessSettings.quick()
-    assert (q.collections, q.draws, q.experiment) == (2, 2, ExperimentSettings.quick())
+    assert (q.collections, q.draws, q.rl_runs, q.experiment.stages) == (2, 2, 1, 4)
+    assert q.experiment == ExperimentSettings(**{**ExperimentSettings.quick().__dict__,
+                                                 "stages": 4})
 
 
 def test_table2_robustness_counts_each_draw_and_compares_the_systems(monkeypatch):
