@@ -10,7 +10,9 @@ drives people and simulated users alike.
 The rules of a mark (``HumanCritic.mark``): marking a target with the mark it
 already has removes the mark; marking good a target marked bad moves the label
 (never both); an illegal target (the unit itself, a dead unit) cannot be marked
-and the error says why. Every change can be undone (``undo``), last first.
+and the error says why. Every change can be undone (``undo``), last first; the
+changes still undoable are ``undo_log``, the marks that replay them, so a session
+folder saves them and ``show(recording, labels, undo_log)`` restores the undo too.
 
 ``decision_labels`` turns a ``CritiqueSet`` of a recorded battle back into
 ``Label`` s (step, unit, target, good), so a scripted critic (a
@@ -65,18 +67,38 @@ class HumanCritic:
         self.recording: SimulationResult | None = None
         self._rows: dict[tuple[int, int], int] = {}
         self._marks: dict[tuple[int, int, int], bool] = {}
-        self._changes: list[tuple[tuple[int, int, int], bool | None]] = []
+        self._changes: list[tuple[tuple[int, int, int], bool, bool | None]] = []
 
-    def show(self, recording: SimulationResult, labels: Iterable[Label] = ()) -> None:
-        """Put ``recording`` on screen with ``labels`` (e.g. of a resumed session); no undo."""
+    def show(self, recording: SimulationResult, labels: Iterable[Label] = (),
+             undo_log: Iterable[Label] | None = None) -> None:
+        """Put ``recording`` on screen with ``labels`` (e.g. of a resumed session).
+
+        Args:
+            recording: the battle to show.
+            labels: its labels so far.
+            undo_log: the ``undo_log`` saved with ``labels``: the marks are replayed
+                from no label, so that ``undo`` goes back through them; ``None``: the
+                labels cannot be undone.
+
+        Raises:
+            ValueError: on a label of an illegal target, or an ``undo_log`` whose
+                replay does not give ``labels``.
+        """
         T, decision_step, decision_unit = _check_recording(recording)
         self.recording = recording
         self._rows = {(int(decision_step[r]), int(decision_unit[r])): r
                       for r in range(T.n_decisions)}
         self._marks, self._changes = {}, []
+        labels = list(labels)
         for label in labels:
             self._legal(label.step, label.unit, label.target)
-            self._marks[(label.step, label.unit, label.target)] = bool(label.good)
+        if undo_log is not None:
+            for mark in undo_log:
+                self.mark(mark.step, mark.unit, mark.target, mark.good)
+            if self.labels != sorted(labels):
+                self._marks, self._changes = {}, []
+                raise ValueError("undo_log: replaying it does not give the labels")
+        self._marks = {(lb.step, lb.unit, lb.target): bool(lb.good) for lb in labels}
 
     @property
     def steps(self) -> int:
@@ -139,19 +161,25 @@ class HumanCritic:
         else:
             self._marks[key] = bool(good)
             outcome = "added" if before is None else "moved"
-        self._changes.append((key, before))
+        self._changes.append((key, bool(good), before))
         return outcome
 
     def undo(self) -> bool:
         """Undo the last change; ``False`` when there is nothing to undo."""
         if not self._changes:
             return False
-        key, before = self._changes.pop()
+        key, _good, before = self._changes.pop()
         if before is None:
             self._marks.pop(key, None)
         else:
             self._marks[key] = before
         return True
+
+    @property
+    def undo_log(self) -> list[Label]:
+        """The marks (``mark`` calls) that ``undo`` can still revert, oldest first; replayed
+        from no label they give ``labels``."""
+        return [Label(*key, good=good) for key, good, _before in self._changes]
 
     def marks(self, step: int, unit: int) -> dict[int, bool]:
         """``{target: good}`` of one decision."""

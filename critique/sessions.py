@@ -5,7 +5,8 @@ A session folder holds numbered versions and a pointer to the current one::
     session/
       CURRENT              "v000007": the name of the current version
       v000007/
-        session.json       settings, theta, best value, history, rng state, labels
+        session.json       settings, theta, best value, history, rng state, labels,
+                           the undo log of the labels
         critiques.npz      C  (CritiqueSet.save; loads with CritiqueSet.load)
         trajectories.npz   T  (TrajectorySet.save)
         manifest.json      size and SHA-256 of the three files above, written last
@@ -23,7 +24,9 @@ and any damage raises a ``ValueError`` naming the file. One writer per folder.
 
 The random state saved is the session generator's state *before* the battle on
 screen was recorded: resuming records the same battle again (``simulate`` is
-deterministic), with the labels already given to it.
+deterministic), with the labels already given to it and their undo log (the
+``HumanCritic.undo_log`` marks), so that undo still goes back through them. Folders
+of schema version 1 (no undo log) still load: their labels cannot be undone.
 """
 
 from __future__ import annotations
@@ -48,7 +51,8 @@ from critique.usermodel import UserModel
 
 __all__ = ["SESSION_SCHEMA", "SessionFolder", "SessionRecord", "load_session", "save_session"]
 
-SESSION_SCHEMA = 1
+SESSION_SCHEMA = 2
+READABLE = (1, SESSION_SCHEMA)  # version 1 has no undo log
 POINTER = "CURRENT"
 MANIFEST = "manifest.json"
 STATE = "session.json"
@@ -71,6 +75,8 @@ class SessionRecord:
             screen was recorded.
         labels: the labels given so far to the battle on screen.
         label_log: every label that went into ``C``: ``(stage, step, unit, target, good)``.
+        undo_log: the marks that undo can still revert (``HumanCritic.undo_log``);
+            ``None`` when the labels cannot be undone (a folder of schema version 1).
     """
 
     settings: TeachSettings
@@ -84,6 +90,7 @@ class SessionRecord:
     rng_state: dict[str, Any]
     labels: list[Label] = field(default_factory=list)
     label_log: list[tuple[int, int, int, int, bool]] = field(default_factory=list)
+    undo_log: list[Label] | None = field(default_factory=list)
 
     def rng(self) -> np.random.Generator:
         """A generator in ``rng_state``."""
@@ -139,19 +146,22 @@ def _state_json(record: SessionRecord) -> str:
         "history": _plain(record.history), "candidates": _plain(record.candidates),
         "rng_state": _plain(record.rng_state),
         "labels": [[lb.step, lb.unit, lb.target, lb.good] for lb in record.labels],
-        "label_log": _plain(record.label_log)}
+        "label_log": _plain(record.label_log),
+        "undo_log": None if record.undo_log is None else [
+            [lb.step, lb.unit, lb.target, lb.good] for lb in record.undo_log]}
     return json.dumps(data, indent=1) + "\n"
 
 
 def _record(data: Any, critiques: CritiqueSet, trajectories: TrajectorySet) -> SessionRecord:
     if not isinstance(data, dict):
         raise ValueError(f"holds a {type(data).__name__}, not an object")
-    if data.get("schema_version") != SESSION_SCHEMA:
-        raise ValueError(f"schema version {data.get('schema_version')!r}; this version of "
-                         f"critique reads version {SESSION_SCHEMA}")
+    version = data.get("schema_version")
+    if version not in READABLE:
+        raise ValueError(f"schema version {version!r}; this version of critique reads "
+                         f"versions {list(READABLE)}")
     missing = {"settings", "theta", "best_value", "best_theta", "history", "candidates",
-               "rng_state",
-               "labels", "label_log"} - set(data)
+               "rng_state", "labels", "label_log",
+               *(("undo_log",) if version >= 2 else ())} - set(data)
     if missing:
         raise ValueError(f"missing field(s) {sorted(missing)}")
     theta = np.asarray(data["theta"], dtype=np.float64)
@@ -160,12 +170,15 @@ def _record(data: Any, critiques: CritiqueSet, trajectories: TrajectorySet) -> S
     best = data["best_theta"]
     labels = [Label(int(s), int(u), int(t), bool(g)) for s, u, t, g in data["labels"]]
     log = [(int(k), int(s), int(u), int(t), bool(g)) for k, s, u, t, g in data["label_log"]]
+    undo = data.get("undo_log")
+    undo_log = None if undo is None else [Label(int(s), int(u), int(t), bool(g))
+                                          for s, u, t, g in undo]
     return SessionRecord(
         settings=_settings(data["settings"]), theta=theta, best_value=float(data["best_value"]),
         best_theta=None if best is None else np.asarray(best, dtype=np.float64),
         history=list(data["history"]), candidates=list(data["candidates"]),
         critiques=critiques, trajectories=trajectories,
-        rng_state=dict(data["rng_state"]), labels=labels, label_log=log)
+        rng_state=dict(data["rng_state"]), labels=labels, label_log=log, undo_log=undo_log)
 
 
 def _sha256(path: Path) -> str:
@@ -263,7 +276,7 @@ class SessionFolder:
         try:
             manifest = json.loads(manifest_path.read_text(encoding="utf-8"))
             files = manifest["files"]
-            if manifest.get("schema_version") != SESSION_SCHEMA:
+            if manifest.get("schema_version") not in READABLE:
                 raise ValueError(f"schema version {manifest.get('schema_version')!r}")
             if set(files) != {STATE, *DATA}:
                 raise ValueError(f"lists {sorted(files)}")

@@ -11,12 +11,21 @@ as an arrow; the picked unit has a gold ring, the agent's choice a black arrow,
 good marks a green ring, bad marks a red one. Beside the map: the decisions of
 the frame (the living friendly units), the picked unit's targets with a *good*
 and a *bad* button each (the rules of a mark are ``HumanCritic.mark``'s), the
-labels given to this battle with undo. *Learn* runs the rest of one loop of
+labels given to this battle with undo.
+
+The map is clickable without a browser extension: it is a CSS grid
+(``ipywidgets.GridBox``) with one cell per tile of the square view
+(``render.view_box``), the frame image spanning every cell and one transparent
+button per unit on the unit's tile. A click on a unit marks it good or bad for
+the picked decision, or picks it (*map click*: ``good``, ``bad``, ``pick``), through
+the same ``mark`` as the per-target buttons; a click on an illegal target (the
+unit itself, a dead unit) says why. *Learn* runs the rest of one loop of
 Algorithm 1, ``TeachingSession.run_stage(recording)`` (the same code as the
 experiments), in a background thread, then shows the validated value, the
 chosen lambda, the history and the next battle.
 
-After every change the session is saved to its folder (``critique.sessions``).
+After every change the session is saved to its folder (``critique.sessions``),
+with the undo log of the labels on screen: ``resume`` restores them and their undo.
 ``teach_scripted`` gives a ``SimulatedUser``'s labels through the same buttons,
 so a notebook runs headless.
 """
@@ -37,13 +46,16 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from critique.battle import SimulationResult
-from critique.battle.render import draw_frame
+from critique.battle.render import draw_frame, view_box
 from critique.battle.state import MAX_HP, SIDE
 from critique.human import HumanCritic, Label, decision_labels
 from critique.sessions import SessionFolder, SessionRecord
 from critique.teach import TeachingSession, TeachSettings
 
 __all__ = ["CritiqueWidget", "new_session", "resume", "teach_scripted"]
+
+MAP_PX = 416  # the map's side in pixels
+CROP = 2  # tiles shown around the living units
 
 
 def _png(fig: Figure) -> bytes:
@@ -59,7 +71,10 @@ class CritiqueWidget(widgets.VBox):
         session: the ``TeachingSession`` (its critic is ``critic``).
         critic: the ``HumanCritic`` holding the battle on screen and its labels.
         folder: the ``SessionFolder`` saved after every change.
-        timings: per Learn, ``turnaround_s`` (click to new policy shown) and ``save_s``.
+        timings: per Learn, ``turnaround_s`` (click to new policy shown) and its parts
+            ``learn_s`` (``TeachingSession.run_stage``), ``next_battle_s``
+            (``record_battle``), ``draw_s`` (the new battle's frame and the history),
+            ``record_s`` (the label log and the rest), then ``save_s`` after it.
     """
 
     def __init__(self, session: TeachingSession, folder: SessionFolder,
@@ -74,7 +89,19 @@ class CritiqueWidget(widgets.VBox):
         self._thread: threading.Thread | None = None
         self._updating, self._held = False, False
         self.status, self.message = widgets.HTML(), widgets.HTML()
-        self.frame = widgets.Image(format="png", layout={"width": "420px"})
+        self.frame = widgets.Image(format="png", layout={"width": "100%", "height": "100%",
+                                                         "grid_area": "1 / 1 / -1 / -1"})
+        self.map_buttons = [widgets.Button(
+            layout={"width": "100%", "height": "100%", "margin": "0", "padding": "0",
+                    "display": "none"}, style={"button_color": "transparent"})
+            for _ in range(2 * SIDE)]
+        self.map = widgets.GridBox([self.frame, *self.map_buttons],
+                                   layout={"width": f"{MAP_PX}px", "height": f"{MAP_PX}px"})
+        self.caption = widgets.HTML()
+        self.click_mode = widgets.ToggleButtons(
+            description="map click", options=[("mark good", "good"), ("mark bad", "bad"),
+                                              ("pick unit", "pick")],
+            value="good", style={"button_width": "80px"})
         self.slider = widgets.IntSlider(description="step", min=0, continuous_update=False)
         self.play = widgets.Play(interval=400, min=0)
         widgets.jslink((self.play, "value"), (self.slider, "value"))
@@ -98,13 +125,16 @@ class CritiqueWidget(widgets.VBox):
         self.result = widgets.HTML()
         self.history_plot = widgets.Image(format="png", layout={"width": "380px"})
         for name in ("slider", "back_button", "forward_button", "decision", "undo_button",
-                     "learn_button", "result", "frame", "message", "table"):
+                     "learn_button", "result", "frame", "message", "table", "map",
+                     "click_mode"):
             getattr(self, name).add_class(f"critique-{name.replace('_', '-')}")
         for k in range(2 * SIDE):
             self.good_buttons[k].add_class(f"critique-good-{k}")
             self.bad_buttons[k].add_class(f"critique-bad-{k}")
             self.good_buttons[k].on_click(lambda _b, k=k: self.mark(k, True))
             self.bad_buttons[k].on_click(lambda _b, k=k: self.mark(k, False))
+            self.map_buttons[k].add_class(f"critique-map-unit-{k}")
+            self.map_buttons[k].on_click(lambda _b, k=k: self.click_map(k))
         self.back_button.on_click(lambda _b: self._nudge(-1))
         self.forward_button.on_click(lambda _b: self._nudge(1))
         self.undo_button.on_click(lambda _b: self.undo())
@@ -114,11 +144,12 @@ class CritiqueWidget(widgets.VBox):
         targets = widgets.VBox([widgets.HBox([self.target_names[k], self.good_buttons[k],
                                               self.bad_buttons[k]]) for k in range(2 * SIDE)])
         scrubber = widgets.HBox([self.play, self.back_button, self.slider, self.forward_button])
-        right = widgets.VBox([self.decision, targets, self.message,
+        right = widgets.VBox([self.decision, self.click_mode, targets, self.message,
                               widgets.HBox([self.undo_button, self.learn_button, self.progress]),
                               self.table])
         learned = widgets.HBox([self.result, self.history_plot])
-        super().__init__([self.status, scrubber, widgets.HBox([self.frame, right]), learned])
+        left = widgets.VBox([self.caption, self.map])
+        super().__init__([self.status, scrubber, widgets.HBox([left, right]), learned])
         self.add_class("critique-widget")
         self._new_battle()
         self._show_history()
@@ -138,6 +169,18 @@ class CritiqueWidget(widgets.VBox):
         self._say(f"step {step}, unit {unit} → {target}: {'good' if good else 'bad'} {outcome}")
         self._refresh()
         self.save()
+
+    def click_map(self, unit: int) -> None:
+        """A click on ``unit`` on the map: mark it good or bad, or pick it (``click_mode``)."""
+        if self.click_mode.value != "pick":
+            return self.mark(unit, self.click_mode.value == "good")
+        step = self.slider.value
+        if unit in self.critic.decisions(step):
+            self.decision.value = unit
+            return self._say(f"picked unit {unit} at step {step}")
+        why = (f"unit {unit} is an enemy" if unit >= SIDE else
+               f"unit {unit} is dead at step {step}")
+        return self._say(f"{why}: it makes no decision to critique", error=True)
 
     def undo(self) -> None:
         """Undo the last mark (the undo button)."""
@@ -186,17 +229,24 @@ class CritiqueWidget(widgets.VBox):
         try:
             stage = len(self.session.history) + 1
             labels = self.critic.labels
+            t0 = time.perf_counter()
             row = self.session.run_stage(self.critic.recording)
+            t1 = time.perf_counter()
             self.progress.value, self.progress.description = 1, "next battle"
             self.label_log += [(stage, lb.step, lb.unit, lb.target, lb.good) for lb in labels]
             self.rng_state = dict(self.session.rng.bit_generator.state)
-            self.critic.show(self.session.record_battle())
+            recording = self.session.record_battle()
+            t2 = time.perf_counter()
+            self.critic.show(recording)
+            t3 = time.perf_counter()
             self._new_battle()
             self._show_history(row)
             shown = time.perf_counter()
             self.progress.value, self.progress.description = 2, "saving"
             self.save()
-            self.timings.append({"turnaround_s": shown - start,
+            self.timings.append({"turnaround_s": shown - start, "learn_s": t1 - t0,
+                                 "next_battle_s": t2 - t1, "draw_s": shown - t3,
+                                 "record_s": (t0 - start) + (t3 - t2),
                                  "save_s": time.perf_counter() - shown})
             self.progress.value = 3
             self._say(f"stage {stage} learned in {shown - start:.1f} s: a new battle to critique")
@@ -217,7 +267,7 @@ class CritiqueWidget(widgets.VBox):
         s = self.session
         return SessionRecord(s.settings, s.theta, s.best_value, s.best_theta, s.history,
                              s.candidates, s.critiques, s.trajectories, self.rng_state,
-                             self.critic.labels, self.label_log)
+                             self.critic.labels, self.label_log, self.critic.undo_log)
 
     def save(self) -> Path:
         """Save the session to its folder (a new version; ``critique.sessions``)."""
@@ -274,6 +324,7 @@ class CritiqueWidget(widgets.VBox):
             self.bad_buttons[k].button_style = "danger" if marks.get(k) is False else ""
         if not self._held:
             self.frame.value = self._draw(step, unit, marks, chosen)
+            self._place_map_buttons(state, step, legal)
         rows = "".join(f"<tr><td>{lb.step}</td><td>{lb.unit}</td><td>{lb.target}</td>"
                        f"<td>{'good' if lb.good else 'bad'}</td></tr>" for lb in self.critic.labels)
         self.table.value = (f"<b>{self.critic.n_labels} label(s) on this battle</b>"
@@ -287,12 +338,32 @@ class CritiqueWidget(widgets.VBox):
                              f"practice battles; best value {best}; saved in "
                              f"<code>{self.folder.path}</code>")
 
+    def _place_map_buttons(self, state: Any, step: int, legal: np.ndarray) -> None:
+        """Put each unit's transparent button on its tile of the map's grid (hidden when
+        the unit has no tile in the view, or a living unit stands on its dead body)."""
+        x0, y0, x1, _y1 = view_box(state, CROP, square=True)
+        n = x1 - x0 + 1
+        self.map.layout.grid_template_columns = self.map.layout.grid_template_rows = (
+            f"repeat({n}, 1fr)")
+        pos, alive = state.pos[0], state.alive[0]
+        taken = {tuple(pos[k]) for k in range(2 * SIDE) if alive[k]}
+        for k, button in enumerate(self.map_buttons):
+            col, row = int(pos[k, 0]) - x0, int(pos[k, 1]) - y0
+            shown = (0 <= col < n and 0 <= row < n and pos[k, 0] >= 0
+                     and (alive[k] or tuple(pos[k]) not in taken))
+            button.layout.display = None if shown else "none"
+            if shown:
+                button.layout.grid_area = f"{row + 1} / {col + 1} / {row + 2} / {col + 2}"
+            side = "friend" if k < SIDE else "enemy"
+            button.tooltip = (f"unit {k} ({side}" + (", dead)" if not alive[k] else ")")
+                              + ("" if legal[k] else ": illegal target"))
+
     def _draw(self, step: int, unit: int | None, marks: dict[int, bool],
               chosen: int | None) -> bytes:
-        fig = Figure(figsize=(5.2, 5.2), dpi=80)
-        ax = fig.add_subplot()
+        fig = Figure(figsize=(MAP_PX / 80, MAP_PX / 80), dpi=80)
+        ax = fig.add_axes((0.0, 0.0, 1.0, 1.0))
         recording = self._recording()
-        draw_frame(recording, step, ax, crop=2)
+        draw_frame(recording, step, ax, crop=CROP, square=True, ticks=False)
         state = recording.state(0, step)
         pos = state.pos[0]
         if unit is not None:
@@ -303,7 +374,8 @@ class CritiqueWidget(widgets.VBox):
         for k, good in marks.items():
             ax.plot(*pos[k], marker="o", markersize=14, fillstyle="none", mew=2.5,
                     color="tab:green" if good else "crimson")
-        ax.set_title(f"step {step} of {self.critic.steps - 1}: " + ax.get_title(), fontsize=9)
+        self.caption.value = f"<b>step {step} of {self.critic.steps - 1}</b>: {ax.get_title()}"
+        ax.set_title("")
         return _png(fig)
 
     def _show_history(self, row: dict[str, Any] | None = None) -> None:
@@ -317,12 +389,11 @@ class CritiqueWidget(widgets.VBox):
             self.result.value = "no stage learned yet: give labels, then click Learn"
             return
         fig = Figure(figsize=(4.6, 3.0), dpi=80)
-        ax = fig.add_subplot()
+        ax = fig.add_axes((0.16, 0.16, 0.8, 0.74))  # fixed: tight_layout costs a draw
         ax.plot(frame["stage"], frame["value"], "o-", label="validated value")
         ax.plot(frame["stage"], frame["best_value"], "k--", label="best so far")
         ax.set(xlabel="stage", ylabel="battle score", title="history")
         ax.legend(fontsize=7)
-        fig.tight_layout()
         self.history_plot.value = _png(fig)
 
 
@@ -364,7 +435,7 @@ def resume(path: str | Path) -> CritiqueWidget:
                               candidates=record.candidates,
                               best_value=record.best_value, best_theta=record.best_theta)
     try:
-        critic.show(session.record_battle(), record.labels)
+        critic.show(session.record_battle(), record.labels, record.undo_log)
     except ValueError as exc:
         raise ValueError(f"{folder.path}: the saved labels do not fit the battle ({exc})"
                          ) from exc

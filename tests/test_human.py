@@ -112,3 +112,23 @@ def test_critique_stage_without_a_recording_records_one():
     a = TeachingSession(settings, user, rng=np.random.default_rng(1))
     b = TeachingSession(settings, user, rng=np.random.default_rng(1))
     assert a.critique_stage() == b.critique_stage(b.record_battle())
+
+
+def test_the_undo_log_replays_the_labels_and_restores_the_undo(critic, recording):
+    critic.mark(0, 0, 6, True)
+    critic.mark(0, 0, 6, False)  # moved
+    critic.mark(1, 2, 8, True)
+    critic.mark(1, 2, 9, True)
+    critic.undo()
+    labels, log = critic.labels, critic.undo_log
+    assert log == [Label(0, 0, 6, True), Label(0, 0, 6, False), Label(1, 2, 8, True)]
+    again = HumanCritic()
+    again.show(recording, labels, log)
+    assert again.labels == labels and again.undo_log == log
+    assert again.undo() and again.labels == [Label(0, 0, 6, False)]
+    assert again.undo() and again.labels == [Label(0, 0, 6, True)]
+    plain = HumanCritic()
+    plain.show(recording, labels)  # no log: the labels, nothing to undo
+    assert plain.labels == labels and not plain.undo()
+    with pytest.raises(ValueError, match="undo_log: replaying it does not give the labels"):
+        HumanCritic().show(recording, labels, log[:2])

@@ -30,7 +30,8 @@ def _record(trajectories, seed=0):
         candidates=[{"stage": 1, "lambda": 0.0, "value": np.float64(1.5)}],
         critiques=random_critiques(rng, M=4, A=10, d=27), trajectories=trajectories,
         rng_state=rng.bit_generator.state, labels=[Label(3, 1, 7, True), Label(4, 0, 9, False)],
-        label_log=[(1, 0, 2, 6, True)])
+        label_log=[(1, 0, 2, 6, True)],
+        undo_log=[Label(3, 1, 7, False), Label(3, 1, 7, True), Label(4, 0, 9, False)])
 
 
 def _snapshot(folder):
@@ -46,6 +47,7 @@ def test_round_trip(tmp_path, trajectories):
     assert back.best_value == -np.inf and back.best_theta is None
     assert back.critiques == record.critiques and back.trajectories == record.trajectories
     assert back.labels == record.labels and back.label_log == record.label_log
+    assert back.undo_log == record.undo_log
     assert back.history[0]["fits"] == 2 and back.candidates == record.candidates
     assert np.isnan(back.history[0]["critique_loss_before"])
     assert back.rng().random() == record.rng().random()
@@ -140,3 +142,31 @@ def test_no_session_and_an_unnamed_map_are_errors(tmp_path, trajectories):
     record.settings = TeachSettings(map=MAP1)
     with pytest.raises(ValueError, match=r"settings\.map"):
         save_session(tmp_path / "s", record)
+
+
+def test_a_folder_of_schema_version_1_loads_without_an_undo_log(tmp_path, trajectories):
+    import hashlib
+
+    version = save_session(tmp_path / "s", _record(trajectories))
+    state = json.loads((version / "session.json").read_text())
+    state["schema_version"] = 1
+    del state["undo_log"]
+    text = json.dumps(state).encode()
+    (version / "session.json").write_bytes(text)
+    manifest = json.loads((version / "manifest.json").read_text())
+    manifest["schema_version"] = 1
+    manifest["files"]["session.json"] = {"bytes": len(text),
+                                         "sha256": hashlib.sha256(text).hexdigest()}
+    (version / "manifest.json").write_text(json.dumps(manifest))
+    back = load_session(tmp_path / "s")
+    assert back.undo_log is None and back.labels == [Label(3, 1, 7, True), Label(4, 0, 9, False)]
+    del state["labels"]
+    state["schema_version"] = 2
+    text = json.dumps(state).encode()
+    (version / "session.json").write_bytes(text)
+    manifest["files"]["session.json"] = {"bytes": len(text),
+                                         "sha256": hashlib.sha256(text).hexdigest()}
+    (version / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(ValueError, match=r"session.json: damaged \(missing field\(s\) "
+                                         r"\['labels', 'undo_log'\]"):
+        load_session(tmp_path / "s")

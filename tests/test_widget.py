@@ -153,3 +153,72 @@ def test_a_scripted_user_labels_through_the_buttons(widget, tmp_path):
     given = teach_scripted(widget, user, np.random.default_rng(7), stages=1)
     assert len(given[0]) == expected.n_labels
     assert load_session(tmp_path / "s").critiques == expected
+
+
+def test_the_map_has_a_button_on_every_units_tile(widget):
+    from matplotlib.figure import Figure
+
+    from critique.battle.render import draw_frame
+    from critique.widget import CROP, MAP_PX
+
+    for step in (0, widget.critic.steps // 2, widget.critic.steps - 1):
+        widget.slider.value = step
+        state = widget.critic.recording.state(0, step)
+        ax = Figure(figsize=(MAP_PX / 80, MAP_PX / 80), dpi=80).add_axes((0, 0, 1, 1))
+        draw_frame(widget.critic.recording, step, ax, crop=CROP, square=True, ticks=False)
+        n = int(widget.map.layout.grid_template_columns.split("(")[1].split(",")[0])
+        shown = 0
+        for k, button in enumerate(widget.map_buttons):
+            if button.layout.display == "none":
+                assert not state.alive[0, k], "every living unit has its button"
+                continue
+            row, col = (int(v) for v in button.layout.grid_area.split(" / ")[:2])
+            x, y = ax.transData.transform(state.pos[0, k])  # pixels, y upwards
+            cell = MAP_PX / n
+            assert (col - 1) * cell <= x <= col * cell
+            assert (row - 1) * cell <= MAP_PX - y <= row * cell
+            shown += 1
+        assert shown >= state.alive[0].sum()
+
+
+def test_map_clicks_mark_pick_and_say_why(widget, tmp_path):
+    _pick(widget, 3, 1)
+    widget.map_buttons[7].click()  # "mark good" by default
+    assert load_session(tmp_path / "s").labels == [Label(3, 1, 7, True)]
+    widget.click_mode.value = "bad"
+    widget.map_buttons[7].click()  # moves it, as the per-target buttons do
+    assert widget.critic.labels == [Label(3, 1, 7, False)] and "moved" in widget.message.value
+    widget.map_buttons[1].click()
+    assert "unit 1 cannot attack itself" in widget.message.value
+    assert widget.critic.labels == [Label(3, 1, 7, False)]
+    widget.click_mode.value = "pick"
+    widget.map_buttons[2].click()
+    assert widget.decision.value == 2
+    widget.map_buttons[6].click()
+    assert "unit 6 is an enemy" in widget.message.value and widget.decision.value == 2
+
+
+def test_a_click_on_a_dead_unit_on_the_map_says_why(widget):
+    last = widget.critic.steps - 1
+    state = widget.critic.recording.state(0, last)
+    dead = [k for k in range(10) if not state.alive[0, k]]
+    assert dead, "someone has died by the last decision"
+    widget.slider.value = last
+    widget.map_buttons[dead[0]].click()
+    assert f"unit {dead[0]} is dead at step {last}" in widget.message.value
+    assert widget.critic.labels == []
+
+
+def test_resume_restores_the_undo_of_the_labels_on_screen(widget, tmp_path):
+    _pick(widget, 0, 0)
+    widget.good_buttons[6].click()
+    widget.bad_buttons[6].click()
+    widget.good_buttons[8].click()
+    again = resume(tmp_path / "s")
+    assert again.critic.labels == [Label(0, 0, 6, False), Label(0, 0, 8, True)]
+    again.undo_button.click()
+    again.undo_button.click()
+    assert load_session(tmp_path / "s").labels == [Label(0, 0, 6, True)]
+    again.learn_button.click()
+    again.wait()
+    assert load_session(tmp_path / "s").undo_log == []  # the next battle: nothing to undo

@@ -24,11 +24,10 @@ from critique.battle.state import MAX_HP, SIDE, SWING, BattleState
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
-    from matplotlib.patches import Rectangle
 
     from critique.battle.simulate import SimulationResult
 
-__all__ = ["draw_frame", "rgb_frame"]
+__all__ = ["draw_frame", "rgb_frame", "view_box"]
 
 COLOURS = ("tab:blue", "tab:red")
 
@@ -48,8 +47,14 @@ def draw_frame(
     *,
     episode: int = 0,
     crop: int | None = None,
+    square: bool = False,
+    ticks: bool = True,
 ) -> Axes:
     """Draw one state of a battle.
+
+    The tile borders are one ``LineCollection``, the units one marker collection per
+    side, the HP bars two ``PolyCollection`` s: a frame costs a few artists, not one
+    per tile border (minor-tick grid lines cost ~0.3 s a frame).
 
     Args:
         recorded: a recorded :class:`~critique.battle.simulate.SimulationResult`
@@ -60,58 +65,95 @@ def draw_frame(
         episode: battle of a ``SimulationResult``.
         crop: if given, show only the box around the living units, widened by
             this many tiles (the whole map by default).
+        square: widen the shorter side of the box (centred) so that it is square
+            (a view whose tiles map onto a square image, as the widget's clickable map).
+        ticks: label the axes with tile numbers (no ticks when False).
 
     Returns:
-        The axes drawn on.
+        The axes drawn on; its limits are the box's tile borders.
     """
+    from matplotlib.collections import LineCollection, PolyCollection
+
     s = _select(recorded, t, episode)
     if ax is None:
         from matplotlib.figure import Figure
 
         ax = Figure(figsize=(6, 6)).add_subplot()
-    W, H = s.width, s.height
-    x0, x1, y0, y1 = 0, W - 1, 0, H - 1
-    live = s.pos[0][s.alive[0]]
-    if crop is not None and len(live):
-        (x0, y0), (x1, y1) = live.min(0) - crop, live.max(0) + crop
-    ax.set_xticks(np.arange(x0 - 0.5, x1 + 1), minor=True)  # tile borders
-    ax.set_yticks(np.arange(y0 - 0.5, y1 + 1), minor=True)
-    ax.set_xlim(x0 - 0.5, x1 + 0.5)  # after the ticks, which widen the limits
+    x0, y0, x1, y1 = view_box(s, crop, square=square)
+    ax.set_xlim(x0 - 0.5, x1 + 0.5)
     ax.set_ylim(y1 + 0.5, y0 - 0.5)  # rows grow downwards
     ax.set_aspect("equal")
-    ax.grid(which="minor", color="0.9", linewidth=0.5)
-    ax.tick_params(which="minor", length=0)
+    if not ticks:
+        ax.set_xticks([])
+        ax.set_yticks([])
     ax.set_facecolor("#f4f8ec")
+    xs, ys = np.arange(x0 - 0.5, x1 + 1), np.arange(y0 - 0.5, y1 + 1)
+    borders = [((x, y0 - 0.5), (x, y1 + 0.5)) for x in xs]
+    borders += [((x0 - 0.5, y), (x1 + 0.5, y)) for y in ys]
+    ax.add_collection(LineCollection(borders, colors="0.9", linewidths=0.5, zorder=0.5),
+                      autolim=False)
     pos, hp, alive, target = s.pos[0], s.hp[0], s.alive[0], s.target[0]
-    for u in range(2 * SIDE):
+    dead = ~alive & (pos[:, 0] >= 0)  # empty slots of a small map have no tile
+    if dead.any():
+        ax.scatter(pos[dead, 0], pos[dead, 1], marker="x", color="0.6", s=36, zorder=2)
+    for side in (0, 1):
+        units = np.flatnonzero(alive[side * SIDE:(side + 1) * SIDE]) + side * SIDE
+        if len(units):
+            ax.scatter(pos[units, 0], pos[units, 1], marker="os"[side], color=COLOURS[side],
+                       s=81, zorder=2)
+    back, front, colours = [], [], []
+    for u in np.flatnonzero(alive):
         x, y = pos[u]
-        side = int(u >= SIDE)
-        if not alive[u]:
-            if x >= 0:  # empty slots of a small map have no tile
-                ax.plot(x, y, marker="x", color="0.6", markersize=6)
-            continue
-        ax.plot(x, y, marker="os"[side], color=COLOURS[side], markersize=9)
-        ax.text(x, y, str(u), color="white", ha="center", va="center", fontsize=6)
+        ax.text(x, y, str(u), color="white", ha="center", va="center", fontsize=6, zorder=3)
         frac = hp[u] / MAX_HP
-        ax.add_patch(_bar(x - 0.45, y - 0.75, 0.9, "0.3"))
-        ax.add_patch(_bar(x - 0.45, y - 0.75, 0.9 * frac, "tab:green" if frac > 0.3 else "orange"))
+        back.append(_bar(x - 0.45, y - 0.75, 0.9))
+        front.append(_bar(x - 0.45, y - 0.75, 0.9 * frac))
+        colours.append("tab:green" if frac > 0.3 else "orange")
         k = target[u]
         if k >= 0 and alive[k]:
+            side = int(u >= SIDE)
             swinging = s.mode[0, u] == SWING
             ax.annotate("", xy=tuple(pos[k]), xytext=(x, y),
                         arrowprops={"arrowstyle": "->", "color": COLOURS[side], "lw": 1.2,
                                     "linestyle": "-" if swinging else "--", "shrinkA": 4,
                                     "shrinkB": 4})
+    if back:
+        ax.add_collection(PolyCollection(back, facecolors="0.3", linewidths=0, zorder=2),
+                          autolim=False)
+        ax.add_collection(PolyCollection(front, facecolors=colours, linewidths=0, zorder=2.1),
+                          autolim=False)
     friends_hp, enemies_hp = int(hp[:SIDE].sum()), int(hp[SIDE:].sum())
     ax.set_title(f"cycle {int(s.cycle[0])}   friends {friends_hp} HP   enemies {enemies_hp} HP",
                  fontsize=9)
     return ax
 
 
-def _bar(x: float, y: float, width: float, colour: str) -> Rectangle:
-    from matplotlib.patches import Rectangle
+def view_box(state: BattleState, crop: int | None = None, *,
+             square: bool = False) -> tuple[int, int, int, int]:
+    """``(x0, y0, x1, y1)``: the tiles ``draw_frame`` shows of battle 0 of ``state``.
 
-    return Rectangle((x, y), max(width, 0.0), 0.15, color=colour, linewidth=0)
+    Args:
+        state: the battle (its first).
+        crop: the box around the living units widened by ``crop`` tiles (the whole
+            map when None, or when no unit lives).
+        square: widen the shorter side, centred, so that the box is square.
+    """
+    x0, y0, x1, y1 = 0, 0, state.width - 1, state.height - 1
+    live = state.pos[0][state.alive[0]]
+    if crop is not None and len(live):
+        (x0, y0), (x1, y1) = live.min(0) - crop, live.max(0) + crop
+    if square:
+        grow = (x1 - x0) - (y1 - y0)  # > 0: widen the rows; < 0: the columns
+        if grow > 0:
+            y0, y1 = y0 - grow // 2, y1 + grow - grow // 2
+        else:
+            x0, x1 = x0 - (-grow) // 2, x1 + (-grow) - (-grow) // 2
+    return int(x0), int(y0), int(x1), int(y1)
+
+
+def _bar(x: float, y: float, width: float) -> list[tuple[float, float]]:
+    width = max(width, 0.0)
+    return [(x, y), (x + width, y), (x + width, y + 0.15), (x, y + 0.15)]
 
 
 def rgb_frame(state: BattleState, index: int = 0, *, size: int = 384) -> np.ndarray:
