@@ -60,7 +60,7 @@ CROP = 2  # tiles shown around the living units
 
 def _png(fig: Figure) -> bytes:
     buffer = io.BytesIO()
-    FigureCanvasAgg(fig).print_png(buffer)
+    FigureCanvasAgg(fig).print_png(buffer, pil_kwargs={"compress_level": 1})  # fast zlib
     return buffer.getvalue()
 
 
@@ -368,9 +368,10 @@ class CritiqueWidget(widgets.VBox):
         pos = state.pos[0]
         if unit is not None:
             ax.plot(*pos[unit], marker="o", markersize=17, fillstyle="none", color="gold", mew=2.5)
-            ax.annotate("", xy=tuple(pos[chosen]), xytext=tuple(pos[unit]),
-                        arrowprops={"arrowstyle": "-|>", "color": "black", "lw": 2.2,
-                                    "shrinkA": 6, "shrinkB": 6})
+            if chosen is not None:
+                ax.annotate("", xy=tuple(pos[chosen]), xytext=tuple(pos[unit]),
+                            arrowprops={"arrowstyle": "-|>", "color": "black", "lw": 2.2,
+                                        "shrinkA": 6, "shrinkB": 6})
         for k, good in marks.items():
             ax.plot(*pos[k], marker="o", markersize=14, fillstyle="none", mew=2.5,
                     color="tab:green" if good else "crimson")
