@@ -44,6 +44,7 @@ import ipywidgets as widgets
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 
 from critique.battle import SimulationResult
 from critique.battle.render import draw_frame, view_box
@@ -393,8 +394,11 @@ class CritiqueWidget(widgets.VBox):
         ax = fig.add_axes((0.16, 0.16, 0.8, 0.74))  # fixed: tight_layout costs a draw
         ax.plot(frame["stage"], frame["value"], "o-", label="validated value")
         ax.plot(frame["stage"], frame["best_value"], "k--", label="best so far")
-        ax.set(xlabel="stage", ylabel="battle score", title="history")
-        ax.legend(fontsize=7)
+        ax.set(xlabel="stage", ylabel="battle score")
+        ax.xaxis.set_major_locator(MaxNLocator(nbins=5, integer=True))
+        ax.yaxis.set_major_locator(MaxNLocator(nbins=5))
+        fig.text(0.56, 0.93, "history", ha="center", fontsize=10)  # an axes title costs a
+        ax.legend(fontsize=7, loc="lower right")  # tight bbox of the axes at every draw
         self.history_plot.value = _png(fig)
 
 

@@ -119,9 +119,11 @@ def test_a_person_critiques_in_jupyterlab(lab, page):
         page.locator(".critique-forward-button").click()
     page.locator(".critique-slider .widget-readout", has_text=str(STEP)).wait_for()
     page.locator(".critique-decision button", has_text=f"unit {UNIT}").click()
-    page.locator(f".critique-good-{GOOD}").click()
+    page.locator(f".critique-map-unit-{UNIT}").click()  # on the map: the unit itself
+    page.locator(".critique-message", has_text=f"unit {UNIT} cannot attack itself").wait_for()
+    page.locator(f".critique-map-unit-{GOOD}").click()  # on the map ("mark good")
     page.locator(".critique-table", has_text="1 label(s)").wait_for()
-    page.locator(f".critique-bad-{BAD}").click()
+    page.locator(f".critique-bad-{BAD}").click()  # a per-target button
     page.locator(".critique-table", has_text="2 label(s)").wait_for()
     shown = resume(folder)  # the saved battle on screen, recorded again
     row = shown.critic.row(STEP, UNIT)
@@ -138,12 +140,12 @@ def test_a_person_critiques_in_jupyterlab(lab, page):
     assert len(record.critiques) == 1
     np.testing.assert_array_equal(record.critiques.features[0], features)
     assert record.critiques.plus[0, GOOD] and record.critiques.minus[0, BAD]
-    assert record.critiques.n_labels == 2 and record.labels == []
+    assert record.critiques.n_labels == 2 and record.labels == [] and record.undo_log == []
 
     # the screenshot for the README: the next battle, one unit picked, a target marked good
     page.locator(".critique-forward-button").click()
     page.locator(".critique-slider .widget-readout", has_text="1").wait_for()
-    page.locator(f".critique-good-{GOOD}").click()
+    page.locator(f".critique-map-unit-{GOOD}").click()
     page.locator(".critique-table", has_text="1 label(s)").wait_for()
     news = page.get_by_role("button", name="No")  # JupyterLab's news prompt, if it shows
     if news.count():
