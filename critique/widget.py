@@ -96,13 +96,16 @@ class CritiqueWidget(widgets.VBox):
             layout={"width": "100%", "height": "100%", "margin": "0", "padding": "0",
                     "display": "none"}, style={"button_color": "transparent"})
             for _ in range(2 * SIDE)]
-        self.map = widgets.GridBox([self.frame, *self.map_buttons],
-                                   layout={"width": f"{MAP_PX}px", "height": f"{MAP_PX}px"})
+        self.map = widgets.GridBox([self.frame, *self.map_buttons], layout={
+            "width": f"{MAP_PX}px", "height": f"{MAP_PX}px", "min_width": f"{MAP_PX}px",
+            "flex": "0 0 auto", "overflow": "hidden"})  # never squeezed: the cells are tiles
         self.caption = widgets.HTML()
         self.click_mode = widgets.ToggleButtons(
-            description="map click", options=[("mark good", "good"), ("mark bad", "bad"),
+            description="map click", options=[("good", "good"), ("bad", "bad"),
                                               ("pick unit", "pick")],
-            value="good", style={"button_width": "80px"})
+            tooltips=["a click on a unit marks it good", "a click on a unit marks it bad",
+                      "a click on a friendly unit picks its decision"],
+            value="good", style={"button_width": "76px"})
         self.slider = widgets.IntSlider(description="step", min=0, continuous_update=False)
         self.play = widgets.Play(interval=400, min=0)
         widgets.jslink((self.play, "value"), (self.slider, "value"))
@@ -149,7 +152,8 @@ class CritiqueWidget(widgets.VBox):
                               widgets.HBox([self.undo_button, self.learn_button, self.progress]),
                               self.table])
         learned = widgets.HBox([self.result, self.history_plot])
-        left = widgets.VBox([self.caption, self.map])
+        left = widgets.VBox([self.caption, self.map], layout={
+            "min_width": f"{MAP_PX + 8}px", "flex": "0 0 auto"})
         super().__init__([self.status, scrubber, widgets.HBox([left, right]), learned])
         self.add_class("critique-widget")
         self._new_battle()
@@ -395,7 +399,9 @@ class CritiqueWidget(widgets.VBox):
         ax.plot(frame["stage"], frame["value"], "o-", label="validated value")
         ax.plot(frame["stage"], frame["best_value"], "k--", label="best so far")
         ax.set(xlabel="stage", ylabel="battle score")
-        ax.xaxis.set_major_locator(MaxNLocator(nbins=5, integer=True))
+        ax.set_xlim(0.5, len(frame) + 0.5)
+        ax.xaxis.set_major_locator(MaxNLocator(nbins=5, integer=True,
+                                                   min_n_ticks=1))
         ax.yaxis.set_major_locator(MaxNLocator(nbins=5))
         fig.text(0.56, 0.93, "history", ha="center", fontsize=10)  # an axes title costs a
         ax.legend(fontsize=7, loc="lower right")  # tight bbox of the axes at every draw
