@@ -27,10 +27,11 @@ the draws: the mean fraction with a bootstrap CI, the difference combined minus
 supervised paired by draw, and the share of draws in which supervised does
 better (the paper's direction: 9/10 against 6/10) with a Wilson interval.
 
-Seed keys (``critique.runner``): Table 1 robustness uses first key element 7
-(``(7, 0, user, c)`` collections, ``(7, 1, map, r)`` pure RL, ``(7, 2, user, c,
-cut, r)`` practice), Table 2 robustness 8 (``(8, d, participant, system)``), so no
-task shares a stream with Table 1, Table 2 or the studies.
+Seed keys (``critique.runner.SEED_STREAMS``): Table 1 robustness uses the first key
+element ``p = stream("table1_robustness")`` (``(p, 0, user, c)`` collections, ``(p, 1,
+map, r)`` pure RL, ``(p, 2, user, c, cut, r)`` practice), Table 2 robustness ``q =
+stream("table2_robustness")`` (``(q, d, participant, system)``), so no task shares a
+stream with Table 1, Table 2 or the studies.
 """
 
 from __future__ import annotations
@@ -52,15 +53,15 @@ from critique.experiments import (
     table1_findings,
 )
 from critique.profiles import PARTICIPANTS, TABLE1_USERS
-from critique.runner import Task, run_tasks
+from critique.runner import Task, run_tasks, stream
 from critique.stats import group_means, paired_differences, proportion_ci
 
 __all__ = ["MAX_REPEATS", "TABLE1_KEY", "TABLE2_KEY", "RobustnessSettings",
            "plot_finding_shares", "table1_robustness", "table2_robustness"]
 
-TABLE1_KEY = 7
+TABLE1_KEY = stream("table1_robustness")
 """First element of every Table 1 robustness task's seed key."""
-TABLE2_KEY = 8
+TABLE2_KEY = stream("table2_robustness")
 """First element of every Table 2 robustness task's seed key."""
 MAX_REPEATS = 1000
 """The most collections, draws or runs a study may ask for."""

@@ -26,8 +26,8 @@ prefix experiment                task keys
 8      naive_vs_all_battle       ``(8, user, repeat)``
 9      naive_vs_all_synthetic    ``(9, p_single, noise, seed)`` (``studies``)
 10     lambda_stability          ``(10, user, run)`` (``studies.stability_study``)
-11     table1_robustness         reserved: Table 1 over fresh collections
-12     table2_robustness         reserved: Table 2 over fresh draws of the sessions
+11     table1_robustness         Table 1 over fresh collections (``robustness``)
+12     table2_robustness         Table 2 over fresh draws (``robustness``)
 13-19  (reserved)                free for new experiments: add them to ``SEED_STREAMS``
 ====== ========================= =================================================
 
