@@ -6,7 +6,13 @@ an ``(N, 10)`` bool array inside the action mask:
 
 * ``FocusFireOracle``: a domain rule with ties (the weakest enemies within one
   hit of the weakest, among those next to the unit if any, and not much farther
-  than the nearest of them), so ``O(s)`` often holds several actions.
+  than the nearest of them), so ``O(s)`` often holds several actions; they are not
+  equally good (uniform within them scores about +12 to +18 on ``map1`` where focus
+  fire scores +55), so no profile uses it any more.
+* ``ExpertOracle``: the users' oracle. The legal targets whose logit under the
+  searched expert (``critique.expert``, one log-linear ``theta`` for both maps) is
+  within ``tolerance`` of the best; a policy picking uniformly inside it scores
+  within a few points of the expert (``critique.expert.premise_check``).
 * ``RolloutOracle``: Monte-Carlo estimates of ``Q(s, a)``: from a copy of the
   state the unit attacks ``a``, everybody then follows a reference policy
   (focus fire) to the end of the battle, with fresh damage draws;
@@ -38,19 +44,50 @@ label with probability ``eps_plus_true`` (exactly, while ``out`` has room).
 
 from __future__ import annotations
 
+import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
 from critique.battle import SimulationResult, engine, score
 from critique.battle.ai import isqrt
+from critique.battle.features import N_FEATURES, features
 from critique.battle.policies import focus_fire_actions
 from critique.battle.state import SIDE, BattleState
 from critique.data import CritiqueSet
 
-__all__ = ["FocusFireOracle", "LabelProbabilities", "RolloutOracle", "SimulatedUser",
-           "decision_states"]
+__all__ = ["EXPERT_THETA_PATH", "EXPERT_TOLERANCE", "ExpertOracle", "FocusFireOracle",
+           "LabelProbabilities", "RolloutOracle", "SimulatedUser", "decision_states",
+           "expert_theta"]
+
+EXPERT_THETA_PATH = Path(__file__).with_name("expert_theta.json")
+"""The expert's parameters, written by ``python -m critique.expert``."""
+
+EXPERT_TOLERANCE = 0.02
+"""The users' tolerance (logits of the unit-norm expert), chosen from the tolerance sweep
+of notebook 01 alone (``critique.expert.tolerance_sweep``, 200 battles per map), before
+any Table 1 or Table 2 outcome was produced with it: the largest swept tolerance whose
+uniform-within-``O(s)`` policy stays within 10 points of the greedy expert on both maps
+(0.03 loses 47 points on ``map1``). At it ``O(s)`` rarely holds ties (0.1% of the
+decisions on ``map1``, 1.9% on ``map2``): the premise and frequent ties pull against
+each other in this simulator."""
+
+
+def expert_theta(path: str | Path = EXPERT_THETA_PATH) -> tuple[float, ...]:
+    """The expert's ``theta`` (27 floats) saved by :func:`critique.expert.save_expert`.
+
+    Raises:
+        ValueError: naming the path if the file lacks a 27-float ``theta``.
+    """
+    try:
+        theta = json.loads(Path(path).read_text())["theta"]
+    except (OSError, KeyError, TypeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{path}: no expert theta ({exc})") from None
+    if len(theta) != N_FEATURES:
+        raise ValueError(f"{path}: theta has {len(theta)} values, not {N_FEATURES}")
+    return tuple(float(v) for v in theta)
 
 
 def decision_states(recording: SimulationResult, episode: int = 0
@@ -105,6 +142,51 @@ class FocusFireOracle:
         good = np.zeros((n, 2 * SIDE), dtype=bool)
         good[:, SIDE:] = ok & (dist <= nearest + self.distance_tolerance)
         return good
+
+
+@dataclass(frozen=True)
+class ExpertOracle:
+    """``O(s)`` from the expert's logits: the legal actions whose logit
+    ``f(s, u, k) . theta`` is within ``tolerance`` of the best legal one.
+
+    The expert (``critique.expert``) is one log-linear ``theta`` for both maps, so the
+    oracle needs no map. ``tolerance = 0`` keeps only the expert's exact ties.
+
+    Attributes:
+        tolerance: logits (of the unit-norm ``theta``) within which actions count as
+            equally good; finite and >= 0.
+        theta: ``(27,)`` expert parameters (default: the saved expert).
+    """
+
+    tolerance: float = EXPERT_TOLERANCE
+    theta: tuple[float, ...] = field(default_factory=expert_theta)
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.tolerance, (int, float)) and math.isfinite(self.tolerance)
+                and self.tolerance >= 0):
+            raise ValueError(f"ExpertOracle.tolerance must be a finite number >= 0; got "
+                             f"{self.tolerance!r}")
+        theta = np.asarray(self.theta, dtype=np.float64)
+        if theta.shape != (N_FEATURES,) or not np.isfinite(theta).all():
+            raise ValueError(f"ExpertOracle.theta must be {N_FEATURES} finite numbers; got "
+                             f"shape {theta.shape}")
+        object.__setattr__(self, "theta", tuple(float(v) for v in theta))
+
+    def logits(self, states: BattleState, units: np.ndarray) -> np.ndarray:
+        """``(n, 10)`` expert logits of unit ``units[i]`` in battle ``i``; ``-inf`` where
+        illegal."""
+        X, mask = features(states)
+        i = np.arange(states.batch)
+        z = X[i, units] @ np.asarray(self.theta)
+        return np.where(mask[i, units], z, -np.inf)
+
+    def good_actions(self, states: BattleState, units: np.ndarray,
+                     rng: np.random.Generator | None = None) -> np.ndarray:
+        """``(n, 10)`` bool ``O(s)``: the legal actions within ``tolerance`` of the best
+        (empty where the unit has no legal action)."""
+        z = self.logits(states, np.asarray(units))
+        best = z.max(1, keepdims=True)
+        return np.isfinite(z) & (z >= best - self.tolerance)
 
 
 @dataclass(frozen=True)
@@ -165,7 +247,7 @@ class SimulatedUser:
     """A simulated end-user: an oracle plus the labelling model of the module docstring.
 
     Attributes:
-        oracle: gives ``O(s)`` (``FocusFireOracle`` or ``RolloutOracle``).
+        oracle: gives ``O(s)`` (``ExpertOracle``, ``FocusFireOracle`` or ``RolloutOracle``).
         look_rate: probability of looking at a decision the agent got right.
         mistake_bias: factor on ``look_rate`` for decisions the agent got wrong.
         p_bad: probability of marking a wrong agent action bad, having looked.
@@ -176,7 +258,7 @@ class SimulatedUser:
         budget: most labels in a session (``None``: no limit).
     """
 
-    oracle: FocusFireOracle | RolloutOracle = FocusFireOracle()
+    oracle: ExpertOracle | FocusFireOracle | RolloutOracle = FocusFireOracle()
     look_rate: float = 0.1
     mistake_bias: float = 3.0
     p_bad: float = 0.8

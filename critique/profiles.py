@@ -1,11 +1,14 @@
 """Named simulated end-users: the four users of Table 1 and the ten participants of Table 2.
 
 The paper's recorded critique data is not available, so each user is a
-``SimulatedUser`` with the ``FocusFireOracle``; the knobs are chosen to match
-what the paper reports about them (how many labels, who did well), not tuned
-to its numbers. Columns: ``look`` = ``look_rate``, ``bias`` = ``mistake_bias``,
-``bad`` = ``p_bad``, ``good`` = ``p_good``, ``single`` = ``p_single``, ``eps+`` /
-``eps-`` = ``eps_plus_true`` / ``eps_minus_true``; ``s/label`` and ``s/watch`` the
+``SimulatedUser`` with the ``ExpertOracle`` (the searched log-linear expert of
+``critique.expert``, one for both maps, at ``EXPERT_TOLERANCE``: it needs no map,
+so a participant teaching on ``map`` and on ``other_map`` keeps one oracle); the
+knobs are chosen to match what the paper reports about them (how many labels, who
+did well), not tuned to its numbers. Columns: ``look`` = ``look_rate``, ``bias`` =
+``mistake_bias``, ``bad`` = ``p_bad``, ``good`` = ``p_good``, ``single`` =
+``p_single``, ``eps+`` / ``eps-`` = ``eps_plus_true`` / ``eps_minus_true``;
+``s/label`` and ``s/watch`` the
 modelled seconds to give one label and to watch one battle (Table 2's clock).
 
 Table 1 (Section 6.1): ``budget`` is the user's total number of labels in the paper.
@@ -44,7 +47,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from critique.critics import FocusFireOracle, SimulatedUser
+from critique.critics import ExpertOracle, SimulatedUser
 
 __all__ = ["PARTICIPANTS", "TABLE1_USERS", "Profile", "get_profile"]
 
@@ -74,7 +77,7 @@ class Profile:
 
 
 def _profile(name, map, look, bias, bad, good, single, ep, em, s_label, s_watch, budget=None):
-    user = SimulatedUser(FocusFireOracle(), look_rate=look, mistake_bias=bias, p_bad=bad,
+    user = SimulatedUser(ExpertOracle(), look_rate=look, mistake_bias=bias, p_bad=bad,
                          p_good=good, p_single=single, eps_plus_true=ep, eps_minus_true=em,
                          budget=budget)
     return Profile(name, map, user, float(s_label), float(s_watch))
