@@ -1,17 +1,17 @@
 """A trial, not part of the package: what float32 features would buy the cold fit.
 
 The features of ``make bench``'s workload (``bench_core.workload``) are rounded to
-float32 and handed to the two compiled passes of the utility
-(``critique.kernels``), which then read 4 bytes per value and still compute in
-float64 (each product is promoted; the accumulators are float64). The objective is
-then exactly that of the rounded features, with a consistent gradient. The trial
-swaps the two passes inside ``critique.objectives`` for the length of one
-measurement and restores them after; the package itself only takes float64.
+float32 and handed to the compiled pass of the utility
+(``critique.kernels.trajectory_scores``), which then reads 4 bytes per value and
+still computes in float64 (each product is promoted; the accumulators are float64).
+The objective is then exactly that of the rounded features, with a consistent
+gradient. The trial swaps the pass inside ``critique.objectives`` for the length of
+one measurement and restores it after; the package itself only takes float64.
 
 Measured alternately, float64 then float32, ``ROUNDS`` times (median of 7 fits
-each): one logit pass, a plain read of the features (a compiled sum), and the cold
-fit at lambda = 0.5 with its iterations, evaluations and ``J_lambda``. Writes
-``benchmarks/float32_trial.json``; about 20 seconds, one core.
+each): one utility pass (``logit_pass_s``), a plain read of the features (a
+compiled sum), and the cold fit at lambda = 0.5 with its iterations, evaluations
+and ``J_lambda``. Writes ``benchmarks/float32_trial.json``; about 20 seconds, one core.
 
     .venv/bin/python benchmarks/float32_trial.py
 """
@@ -38,32 +38,31 @@ from run import _atomic_write  # noqa: E402
 
 import critique.objectives as objectives  # noqa: E402
 from critique import UserModel, fit  # noqa: E402
-from critique.kernels import _score_sum, _shifted_logits  # noqa: E402
+from critique.kernels import _trajectory_scores  # noqa: E402
 
 ROUNDS = 2
 
 
 @contextlib.contextmanager
 def _float32_passes(X32: np.ndarray):
-    """Within the block, the utility's two passes read ``X32`` instead of the set's features."""
-    saved = objectives.shifted_logits, objectives.score_sum
-    objectives.shifted_logits = lambda X, theta, mask, fill=-np.inf: _shifted_logits(
-        X32, theta, mask, fill)
-    objectives.score_sum = lambda X, e, total, actions, offsets, c: _score_sum(
-        X32, e, total, actions, offsets, c)
+    """Within the block, the utility's pass reads ``X32`` instead of the set's features."""
+    saved = objectives.trajectory_scores
+    objectives.trajectory_scores = lambda X, theta, mask, actions, offsets: _trajectory_scores(
+        X32, theta, mask, actions, offsets)
     try:
         yield
     finally:
-        objectives.shifted_logits, objectives.score_sum = saved
+        objectives.trajectory_scores = saved
 
 
 def _measure(X: np.ndarray, T, C, model) -> dict:
     theta = np.full(X.shape[2], 0.1)
-    _shifted_logits(X, theta, T.mask, 0.0)  # compile for this dtype
+    passes = (X, theta, T.mask, T.actions, T.offsets)
+    _trajectory_scores(*passes)  # compile for this dtype
     _read(X.reshape(-1))
     res = fit(0.5, T, C, model, l2=1e-2)
     return {
-        "logit_pass_s": _median_time(lambda: _shifted_logits(X, theta, T.mask, 0.0), 21),
+        "logit_pass_s": _median_time(lambda: _trajectory_scores(*passes), 21),
         "read_s": _median_time(lambda: _read(X.reshape(-1)), 21),
         "cold_fit_s": _median_time(lambda: fit(0.5, T, C, model, l2=1e-2), 7),
         "iterations": res.iterations,

@@ -17,16 +17,12 @@ Regularisation: every function takes ``l2 >= 0`` (default 0, off). A loss gets
 ``+ l2/2 ||theta||^2``; a utility or ``J`` gets ``- l2/2 ||theta||^2``, so that it
 always pulls towards ``theta = 0`` (the uniform policy).
 
-The gradients use ``d log pi(a|s) / d theta = f(s, a) - E_pi[f(s, .)]``: each
-gradient is ``sum_na G_na X_na`` for coefficients ``G`` on the logits (in the
-utility ``G_na = c_j (1[a = a_n] - pi(a|s_n))`` for decision ``n`` of trajectory
-``j``, formed inside the compiled loop), so one evaluation reads the features
-twice: once for the logits, once for the gradient (the compiled loops of
-``critique.kernels``). In the utility, trajectories whose coefficient
-``|c_j| = wbar_j |R_j - U|`` is below ``1e-17 / J`` of the largest one (importance
-weights that have collapsed) are dropped from the gradient pass: their share of
-the gradient is below rounding unless their score ``grad log p(T_j)`` is 1e16
-times larger than the others'.
+The gradients use ``d log pi(a|s) / d theta = f(s, a) - E_pi[f(s, .)]``. A loss's
+gradient is ``sum_na G_na X_na`` for coefficients ``G`` on the logits, a second
+read of the features (``critique.kernels.weighted_row_sum``). The utility's is
+``sum_j c_j S_j`` with ``c_j = wbar_j (R_j - U)`` and ``S_j = grad log p_theta(T_j)``:
+the scores ``S_j`` are formed in the same compiled pass as the log-probabilities
+(``critique.kernels.trajectory_scores``), so one evaluation reads the features once.
 
 Overflow: a logit ``theta . f`` beyond the float range (``|theta . f| > 1.8e308``)
 that would make a result NaN is an error naming the state (or trajectory and
@@ -46,7 +42,7 @@ import numpy as np
 
 from critique.checks import instance, nonnegative, real
 from critique.data import CritiqueSet, TrajectorySet
-from critique.kernels import score_sum, shifted_logits, weighted_row_sum
+from critique.kernels import trajectory_scores, weighted_row_sum
 from critique.softmax import log_softmax, masked_logits, row_dots
 from critique.usermodel import PAPER_USER_MODEL, UserModel
 
@@ -58,8 +54,6 @@ __all__ = [
     "naive_loss",
     "trajectory_utility",
 ]
-
-_NEGLIGIBLE = 1e-17  # relative size below which a trajectory's gradient term is dropped
 
 
 def _theta(theta: np.ndarray, d: int) -> np.ndarray:
@@ -222,25 +216,14 @@ def effective_sample_size(theta: np.ndarray, trajectories: TrajectorySet) -> flo
     return float(1.0 / (wbar @ wbar)) if len(wbar) else 0.0
 
 
-def _utility_parts(
-    theta: np.ndarray, T: TrajectorySet
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``log wbar (J,)``, and ``e (N, A)``, ``total (N,)`` with ``pi = e / total``.
-
-    ``e`` is ``exp(z - max z)`` over the legal actions of each decision and exactly 0
-    on the masked ones. The ``(N, A)`` work is done in place on one array.
-    """
-    e = shifted_logits(T.features, theta, T.mask, fill=0.0)  # z - max z, 0 on masked actions
-    taken = e[np.arange(T.n_decisions), T.actions]
-    np.exp(e, out=e)  # finite values only: numpy's exp is three times slower on -inf
-    e *= T.mask  # exactly 0 on masked actions, as exp(-inf) would give
-    total = e @ np.ones(e.shape[1])
-    logp = np.bincount(T.trajectory_index, taken - np.log(total), minlength=len(T))
+def _utility_parts(theta: np.ndarray, T: TrajectorySet) -> tuple[np.ndarray, np.ndarray]:
+    """``log wbar (J,)`` and the scores ``S (J, d)``, ``S_j = grad log p_theta(T_j)``."""
+    logp, score = trajectory_scores(T.features, theta, T.mask, T.actions, T.offsets)
     lw = logp - T.behaviour_logp_total
     lw_top = lw.max()
     if not np.isfinite(lw_top):  # NaN somewhere, or every weight -inf
         _name_overflow(theta, T)
-    return lw - (lw_top + np.log(np.exp(lw - lw_top).sum())), e, total
+    return lw - (lw_top + np.log(np.exp(lw - lw_top).sum())), score
 
 
 def _name_overflow(theta: np.ndarray, T: TrajectorySet) -> NoReturn:
@@ -282,15 +265,11 @@ def trajectory_utility(
     value, grad = -0.5 * l2 * theta @ theta, -l2 * theta
     if len(T) == 0:
         return float(value), grad
-    log_wbar, e, total = _utility_parts(theta, T)
+    log_wbar, score = _utility_parts(theta, T)
     wbar = np.exp(log_wbar)
     U = float(wbar @ T.returns)
-    c = wbar * (T.returns - U)
-    # Trajectories whose coefficient is below rounding of the largest add nothing measurable;
-    # zeroing them lets the gradient pass skip their decisions.
-    c[np.abs(c) < _NEGLIGIBLE / len(c) * np.abs(c).max()] = 0.0
     value = value + U
-    grad = grad + score_sum(T.features, e, total, T.actions, T.offsets, c)
+    grad = grad + weighted_row_sum(wbar * (T.returns - U), score)  # sum_j c_j S_j, in order
     return float(value), grad
 
 

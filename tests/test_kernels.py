@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from critique.kernels import row_dots, score_sum, shifted_logits, weighted_row_sum
+from critique.kernels import row_dots, trajectory_scores, weighted_row_sum
 from critique.objectives import trajectory_utility
 from tests.helpers import random_trajectories
 
@@ -39,15 +39,21 @@ def test_weighted_row_sum_names_a_shape_mismatch():
 
 def test_kernels_check_theta_offsets_and_actions():
     X, mask = np.ones((4, 3, 5)), np.ones((4, 3), bool)
+    acts, offsets = np.zeros(4, np.int64), np.array([0, 4])
     with pytest.raises(ValueError, match=r"theta has shape \(2,\); expected \(5,\)"):
         row_dots(X, np.ones(2), mask)
     with pytest.raises(ValueError, match="theta has shape"):
-        shifted_logits(X, np.ones(6), mask)
-    e, total = np.ones((4, 3)), np.full(4, 3.0)
+        trajectory_scores(X, np.ones(6), mask, acts, offsets)
     with pytest.raises(ValueError, match="offsets must rise from 0 to N = 4"):
-        score_sum(X, e, total, np.zeros(4, np.int64), np.array([0, 100]), np.ones(1))
+        trajectory_scores(X, np.ones(5), mask, acts, np.array([0, 100]))
+    with pytest.raises(ValueError, match="offsets must rise"):
+        trajectory_scores(X, np.ones(5), mask, acts, np.array([0, 3, 2, 4]))
     with pytest.raises(ValueError, match=r"actions must be in \[0, 3\)"):
-        score_sum(X, e, total, np.array([0, 1, 2, 3]), np.array([0, 4]), np.ones(1))
+        trajectory_scores(X, np.ones(5), mask, np.array([0, 1, 2, 3]), offsets)
+    with pytest.raises(ValueError, match=r"mask .* and actions .* must match X"):
+        trajectory_scores(X, np.ones(5), mask[:, :2], acts, offsets)
+    with pytest.raises(ValueError, match=r"X must be \(N, A, d\)"):
+        trajectory_scores(X[0], np.ones(5), mask, acts, offsets)
 
 
 def test_utility_is_bit_identical_across_calls():
@@ -90,42 +96,47 @@ def test_row_dots_put_minus_inf_on_masked_rows_without_reading_them():
         row_dots(X, np.ones(27), mask[:, :5])
 
 
-def test_shifted_logits_equal_numpy_and_skip_masked_features():
-    rng = np.random.default_rng(7)
-    X, theta = rng.normal(size=(30, 10, 27)), rng.normal(size=27)
-    mask = rng.random((30, 10)) < 0.7
-    mask[:, 3] = True
-    z = np.where(mask, X @ theta, -np.inf)
-    X[~mask] = np.nan  # masked features are never read
-    shifted = shifted_logits(X, theta, mask)
-    np.testing.assert_allclose(shifted[mask], (z - z.max(axis=1, keepdims=True))[mask],
-                               rtol=1e-12, atol=1e-12)
-    assert np.isneginf(shifted[~mask]).all() and (shifted.max(axis=1) == 0).all()
-    filled = shifted_logits(X, theta, mask, fill=0.0)  # the utility's choice
-    np.testing.assert_array_equal(filled[mask], shifted[mask])
-    assert (filled[~mask] == 0).all()
-    with pytest.raises(ValueError, match="mask has shape"):
-        shifted_logits(X, theta, mask[:, :5])
-    with pytest.raises(ValueError, match=r"X must be \(N, A, d\)"):
-        shifted_logits(X[0], theta, mask[0])
+def _numpy_scores(T, theta):
+    """``log p(T_j)`` and ``grad log p(T_j)`` per trajectory, by whole-array numpy."""
+    z = np.where(T.mask, T.features @ theta, -np.inf)
+    logpi = z - np.log(np.exp(z - z.max(axis=1, keepdims=True)).sum(axis=1, keepdims=True)) \
+        - z.max(axis=1, keepdims=True)
+    rows = np.arange(T.n_decisions)
+    score = T.features[rows, T.actions] - np.einsum("na,nad->nd", np.exp(logpi),
+                                                    np.where(T.mask[..., None], T.features, 0))
+    per_traj = np.zeros((len(T), T.features.shape[2]))
+    np.add.at(per_traj, T.trajectory_index, score)
+    return np.bincount(T.trajectory_index, logpi[rows, T.actions], minlength=len(T)), per_traj
 
 
-def test_score_sum_equals_per_trajectory_scores_and_skips_zero_coefficients():
+def test_trajectory_scores_equal_numpy_and_skip_masked_features():
     rng = np.random.default_rng(8)
     T = random_trajectories(rng, J=12, A=10, d=27, max_len=15)
     theta = rng.normal(size=27)
-    z = np.where(T.mask, T.features @ theta, -np.inf)
-    e = np.exp(z - z.max(axis=1, keepdims=True))
-    total = e.sum(axis=1)
-    pi = e / total[:, None]
-    rows = np.arange(T.n_decisions)
-    score = T.features[rows, T.actions] - np.einsum("na,nad->nd", pi, T.features)
-    per_traj = np.zeros((len(T), 27))
-    np.add.at(per_traj, T.trajectory_index, score)
-    c = rng.normal(size=len(T)) * (np.arange(len(T)) % 3 != 0)
+    logp, score = _numpy_scores(T, theta)
     X = T.features.copy()
-    X[np.isin(T.trajectory_index, np.flatnonzero(c == 0))] = np.nan  # never read
-    got = score_sum(X, e, total, T.actions, T.offsets, c)
-    np.testing.assert_allclose(got, c @ per_traj, rtol=1e-10, atol=1e-10)
-    with pytest.raises(ValueError, match="c has shape"):
-        score_sum(X, e, total, T.actions, T.offsets, c[:-1])
+    X[~T.mask] = np.nan  # masked features are never read
+    got_logp, got_score = trajectory_scores(X, theta, T.mask, T.actions, T.offsets)
+    np.testing.assert_allclose(got_logp, logp, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(got_score, score, rtol=1e-10, atol=1e-10)
+
+
+def test_trajectory_scores_of_one_trajectory_do_not_depend_on_the_others():
+    """Each trajectory's sums are its own (so no thread count can change them)."""
+    rng = np.random.default_rng(9)
+    T = random_trajectories(rng, J=9, A=10, d=27, max_len=20)
+    theta = rng.normal(size=27)
+    logp, score = trajectory_scores(T.features, theta, T.mask, T.actions, T.offsets)
+    for j in (0, 4, 8):
+        one = T.subset([j])
+        lp, s = trajectory_scores(one.features, theta, one.mask, one.actions, one.offsets)
+        assert lp[0] == logp[j] and np.array_equal(s[0], score[j])
+
+
+def test_trajectory_scores_of_an_overflowing_logit_are_nan_and_minus_inf_is_zero():
+    X = np.array([[[1.0], [2.0]], [[1.0], [-1.0]]])  # two decisions of one trajectory
+    mask, offsets = np.ones((2, 2), bool), np.array([0, 2])
+    lp, _ = trajectory_scores(X, np.array([1e308]), mask, np.zeros(2, np.int64), offsets)
+    assert np.isnan(lp[0])  # 2e308 overflows
+    lp, s = trajectory_scores(X, np.array([-1e308]), mask, np.array([0, 1]), offsets)
+    assert lp[0] == 0.0 and s[0, 0] == 0.0  # the other logit is -inf: pi = 1 on each taken
