@@ -15,7 +15,11 @@ visits only those where a unit is ready or a hit is due), the unit actions and
 the hits. ``compile_s`` is the first step and features call in a fresh process
 with an empty numba cache (compilation), ``cached_load_s`` the same in a second
 process that loads them from that cache; ``import_before_*`` is the import of
-``critique.battle`` before each. Run as a script to print the table::
+``critique.battle`` before each. ``import_s`` and ``first_battle_s`` are medians over
+``FRESH`` more processes on that cache: the import of numpy and ``critique.battle``
+(numba and Gymnasium are not imported by it), and that import plus the first
+``simulate`` of one battle (which imports numba and loads the compiled loops). Run as
+a script to print the table::
 
     .venv/bin/python benchmarks/bench_battle.py
 """
@@ -36,6 +40,7 @@ import critique.battle as cb
 from critique.battle import _kernels, engine
 
 BATCHES = (1, 64, 1024)
+FRESH = 5  # fresh processes for import_s and first_battle_s
 
 
 def battle_steps_per_second(batch: int, repeats: int, seed: int = 0,
@@ -115,19 +120,38 @@ print(t1 - t0, time.perf_counter() - t1)
 """
 
 
+_FIRST_BATTLE = """
+import time
+t0 = time.perf_counter()
+import numpy as np
+import critique.battle as cb
+t1 = time.perf_counter()
+cb.simulate(np.zeros(cb.N_FEATURES), "map1", episodes=1, rng=np.random.default_rng(0))
+print(t1 - t0, time.perf_counter() - t0)
+"""
+
+
+def _fresh(code: str, env: dict[str, str]) -> list[float]:
+    return [float(x) for x in subprocess.run([sys.executable, "-c", code], env=env, check=True,
+                                             capture_output=True, text=True).stdout.split()]
+
+
 def first_call_seconds() -> dict[str, float]:
     """The import of ``critique.battle``, then its first step and features: compiling (an
-    empty numba cache), then loading from that cache, each in a fresh process."""
+    empty numba cache), then loading from that cache, each in a fresh process; then
+    ``import_s`` and ``first_battle_s`` (module docstring)."""
     root = Path(__file__).resolve().parent.parent
     out = {}
     with tempfile.TemporaryDirectory() as cache:
         env = {**os.environ, "NUMBA_CACHE_DIR": cache, "PYTHONPATH": str(root)}
         for name in ("compile_s", "cached_load_s"):
-            imported, first = (float(x) for x in subprocess.run(
-                [sys.executable, "-c", _FIRST_CALL], env=env, check=True, capture_output=True,
-                text=True).stdout.split())
+            imported, first = _fresh(_FIRST_CALL, env)
             out[name] = first
             out[f"import_before_{name}"] = imported
+        _fresh(_FIRST_BATTLE, env)  # compiles what simulate adds (the policy's logits)
+        imports, battles = zip(*(_fresh(_FIRST_BATTLE, env) for _ in range(FRESH)), strict=True)
+    out["import_s"] = float(np.median(imports))
+    out["first_battle_s"] = float(np.median(battles))
     return out
 
 
@@ -135,7 +159,8 @@ def run() -> dict[str, float]:
     """All simulator figures: ``steps_per_s_batch_{1,64,1024}`` (features included),
     ``engine_only_steps_per_s_batch_1024``, ``simulate_steps_per_s_batch_256``, ``env_step_ms``,
     the work per step (``event_cycles_per_step``, ``unit_actions_per_step``,
-    ``hits_per_step``) and ``compile_s`` / ``cached_load_s``.
+    ``hits_per_step``), ``compile_s`` / ``cached_load_s``, ``import_s`` and
+    ``first_battle_s``.
     """
     threads = numba.get_num_threads()
     numba.set_num_threads(1)  # one core: the engine's parallel loop runs on one thread

@@ -27,7 +27,7 @@ from critique.report import fill_template, markdown_table  # noqa: E402
 
 __all__ = ["BATTLE_TARGETS", "render", "tables", "write_readme"]
 
-BATTLE_TARGETS = {"steps_per_s_batch_1024": 100_000, "env_step_ms": 1.0}
+BATTLE_TARGETS = {"steps_per_s_batch_1024": 100_000, "env_step_ms": 1.0, "import_s": 0.5}
 """The battle simulator's targets (at least / at most), from the foundation issue."""
 
 
@@ -90,6 +90,11 @@ def _battle(b: dict[str, Any]) -> str:
              f"{b['simulate_steps_per_s_batch_256']:,.0f}", ""),
             ("one `BattleEnv.step`", f"{b['env_step_ms']:.2f} ms",
              _verdict(b["env_step_ms"], BATTLE_TARGETS["env_step_ms"], " ms"))]
+    if "import_s" in b:  # measured since numba and Gymnasium are imported on first use
+        rows += [("`import critique.battle` (with numpy), fresh process", f"{b['import_s']:.2f} s",
+                  _verdict(b["import_s"], BATTLE_TARGETS["import_s"], " s")),
+                 ("import and the first `simulate` of one battle (cached kernels)",
+                  f"{b['first_battle_s']:.2f} s", "")]
     return markdown_table(("measurement", "measured", "target"), rows)
 
 

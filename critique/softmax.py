@@ -1,8 +1,9 @@
 """The log-linear policy's forward pass: logits, log-softmax and inverse-CDF sampling.
 
-A leaf module (numpy and numba only) shared by the learning code
-(``critique.policy``, ``critique.objectives``) and the simulator
-(``critique.battle.policies``), so that the simulator imports no learning code.
+A leaf module shared by the learning code (``critique.policy``,
+``critique.objectives``) and the simulator (``critique.battle.policies``), so that
+the simulator imports no learning code. It imports numpy; numba is imported on the
+first call of ``row_dots`` (``critique.jit``).
 
 The array convention is the policy's:
 
@@ -21,14 +22,15 @@ features of masked actions (see ``critique.kernels`` for the other passes).
 
 from __future__ import annotations
 
-import numba
 import numpy as np
+
+from critique.jit import lazy_njit
 
 __all__ = ["check_inputs", "check_temperature", "checked_logits", "inverse_cdf",
            "log_probs", "log_softmax", "logits", "masked_logits", "row_dots"]
 
 
-@numba.njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
+@lazy_njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
 def _row_dots(X, theta, mask):  # pragma: no cover - compiled
     R, d = X.shape
     z = np.empty(R)

@@ -40,7 +40,9 @@ batch of ``PARALLEL_BATCH`` (1,024) battles on, when numba has more than one
 thread (``numba.set_num_threads``, ``NUMBA_NUM_THREADS``), the battles are spread
 over them; a battle's result does not depend on which thread plays it. The first
 call in a new environment compiles the loop (tens of seconds); numba caches it on
-disk beside the module, so later processes only load it. ``tests/battle`` checks
+disk beside the module, so later processes only load it. The compiled module (and
+numba) is imported by the first :func:`order`, :func:`step` or :func:`advance`, not
+with this module. ``tests/battle`` checks
 the engine bit for bit against the whole-array numpy engine it replaces
 (``tests/battle/engine_reference.py``) and against an independent cycle-by-cycle
 reference implementation.
@@ -54,11 +56,10 @@ itself, out of range) are ignored: the unit keeps its current behaviour.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from types import ModuleType
 
-import numba
 import numpy as np
 
-from critique.battle import _kernels
 from critique.battle.maps import BattleMap
 from critique.battle.state import (
     CYCLE_LIMIT,
@@ -138,7 +139,7 @@ def order(state: BattleState, actions: np.ndarray) -> None:
             (``-1``, out of range, itself, a dead target, an ended battle) are ignored.
     """
     s = _contiguous(state)
-    _kernels.order_all(s.alive, s.target, s.mode, s.ready, s.cycle, s.done,
+    _compiled().order_all(s.alive, s.target, s.mode, s.ready, s.cycle, s.done,
                        _checked(s, actions))
 
 
@@ -157,7 +158,8 @@ def step(state: BattleState, actions: np.ndarray, *, kill_bonus: float = KILL_BO
     s = _contiguous(state)
     B = s.batch
     reward, terminated, truncated = np.empty(B), np.empty(B, bool), np.empty(B, bool)
-    kernel = _kernels.step_all_parallel if _parallel(B) else _kernels.step_all
+    kernels = _compiled()
+    kernel = kernels.step_all_parallel if _parallel(kernels, B) else kernels.step_all
     kernel(s.pos, s.hp, s.alive, s.target, s.mode, s.ready, s.hit_at, s.swing_target, s.cycle,
            s.done, s.grid, s.damage, s.hits, s.width + 2, _checked(s, actions), DECISION_CYCLES,
            s.cycle_limit, float(kill_bonus), reward, terminated, truncated, _counts(B))
@@ -173,7 +175,7 @@ def advance(state: BattleState, cycles: int) -> None:
     """
     s = _contiguous(state)
     B = s.batch
-    _kernels.step_all(s.pos, s.hp, s.alive, s.target, s.mode, s.ready, s.hit_at, s.swing_target,
+    _compiled().step_all(s.pos, s.hp, s.alive, s.target, s.mode, s.ready, s.hit_at, s.swing_target,
                       s.cycle, s.done, s.grid, s.damage, s.hits, s.width + 2,
                       np.full((B, SIDE), -1), int(cycles), NEVER, 0.0, np.empty(B),
                       np.empty(B, bool), np.empty(B, bool), _counts(B))
@@ -182,8 +184,21 @@ def advance(state: BattleState, cycles: int) -> None:
 PARALLEL_BATCH = 1024  # from this batch on, battles are spread over numba's threads
 
 
-def _parallel(batch: int) -> bool:
-    return batch >= PARALLEL_BATCH and numba.get_num_threads() > 1
+def _parallel(kernels: ModuleType, batch: int) -> bool:
+    return batch >= PARALLEL_BATCH and kernels.numba.get_num_threads() > 1
+
+
+_kernels: ModuleType | None = None
+
+
+def _compiled() -> ModuleType:
+    """``critique.battle._kernels``, imported (with numba) by the first order or step."""
+    global _kernels
+    if _kernels is None:
+        from critique.battle import _kernels as kernels
+
+        _kernels = kernels
+    return _kernels
 
 
 def _counts(batch: int) -> np.ndarray:

@@ -34,7 +34,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from critique.battle import engine
+from critique.battle import ENV_ID, engine
 from critique.battle.features import features
 from critique.battle.maps import get_map, random_map
 from critique.battle.render import rgb_frame
@@ -50,8 +50,6 @@ from critique.battle.state import (
 )
 
 __all__ = ["ENV_ID", "BattleEnv"]
-
-ENV_ID = "critique/Battle5v5-v0"
 
 
 class BattleEnv(gym.Env):

@@ -46,17 +46,19 @@ no decision (its mask row is all False). Features of masked entries are 0.
 
 The features are computed battle by battle in one compiled loop (numba), about
 four times faster than whole-array numpy; ``tests/battle/features_reference.py``
-keeps the numpy formulation and the tests check that both agree bit for bit.
+keeps the numpy formulation and the tests check that both agree bit for bit. The
+loop is compiled (or loaded from numba's cache) on the first call, not on import
+(``critique.jit``).
 """
 
 from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
 from critique.battle.state import IDLE, MAX_HP, SIDE, SWING, UNITS, BattleState
+from critique.jit import lazy_njit
 
 __all__ = ["FEATURE_NAMES", "N_FEATURES", "features"]
 
@@ -100,7 +102,7 @@ def features(state: BattleState, out: np.ndarray | None = None,
     return out, mask
 
 
-@numba.njit(cache=True, nogil=True)
+@lazy_njit(cache=True, nogil=True)
 def _fill(pos, hp, alive, target, mode, done, diag, out, mask):  # pragma: no cover - compiled
     B = hp.shape[0]
     dist = np.empty((UNITS, UNITS), dtype=np.int64)
