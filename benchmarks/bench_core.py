@@ -5,9 +5,10 @@ d = 27, about 20% of actions masked) and 115 critique states. Returns depend
 on the actions taken, so the fits have something to find.
 
 ``value_and_grad_s`` is measured at ``theta = 0``, the behaviour policy, where
-every importance weight is equal and the gradient pass reads every trajectory
-(the slowest case); ``value_and_grad_at_cold_fit_optimum_s`` where the weights
-have collapsed (effective sample size about 1), as in most of a fit's evaluations.
+every importance weight is equal; ``value_and_grad_at_cold_fit_optimum_s`` where
+the weights have collapsed (effective sample size about 1), as in most of a fit's
+evaluations. Both read the features once (``critique.kernels.trajectory_scores``),
+so they should cost the same.
 
 ``one_feature_read_s`` is the memory floor of one pass: a compiled sum of every
 feature value, which reads the 43 MB and does nothing else. ``cold_fit_read_floor_s``
