@@ -101,9 +101,11 @@ def _table1_rl_500(d: Path) -> str:
 
 def _table1_work(d: Path) -> str:
     w = _read(d, "table1_work")
-    rows = [(r.phase, r.tasks, f"{r.fits:,}") for r in w.itertuples()]
-    rows.append(("all", int(w.tasks.sum()), f"{int(w.fits.sum()):,}"))
-    return markdown_table(("phase", "tasks", "fits"), rows)
+    counts = ["fits", "practice_battles", "validation_battles", "test_battles"]
+    rows = [(r.phase, r.tasks, *(f"{getattr(r, c):,}" for c in counts)) for r in w.itertuples()]
+    rows.append(("all", int(w.tasks.sum()), *(f"{int(w[c].sum()):,}" for c in counts)))
+    return markdown_table(("phase", "tasks", "fits", "practice battles", "validation battles",
+                           "test battles"), rows)
 
 
 def _levels(table: pd.DataFrame) -> str:
@@ -123,9 +125,12 @@ def _table2_effort(d: Path) -> str:
     for tag, label in (("table2", "captive"), ("table2_not_captive", "not captive")):
         p = _read(d, f"{tag}_participants")
         for system, g in p.groupby("system", sort=False):
-            rows.append((label, system, _f(g.labels.mean()), _f(g.episodes.mean()),
-                         _f(g.stages.mean())))
-    return markdown_table(("users", "system", "labels", "practice episodes", "stages"), rows)
+            rows.append((label, system, _f(g.labels.mean()), _f(g.labels_unfitted.mean()),
+                         _f(g.stages.mean()), _f(g.minutes.mean()),
+                         _f(g.practice_battles.mean()), _f(g.validation_battles.mean())))
+    return markdown_table(("users", "system", "fitted labels", "unfitted labels",
+                           "fitted stages", "minutes", "practice battles",
+                           "validation battles"), rows)
 
 
 def _paired(frame: pd.DataFrame, keys: Sequence[str]) -> str:
