@@ -27,8 +27,11 @@ from critique.report import fill_template, markdown_table  # noqa: E402
 
 __all__ = ["BATTLE_TARGETS", "render", "tables", "write_readme"]
 
-BATTLE_TARGETS = {"steps_per_s_batch_1024": 100_000, "env_step_ms": 1.0, "import_s": 0.5}
-"""The battle simulator's targets (at least / at most), from the foundation issue."""
+BATTLE_TARGETS = {"steps_per_s_batch_1": 25_000, "steps_per_s_batch_1024": 500_000,
+                  "simulate_steps_per_s_batch_256": 3 * 57_160, "env_step_ms": 0.1,
+                  "import_s": 0.5}
+"""The battle simulator's targets (at least / at most), from the compiled-engine issue
+(``simulate`` at batch 256: three times the numpy engine's 57,160 battle-steps/s)."""
 
 
 def _verdict(value: float, target: float | None, unit: str = "", at_most: bool = True) -> str:
@@ -79,7 +82,9 @@ def _workload(core: dict[str, Any]) -> str:
 
 def _battle(b: dict[str, Any]) -> str:
     steps = "battle-steps/s"
-    rows = [(f"{steps}, batch 1", f"{b['steps_per_s_batch_1']:,.0f}", ""),
+    rows = [(f"{steps}, batch 1", f"{b['steps_per_s_batch_1']:,.0f}",
+             _verdict(b["steps_per_s_batch_1"], BATTLE_TARGETS["steps_per_s_batch_1"],
+                      at_most=False)),
             (f"{steps}, batch 64", f"{b['steps_per_s_batch_64']:,.0f}", ""),
             (f"{steps}, batch 1024", f"{b['steps_per_s_batch_1024']:,.0f}",
              _verdict(b["steps_per_s_batch_1024"], BATTLE_TARGETS["steps_per_s_batch_1024"],
@@ -87,7 +92,9 @@ def _battle(b: dict[str, Any]) -> str:
             ("engine alone (no features), batch 1024",
              f"{b['engine_only_steps_per_s_batch_1024']:,.0f}", ""),
             ("`simulate` (uniform policy, sampling, bookkeeping), batch 256",
-             f"{b['simulate_steps_per_s_batch_256']:,.0f}", ""),
+             f"{b['simulate_steps_per_s_batch_256']:,.0f}",
+             _verdict(b["simulate_steps_per_s_batch_256"],
+                      BATTLE_TARGETS["simulate_steps_per_s_batch_256"], at_most=False)),
             ("one `BattleEnv.step`", f"{b['env_step_ms']:.2f} ms",
              _verdict(b["env_step_ms"], BATTLE_TARGETS["env_step_ms"], " ms"))]
     if "import_s" in b:  # measured since numba and Gymnasium are imported on first use
@@ -148,6 +155,30 @@ def _agreement(a: dict[str, Any] | None) -> str:
                            "L-BFGS-B not converged"), rows)
 
 
+WIDGET_PARTS = (
+    ("learn_turnaround", "turnaround: the click on Learn to the new policy shown"),
+    ("practice_battles", "practice battles (10 per stage)"),
+    ("fits", "fits (11 lambdas)"),
+    ("validation_battles", "validation battles (11 x 20)"),
+    ("critique_stage", "the person's labels into `C`"),
+    ("run_stage_rest", "the rest of `run_stage`"),
+    ("next_battle", "the next battle to critique"),
+    ("drawing", "drawing the new frame and the history"),
+    ("recording", "recording the timings"),
+    ("save", "saving the session (after the policy is shown)"))
+
+
+def _widget(w: dict[str, Any] | None) -> str:
+    if not w:
+        return "(not measured: run `make bench`)"
+    target = w.get("targets", {}).get("learn_turnaround_median_s")
+    rows = [(label, f"{w[f'{key}_median_s']:.3f} s",
+             _verdict(w[f"{key}_median_s"], target, " s") if key == "learn_turnaround" else "")
+            for key, label in WIDGET_PARTS if f"{key}_median_s" in w]
+    return markdown_table(("part (median over the session's Learn clicks)", "time", "target"),
+                          rows)
+
+
 def tables(results: dict[str, Any], float32: dict[str, Any] | None = None,
            agreement: dict[str, Any] | None = None) -> dict[str, str]:
     """Every table of the README, by placeholder name."""
@@ -157,6 +188,7 @@ def tables(results: dict[str, Any], float32: dict[str, Any] | None = None,
     return {"machine": machine, "core_workload": _workload(core), "core": _core(core),
             "battle": _battle(results["bench_battle"]),
             "experiments": _experiments(results["bench_experiments"]),
+            "widget": _widget(results.get("bench_widget")),
             "float32": _float32(float32), "agreement": _agreement(agreement)}
 
 
