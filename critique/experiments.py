@@ -61,8 +61,8 @@ from critique.stats import group_means
 from critique.teach import LAMBDA_GRID, TeachingSession, TeachSettings
 
 __all__ = ["BATTLES", "LEVELS", "PERCENTS", "PRACTICE_SECONDS", "UPDATE_SECONDS",
-           "ExperimentSettings", "SessionClock", "critique_segments", "table1", "table1_findings",
-           "table2"]
+           "ExperimentSettings", "SessionClock", "critique_segments", "paper_layout", "table1",
+           "table1_findings", "table2"]
 
 PERCENTS = (25, 50, 75, 100)
 LEVELS = (-50, 0, 50, 80, 100)
@@ -259,6 +259,14 @@ def participant_task(user: str, system: str, settings: ExperimentSettings, *,
 
 # ---- the tables --------------------------------------------------------------------
 
+def paper_layout(cells: pd.DataFrame, value: str) -> pd.DataFrame:
+    """Cells ``(map, user, percent, episodes, value)`` as a Table 1 in the paper's layout:
+    rows ``(map, user, percent)`` with pure RL first on each map, columns ``|T|``."""
+    table = cells.pivot_table(index=["map", "user", "percent"], columns="episodes",
+                              values=value, sort=False)
+    return table.reindex(sorted(table.index, key=lambda k: (k[0], k[1] != "RL", k[1], k[2])))
+
+
 def table1(settings: ExperimentSettings, seed: int = 0, executor=None, cache_dir=None,
            progress: bool = True) -> dict[str, pd.DataFrame]:
     """Table 1 with simulated users.
@@ -304,9 +312,7 @@ def table1(settings: ExperimentSettings, seed: int = 0, executor=None, cache_dir
     runs = pd.concat(long_rows, ignore_index=True)[
         ["map", "user", "percent", "run", "episodes", "lambda", "fits", *BATTLES[1:], "value"]]
     cells = group_means(runs, ["map", "user", "percent", "episodes"], "value", seed)
-    table = cells.pivot_table(index=["map", "user", "percent"], columns="episodes",
-                              values="mean", sort=False)
-    table = table.reindex(sorted(table.index, key=lambda k: (k[0], k[1] != "RL", k[1], k[2])))
+    table = paper_layout(cells, "mean")
     long = pd.concat([f.assign(map=t.args[0], run=t.key[-1])
                       for t, f in zip(rl_long, long_frames, strict=True)])
     rl_long_cells = group_means(long, ["map", "episodes"], "value", seed)

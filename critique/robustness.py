@@ -48,6 +48,7 @@ from critique.experiments import (
     ExperimentSettings,
     collect_task,
     critique_segments,
+    paper_layout,
     participant_task,
     practice_task,
     table1_findings,
@@ -107,13 +108,6 @@ class RobustnessSettings:
                    experiment=replace(ExperimentSettings.quick(), stages=4))
 
 
-def _paper_layout(cells: pd.DataFrame) -> pd.DataFrame:
-    """Cells ``(map, user, percent, episodes, value)`` as a Table 1: pure RL first per map."""
-    table = cells.pivot_table(index=["map", "user", "percent"], columns="episodes",
-                              values="value", sort=False)
-    return table.reindex(sorted(table.index, key=lambda k: (k[0], k[1] != "RL", k[1], k[2])))
-
-
 def table1_robustness(settings: RobustnessSettings, seed: int = 0, executor=None,
                       cache_dir=None, progress: bool = True) -> dict[str, pd.DataFrame]:
     """Table 1's five findings and cells over ``settings.collections`` fresh collections.
@@ -166,7 +160,7 @@ def table1_robustness(settings: RobustnessSettings, seed: int = 0, executor=None
                       .groupby([*keys, "collection"], as_index=False)["value"].mean())
     checks = []
     for col, cells in per_collection.groupby("collection", sort=True):
-        table = _paper_layout(pd.concat([rl_cells, cells.drop(columns="collection")]))
+        table = paper_layout(pd.concat([rl_cells, cells.drop(columns="collection")]), "value")
         checks.append(table1_findings(table).assign(collection=col))
     per = pd.concat(checks, ignore_index=True)[["collection", "finding", "holds", "evidence"]]
     findings = []
