@@ -6,7 +6,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 KERNEL := critique
 
-.PHONY: test test-slow reproduce bench bench-full lab lock lint clean-venv
+.PHONY: test test-slow reproduce robustness bench bench-full lab lock lint clean-venv
 
 $(STAMP): requirements.lock pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -28,6 +28,10 @@ test-slow: $(STAMP)
 
 reproduce: $(STAMP)
 	$(BIN)/python -m critique.reproduce
+
+# the robustness study (notebook 08): Tables 1 and 2 over fresh draws, about 80 minutes on 2 cores
+robustness: $(STAMP)
+	$(BIN)/python -m critique.reproduce --only 08_robustness
 
 bench: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/python benchmarks/run.py

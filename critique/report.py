@@ -108,6 +108,33 @@ def _table1_work(d: Path) -> str:
                            "test battles"), rows)
 
 
+def _table1_robustness(d: Path) -> str:
+    f = _read(d, "table1_robustness_findings")
+    rows = [(i + 1, r.finding, f"{r.holds} of {r.collections}", _f(r.share, 2),
+             _ci(r.ci_low, r.ci_high, 2)) for i, r in enumerate(f.itertuples())]
+    return markdown_table(("#", "finding (the paper's)", "holds in", "share",
+                           "95% CI (Wilson)"), rows)
+
+
+def _table2_robustness(d: Path) -> str:
+    levels = _read(d, "table2_robustness_levels").set_index(["map", "system"])
+    comp = _read(d, "table2_robustness_comparison")
+    rows = []
+    for r in comp.itertuples():
+        sup, com = levels.loc[(r.map, "supervised")], levels.loc[(r.map, "combined")]
+        rows.append((r.map, f"{_f(sup['mean'], 2)} {_ci(sup.ci_low, sup.ci_high, 2)}",
+                     f"{_f(com['mean'], 2)} {_ci(com.ci_low, com.ci_high, 2)}",
+                     f"{_f(r.combined_minus_supervised, 2, True)} "
+                     f"{_ci(r.ci_low, r.ci_high, 2, True)}",
+                     f"{r.supervised_better} / {r.combined_better} / {r.ties}",
+                     f"{_f(r.share_supervised_better, 2)} "
+                     f"{_ci(r.share_low, r.share_high, 2)}"))
+    level = f"{comp.level.iloc[0]:+.0f}" if len(comp) else ""
+    return markdown_table(("map", f"supervised reaching {level}", f"combined reaching {level}",
+                           "combined - supervised", "draws: supervised better / combined "
+                           "better / same", "share supervised better"), rows)
+
+
 def _levels(table: pd.DataFrame) -> str:
     header = ["level", *(f"{m} {s}" for m, s in table.columns)]
     rows = [(level, *table.loc[level]) for level in table.index]
@@ -198,6 +225,7 @@ def _lambda_stability(d: Path) -> str:
 _TABLES: dict[str, Callable[[Path], str]] = {
     "table1": _table1, "table1_findings": _table1_findings, "table1_rl_500": _table1_rl_500,
     "table1_work": _table1_work, "table2": _table2("table2_table"),
+    "table1_robustness": _table1_robustness, "table2_robustness": _table2_robustness,
     "table2_paper": lambda d: _levels(paper.table2()),
     "table2_not_captive": _table2("table2_not_captive_table"), "table2_effort": _table2_effort,
     "user_model_variants": _user_model_variants, "misspecification": _misspecification,

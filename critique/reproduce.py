@@ -2,6 +2,8 @@
 
 Executes every ``notebooks/NN_topic.ipynb`` in place with nbclient, in full mode
 (``QUICK = False``), so the committed notebooks carry the outputs of a full run;
+the notebooks in :data:`SEPARATE` (the robustness study, about 80 minutes on 2
+cores) only with ``--only`` (``make robustness``);
 the notebooks write ``figures/`` and ``data/results/``. Then ``docs/results.md``
 (and the reference-score block of ``docs/battle.md``) is rendered from the new
 tables by :func:`critique.report.write_results_md`. Prints what it ran and how
@@ -27,6 +29,8 @@ from critique.atomic import atomic_write
 
 ROOT = Path(__file__).resolve().parent.parent
 KERNEL = "critique"
+SEPARATE = ("08_robustness",)
+"""Notebooks too long for ``make reproduce``: run by ``--only`` (``make robustness``)."""
 
 
 def inject_parameters(nb, parameters: dict) -> None:
@@ -75,8 +79,20 @@ def main(argv: list[str] | None = None) -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="run the notebooks in QUICK mode")
     parser.add_argument("--seed", type=int, default=0, help="the notebooks' SEED (default 0)")
+    parser.add_argument("--only", nargs="+", metavar="NOTEBOOK",
+                        help="run only these notebooks (names without .ipynb, e.g. "
+                             "08_robustness); by default every notebook but "
+                             + ", ".join(SEPARATE))
     args = parser.parse_args(argv)
-    notebooks = sorted((ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
+    found = sorted((ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
+    if args.only:
+        unknown = sorted(set(args.only) - {p.stem for p in found})
+        if unknown:
+            parser.error(f"--only: no notebook {', '.join(unknown)} in notebooks/ (there are "
+                         f"{', '.join(p.stem for p in found)})")
+        notebooks = [p for p in found if p.stem in args.only]
+    else:
+        notebooks = [p for p in found if p.stem not in SEPARATE]
     if not notebooks:
         print("make reproduce: there are no notebooks yet (notebooks/NN_topic.ipynb); "
               "nothing to regenerate.")

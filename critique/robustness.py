@@ -58,7 +58,8 @@ from critique.runner import Task, run_tasks, stream
 from critique.stats import group_means, paired_differences, proportion_ci
 
 __all__ = ["MAX_REPEATS", "TABLE1_KEY", "TABLE2_KEY", "RobustnessSettings",
-           "plot_finding_shares", "table1_robustness", "table2_robustness"]
+           "plot_finding_shares", "plot_level_fractions", "table1_robustness",
+           "table2_robustness"]
 
 TABLE1_KEY = stream("table1_robustness")
 """First element of every Table 1 robustness task's seed key."""
@@ -244,4 +245,27 @@ def plot_finding_shares(findings: pd.DataFrame, ax: plt.Axes | None = None) -> p
     n = int(findings["collections"].max()) if len(findings) else 0
     ax.set(xlim=(0, 1.02), xlabel=f"share of {n} collections in which the finding holds "
            "(95% Wilson interval)")
+    return ax
+
+
+def plot_level_fractions(levels: pd.DataFrame, ax: plt.Axes | None = None) -> plt.Axes:
+    """Per map, the mean fraction of participants reaching the level with each system
+    over the draws, with its 95% interval.
+
+    Args:
+        levels: ``table2_robustness(...)["levels"]``.
+        ax: where to draw.
+    """
+    ax = ax or plt.subplots(figsize=(6, 3))[1]
+    x = np.arange(len(MAPS))
+    for j, system in enumerate(SYSTEMS):
+        g = levels[levels["system"] == system].set_index("map").reindex(list(MAPS))
+        mean = g["mean"].to_numpy()
+        err = np.vstack([mean - g["ci_low"].to_numpy(), g["ci_high"].to_numpy() - mean])
+        ax.bar(x + (j - 0.5) * 0.38, mean, width=0.38, yerr=err, capsize=3, label=system,
+               color=("tab:orange", "tab:blue")[j], alpha=0.8)
+    level = float(levels["level"].iloc[0]) if len(levels) else float("nan")
+    ax.set_xticks(x, list(MAPS))
+    ax.set(ylim=(0, 1.05), ylabel=f"fraction reaching {level:+.0f}\n(mean over draws, 95% CI)")
+    ax.legend(frameon=False, fontsize=8)
     return ax

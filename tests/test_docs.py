@@ -220,3 +220,24 @@ def test_make_reproduce_injects_a_relative_out_dir_and_renders_the_results(tmp_p
     assert reproduce.main(["--quick"]) == 0
     assert calls[-1]["QUICK"] is True and calls[-1]["OUT_DIR"] == ".."
     assert (tmp_path / "docs" / "results.md").read_text() == "stale"
+
+
+def test_make_reproduce_leaves_the_separate_notebooks_to_only(tmp_path, monkeypatch, capsys):
+    """`make reproduce` skips the robustness notebook; `--only` runs just the ones named, and
+    an unknown name is an error that lists the notebooks."""
+    import critique.reproduce as reproduce
+
+    (tmp_path / "notebooks").mkdir()
+    for name in ("01_x", *reproduce.SEPARATE):
+        (tmp_path / "notebooks" / f"{name}.ipynb").write_text("{}")
+    ran = []
+    monkeypatch.setattr(reproduce, "ROOT", tmp_path)
+    monkeypatch.setattr(reproduce, "execute_notebook",
+                        lambda path, out, parameters: ran.append(path.stem) or 0.0)
+    assert reproduce.main(["--quick"]) == 0
+    assert ran == ["01_x"]
+    assert reproduce.main(["--quick", "--only", *reproduce.SEPARATE]) == 0
+    assert ran[1:] == list(reproduce.SEPARATE)
+    with pytest.raises(SystemExit):
+        reproduce.main(["--only", "09_nothing"])
+    assert "no notebook 09_nothing" in capsys.readouterr().err

@@ -108,3 +108,22 @@ def test_the_studies_are_the_same_on_one_and_two_workers(monkeypatch):
     for name in one:
         pd.testing.assert_frame_equal(one[name], two[name], obj=name)
     assert not np.isnan(one["runs"]["value"]).any()
+
+
+def test_the_plots_draw_each_share_and_fraction_with_its_interval():
+    import matplotlib
+    matplotlib.use("Agg")
+    findings = pd.DataFrame({"finding": ["a", "b"], "share": [0.2, 0.9], "ci_low": [0.1, 0.6],
+                             "ci_high": [0.5, 1.0], "collections": [10, 10]})
+    ax = robustness.plot_finding_shares(findings)
+    assert [round(p.get_width(), 6) for p in ax.patches] == [0.2, 0.9]
+    assert "10 collections" in ax.get_xlabel()
+    levels = pd.DataFrame([{"map": m, "system": s, "mean": v, "ci_low": v - 0.1,
+                            "ci_high": v + 0.1, "level": 50.0}
+                           for (m, s), v in zip([(m, s) for s in robustness.SYSTEMS
+                                                 for m in robustness.MAPS],
+                                                [0.1, 0.2, 0.3, 0.4, 0.5, 0.6])])
+    ax = robustness.plot_level_fractions(levels)
+    heights = [round(p.get_height(), 6) for p in ax.patches]
+    assert heights == [0.1, 0.2, 0.3, 0.4, 0.5, 0.6]  # supervised on each map, then combined
+    assert "+50" in ax.get_ylabel()
