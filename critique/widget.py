@@ -6,20 +6,14 @@
 
 The widget shows the battle the critique stage recorded
 (``TeachingSession.record_battle``), frame by frame (slider, step back/forward,
-play), drawn by ``critique.battle.render``: units, HP bars, every unit's target
-as an arrow; the picked unit has a gold ring, the agent's choice a black arrow,
-good marks a green ring, bad marks a red one. Beside the map: the decisions of
-the frame (the living friendly units), the picked unit's targets with a *good*
-and a *bad* button each (the rules of a mark are ``HumanCritic.mark``'s), the
-labels given to this battle with undo.
-
-The map is clickable without a browser extension: it is a CSS grid
-(``ipywidgets.GridBox``) with one cell per tile of the square view
-(``render.view_box``), the frame image spanning every cell and one transparent
-button per unit on the unit's tile. A click on a unit marks it good or bad for
-the picked decision, or picks it (*map click*: ``good``, ``bad``, ``pick``), through
-the same ``mark`` as the per-target buttons; a click on an illegal target (the
-unit itself, a dead unit) says why. *Learn* runs the rest of one loop of
+play), on a clickable map (``critique.widget_view``: the drawing, the map grid,
+the history plot). Beside the map: the decisions of the frame (the living
+friendly units), the picked unit's targets with a *good* and a *bad* button each
+(the rules of a mark are ``HumanCritic.mark``'s), the labels given to this battle
+with undo. A click on a unit on the map marks it good or bad for the picked
+decision, or picks it (*map click*: ``good``, ``bad``, ``pick``), through the same
+``mark`` as the per-target buttons; a click on an illegal target (the unit
+itself, a dead unit) says why. *Learn* runs the rest of one loop of
 Algorithm 1, ``TeachingSession.run_stage(recording)`` (the same code as the
 experiments), in a background thread, then shows the validated value, the
 chosen lambda, the history and the next battle.
@@ -33,7 +27,6 @@ so a notebook runs headless.
 from __future__ import annotations
 
 import contextlib
-import io
 import threading
 import time
 from collections.abc import Iterator
@@ -42,27 +35,24 @@ from typing import Any
 
 import ipywidgets as widgets
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
-from matplotlib.ticker import MaxNLocator
 
 from critique.battle import SimulationResult
-from critique.battle.render import draw_frame, view_box
-from critique.battle.state import MAX_HP, SIDE
+from critique.battle.state import SIDE
 from critique.human import HumanCritic, Label, decision_labels
 from critique.sessions import SessionFolder, SessionRecord
 from critique.teach import TeachingSession, TeachSettings
+from critique.widget_view import CROP as CROP  # importable from here, as before the split
+from critique.widget_view import (
+    MAP_PX,
+    MapGrid,
+    draw_history,
+    label_table,
+    stage_result,
+    status_line,
+    target_line,
+)
 
 __all__ = ["CritiqueWidget", "new_session", "resume", "teach_scripted"]
-
-MAP_PX = 416  # the map's side in pixels
-CROP = 2  # tiles shown around the living units
-
-
-def _png(fig: Figure) -> bytes:
-    buffer = io.BytesIO()
-    FigureCanvasAgg(fig).print_png(buffer, pil_kwargs={"compress_level": 1})  # fast zlib
-    return buffer.getvalue()
 
 
 class CritiqueWidget(widgets.VBox):
@@ -90,15 +80,8 @@ class CritiqueWidget(widgets.VBox):
         self._thread: threading.Thread | None = None
         self._updating, self._held = False, False
         self.status, self.message = widgets.HTML(), widgets.HTML()
-        self.frame = widgets.Image(format="png", layout={"width": "100%", "height": "100%",
-                                                         "grid_area": "1 / 1 / -1 / -1"})
-        self.map_buttons = [widgets.Button(
-            layout={"width": "100%", "height": "100%", "margin": "0", "padding": "0",
-                    "display": "none"}, style={"button_color": "transparent"})
-            for _ in range(2 * SIDE)]
-        self.map = widgets.GridBox([self.frame, *self.map_buttons], layout={
-            "width": f"{MAP_PX}px", "height": f"{MAP_PX}px", "min_width": f"{MAP_PX}px",
-            "flex": "0 0 auto", "overflow": "hidden"})  # never squeezed: the cells are tiles
+        self.map = MapGrid(self.click_map)
+        self.frame, self.map_buttons = self.map.frame, self.map.buttons
         self.caption = widgets.HTML()
         self.click_mode = widgets.ToggleButtons(
             description="map click", options=[("good", "good"), ("bad", "bad"),
@@ -129,16 +112,13 @@ class CritiqueWidget(widgets.VBox):
         self.result = widgets.HTML()
         self.history_plot = widgets.Image(format="png", layout={"width": "380px"})
         for name in ("slider", "back_button", "forward_button", "decision", "undo_button",
-                     "learn_button", "result", "frame", "message", "table", "map",
-                     "click_mode"):
+                     "learn_button", "result", "message", "table", "click_mode"):
             getattr(self, name).add_class(f"critique-{name.replace('_', '-')}")
         for k in range(2 * SIDE):
             self.good_buttons[k].add_class(f"critique-good-{k}")
             self.bad_buttons[k].add_class(f"critique-bad-{k}")
             self.good_buttons[k].on_click(lambda _b, k=k: self.mark(k, True))
             self.bad_buttons[k].on_click(lambda _b, k=k: self.mark(k, False))
-            self.map_buttons[k].add_class(f"critique-map-unit-{k}")
-            self.map_buttons[k].on_click(lambda _b, k=k: self.click_map(k))
         self.back_button.on_click(lambda _b: self._nudge(-1))
         self.forward_button.on_click(lambda _b: self._nudge(1))
         self.undo_button.on_click(lambda _b: self.undo())
@@ -319,93 +299,23 @@ class CritiqueWidget(widgets.VBox):
         legal = self.critic.legal(step, unit) if unit is not None else np.zeros(2 * SIDE, bool)
         chosen = self.critic.agent_action(step, unit) if unit is not None else None
         for k in range(2 * SIDE):
-            side = "friend" if k < SIDE else "enemy"
-            hp = int(state.hp[0, k]) if state.alive[0, k] else 0
-            text = f"unit {k} ({side}, {hp}/{MAX_HP} HP)"
-            text += " ← chosen" if k == chosen else ""
-            self.target_names[k].value = (text if legal[k] else
-                                          f"<span style='color:#999'>{text}: illegal</span>")
+            self.target_names[k].value = target_line(state, k, bool(legal[k]), chosen)
             self.good_buttons[k].button_style = "success" if marks.get(k) is True else ""
             self.bad_buttons[k].button_style = "danger" if marks.get(k) is False else ""
         if not self._held:
-            self.frame.value = self._draw(step, unit, marks, chosen)
-            self._place_map_buttons(state, step, legal)
-        rows = "".join(f"<tr><td>{lb.step}</td><td>{lb.unit}</td><td>{lb.target}</td>"
-                       f"<td>{'good' if lb.good else 'bad'}</td></tr>" for lb in self.critic.labels)
-        self.table.value = (f"<b>{self.critic.n_labels} label(s) on this battle</b>"
-                            "<table><tr><th>step</th><th>unit</th><th>target</th><th>label</th>"
-                            f"</tr>{rows}</table>")
-        s = self.session
-        best = f"{s.best_value:.0f}" if np.isfinite(s.best_value) else "none yet"
-        self.status.value = (f"<b>{s.settings.system} on {s.settings.map}</b>: stage "
-                             f"{len(s.history) + 1}; C holds {len(s.critiques)} states, "
-                             f"{s.critiques.n_labels} labels; T holds {len(s.trajectories)} "
-                             f"practice battles; best value {best}; saved in "
-                             f"<code>{self.folder.path}</code>")
-
-    def _place_map_buttons(self, state: Any, step: int, legal: np.ndarray) -> None:
-        """Put each unit's transparent button on its tile of the map's grid (hidden when
-        the unit has no tile in the view, or a living unit stands on its dead body)."""
-        x0, y0, x1, _y1 = view_box(state, CROP, square=True)
-        n = x1 - x0 + 1
-        self.map.layout.grid_template_columns = self.map.layout.grid_template_rows = (
-            f"repeat({n}, 1fr)")
-        pos, alive = state.pos[0], state.alive[0]
-        taken = {tuple(pos[k]) for k in range(2 * SIDE) if alive[k]}
-        for k, button in enumerate(self.map_buttons):
-            col, row = int(pos[k, 0]) - x0, int(pos[k, 1]) - y0
-            shown = (0 <= col < n and 0 <= row < n and pos[k, 0] >= 0
-                     and (alive[k] or tuple(pos[k]) not in taken))
-            button.layout.display = None if shown else "none"
-            if shown:
-                button.layout.grid_area = f"{row + 1} / {col + 1} / {row + 2} / {col + 2}"
-            side = "friend" if k < SIDE else "enemy"
-            button.tooltip = (f"unit {k} ({side}" + (", dead)" if not alive[k] else ")")
-                              + ("" if legal[k] else ": illegal target"))
-
-    def _draw(self, step: int, unit: int | None, marks: dict[int, bool],
-              chosen: int | None) -> bytes:
-        fig = Figure(figsize=(MAP_PX / 80, MAP_PX / 80), dpi=80)
-        ax = fig.add_axes((0.0, 0.0, 1.0, 1.0))
-        recording = self._recording()
-        draw_frame(recording, step, ax, crop=CROP, square=True, ticks=False)
-        state = recording.state(0, step)
-        pos = state.pos[0]
-        if unit is not None:
-            ax.plot(*pos[unit], marker="o", markersize=17, fillstyle="none", color="gold", mew=2.5)
-            if chosen is not None:
-                ax.annotate("", xy=tuple(pos[chosen]), xytext=tuple(pos[unit]),
-                            arrowprops={"arrowstyle": "-|>", "color": "black", "lw": 2.2,
-                                        "shrinkA": 6, "shrinkB": 6})
-        for k, good in marks.items():
-            ax.plot(*pos[k], marker="o", markersize=14, fillstyle="none", mew=2.5,
-                    color="tab:green" if good else "crimson")
-        self.caption.value = f"<b>step {step} of {self.critic.steps - 1}</b>: {ax.get_title()}"
-        ax.set_title("")
-        return _png(fig)
+            title = self.map.show(self._recording(), step, unit, marks, chosen, legal)
+            self.caption.value = f"<b>step {step} of {self.critic.steps - 1}</b>: {title}"
+        self.table.value = label_table(self.critic.labels, self.critic.n_labels)
+        self.status.value = status_line(self.session, self.folder.path)
 
     def _show_history(self, row: dict[str, Any] | None = None) -> None:
         frame = self.session.frame()
         if row is not None:
-            self.result.value = (f"<b>stage {row['stage']}</b>: validated value "
-                                 f"<b class='critique-value'>{row['value']:.1f}</b>, chosen "
-                                 f"lambda = {row['lambda']:.1f}, best so far "
-                                 f"{row['best_value']:.1f}")
+            self.result.value = stage_result(row)
         if frame.empty:
             self.result.value = "no stage learned yet: give labels, then click Learn"
             return
-        fig = Figure(figsize=(4.6, 3.0), dpi=80)
-        ax = fig.add_axes((0.16, 0.16, 0.8, 0.74))  # fixed: tight_layout costs a draw
-        ax.plot(frame["stage"], frame["value"], "o-", label="validated value")
-        ax.plot(frame["stage"], frame["best_value"], "k--", label="best so far")
-        ax.set(xlabel="stage", ylabel="battle score")
-        ax.set_xlim(0.5, len(frame) + 0.5)
-        ax.xaxis.set_major_locator(MaxNLocator(nbins=5, integer=True,
-                                                   min_n_ticks=1))
-        ax.yaxis.set_major_locator(MaxNLocator(nbins=5))
-        fig.text(0.56, 0.93, "history", ha="center", fontsize=10)  # an axes title costs a
-        ax.legend(fontsize=7, loc="lower right")  # tight bbox of the axes at every draw
-        self.history_plot.value = _png(fig)
+        self.history_plot.value = draw_history(frame)
 
 
 def new_session(path: str | Path, settings: TeachSettings | None = None, *,

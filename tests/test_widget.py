@@ -222,3 +222,49 @@ def test_resume_restores_the_undo_of_the_labels_on_screen(widget, tmp_path):
     again.learn_button.click()
     again.wait()
     assert load_session(tmp_path / "s").undo_log == []  # the next battle: nothing to undo
+
+
+def test_every_public_name_is_still_importable_from_critique_widget():
+    import critique.widget
+    from critique import widget_view
+
+    for name in (*critique.widget.__all__, "CROP", "MAP_PX"):
+        assert getattr(critique.widget, name) is not None, name
+    assert (critique.widget.CROP, critique.widget.MAP_PX) == (widget_view.CROP,
+                                                              widget_view.MAP_PX)
+
+
+def test_the_grid_is_a_grid_of_the_frame_and_one_button_per_unit():
+    from critique.widget_view import MapGrid
+
+    clicked = []
+    grid = MapGrid(clicked.append)
+    assert grid.children == (grid.frame, *grid.buttons)
+    assert "critique-map" in grid._dom_classes
+    assert "critique-frame" in grid.frame._dom_classes
+    grid.buttons[3].click()
+    grid.buttons[8].click()
+    assert clicked == [3, 8]
+    assert "critique-map-unit-8" in grid.buttons[8]._dom_classes
+
+
+def test_the_widget_shows_the_maps_frame_and_its_title(widget):
+    _pick(widget, 2, 1)
+    assert widget.frame is widget.map.frame and widget.map_buttons == widget.map.buttons
+    before = bytes(widget.frame.value)
+    widget.good_buttons[7].click()  # a green ring on unit 7
+    assert bytes(widget.frame.value) != before
+    assert widget.caption.value.startswith(f"<b>step 2 of {widget.critic.steps - 1}</b>: cycle")
+
+
+def test_the_text_of_targets_and_labels():
+    from critique.battle import MAP1, start
+    from critique.widget_view import label_table, target_line
+
+    state = start(MAP1, [np.random.default_rng(0)])
+    assert target_line(state, 6, True, 6) == "unit 6 (enemy, 60/60 HP) ← chosen"
+    assert target_line(state, 1, False, 6) == ("<span style='color:#999'>unit 1 (friend, "
+                                               "60/60 HP): illegal</span>")
+    table = label_table([Label(0, 1, 7, True), Label(3, 2, 5, False)], 2)
+    assert table.startswith("<b>2 label(s) on this battle</b>")
+    assert "<tr><td>3</td><td>2</td><td>5</td><td>bad</td></tr>" in table
