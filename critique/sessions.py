@@ -8,25 +8,31 @@ A session folder holds numbered versions and a pointer to the current one::
         session.json       settings, theta, best value, history, rng state, labels,
                            the undo log of the labels
         critiques.npz      C  (CritiqueSet.save; loads with CritiqueSet.load)
-        trajectories.npz   T  (TrajectorySet.save)
-        manifest.json      size and SHA-256 of the three files above, written last
+        trajectories-0001.npz   T in chunks (TrajectorySet.save), in order: T is
+        trajectories-0002.npz   their concatenation (no chunk while T is empty)
+        manifest.json      the files' sizes and SHA-256, the chunks' order; written last
 
 Saving writes a complete new version folder (every file through
 ``critique.atomic``, flushed to disk), then replaces ``CURRENT`` atomically, then
 removes the older versions. A crash at any moment leaves ``CURRENT`` naming a
-complete version: the set of files changes all at once or not at all. A data
-set that did not change since the last save by the same ``SessionFolder`` is
-hard-linked into the new version instead of written again (a label click does
-not rewrite 40 MB of trajectories).
+complete version: the set of files changes all at once or not at all. A file
+that did not change since the last save by the same ``SessionFolder`` is
+hard-linked into the new version instead of written again: a label click writes
+only ``session.json``, and a save after a stage writes ``C`` and one new chunk
+holding that stage's practice battles, when the new ``T`` begins with the ``T``
+saved before (``TeachingSession`` only appends to it; any other ``T`` is written
+again as one chunk).
 
-Loading reads only: it checks the pointer, the manifest and every checksum,
-and any damage raises a ``ValueError`` naming the file. One writer per folder.
+Loading reads only: it checks the pointer, the manifest and every checksum; any
+damage raises a ``ValueError`` naming the file. One writer per folder.
 
 The random state saved is the session generator's state *before* the battle on
 screen was recorded: resuming records the same battle again (``simulate`` is
 deterministic), with the labels already given to it and their undo log (the
 ``HumanCritic.undo_log`` marks), so that undo still goes back through them. Folders
-of schema version 1 (no undo log) still load: their labels cannot be undone.
+of older schema versions still load: version 2 holds ``T`` in one
+``trajectories.npz`` (the next save links it in as the first chunk), and version 1
+has, besides, no undo log (its labels cannot be undone).
 """
 
 from __future__ import annotations
@@ -51,13 +57,15 @@ from critique.usermodel import UserModel
 
 __all__ = ["SESSION_SCHEMA", "SessionFolder", "SessionRecord", "load_session", "save_session"]
 
-SESSION_SCHEMA = 2
-READABLE = (1, SESSION_SCHEMA)  # version 1 has no undo log
+SESSION_SCHEMA = 3
+READABLE = (1, 2, SESSION_SCHEMA)  # 1 has no undo log; 1 and 2 hold T in one file
 POINTER = "CURRENT"
 MANIFEST = "manifest.json"
 STATE = "session.json"
-DATA = {"critiques.npz": CritiqueSet, "trajectories.npz": TrajectorySet}
+CRITIQUES = "critiques.npz"
+WHOLE_T = "trajectories.npz"  # T in one file (schema versions 1 and 2)
 VERSION = re.compile(r"v(\d{6})")
+_Saved = tuple[Path, dict[str, Any]]  # a file written or read, and its manifest entry
 
 
 @dataclass
@@ -189,6 +197,46 @@ def _sha256(path: Path) -> str:
     return digest.hexdigest()
 
 
+def _chunk(i: int) -> str:
+    """The file name of chunk ``i`` (from 1) of ``T``."""
+    return f"trajectories-{i:04d}.npz"
+
+
+def _extends(longer: TrajectorySet, shorter: TrajectorySet) -> bool:
+    """Whether the first ``len(shorter)`` trajectories of ``longer`` are ``shorter``."""
+    k, n = len(shorter), shorter.n_decisions
+    return longer is shorter or (
+        len(longer) >= k and longer.features.shape[1:] == shorter.features.shape[1:]
+        and np.array_equal(longer.offsets[: k + 1], shorter.offsets)
+        and np.array_equal(longer.returns[:k], shorter.returns)
+        and all(np.array_equal(getattr(longer, name)[:n], getattr(shorter, name))
+                for name in ("actions", "behaviour_logp", "mask", "features")))
+
+
+def _tail(trajectories: TrajectorySet, k: int) -> TrajectorySet:
+    """The trajectories after the first ``k`` (``trajectories`` itself for ``k = 0``)."""
+    if k == 0:
+        return trajectories
+    lo = int(trajectories.offsets[k])
+    return TrajectorySet(trajectories.features[lo:], trajectories.mask[lo:],
+                         trajectories.actions[lo:], trajectories.behaviour_logp[lo:],
+                         trajectories.offsets[k:] - lo, trajectories.returns[k:])
+
+
+def _link(source: Path, target: Path) -> None:
+    """``target`` as a hard link of ``source`` (a copy where links are not supported)."""
+    try:
+        os.link(source, target)
+    except OSError:
+        shutil.copyfile(source, target)
+
+
+def _write(data: CritiqueSet | TrajectorySet, path: Path) -> dict[str, Any]:
+    """Save ``data`` to ``path``; its manifest entry."""
+    data.save(path)
+    return {"bytes": path.stat().st_size, "sha256": _sha256(path)}
+
+
 def _fsync_dir(path: Path) -> None:
     fd = os.open(path, os.O_RDONLY)
     try:
@@ -206,7 +254,8 @@ class SessionFolder:
 
     def __init__(self, path: str | os.PathLike) -> None:
         self.path = Path(path)
-        self._written: dict[str, tuple[object, Path, dict[str, Any]]] = {}
+        self._critiques: tuple[CritiqueSet, _Saved] | None = None  # the last written or read
+        self._chunks: tuple[TrajectorySet, list[_Saved]] | None = None  # T and its chunks
 
     def exists(self) -> bool:
         """Whether the folder holds a session (a ``CURRENT`` pointer)."""
@@ -225,33 +274,44 @@ class SessionFolder:
         number = int(last.group(1)) + 1 if last else 1
         new = self.path / f"v{number:06d}"
         new.mkdir()
-        files: dict[str, dict[str, Any]] = {}
         text = _state_json(record)
         write_text(new / STATE, text, fsync=True)
-        files[STATE] = {"bytes": len(text.encode()), "sha256": hashlib.sha256(
-            text.encode()).hexdigest()}
-        for name, data in (("critiques.npz", record.critiques),
-                           ("trajectories.npz", record.trajectories)):
-            old = self._written.get(name)
-            if old is not None and old[0] is data and old[1].exists():
-                try:
-                    os.link(old[1], new / name)
-                except OSError:
-                    shutil.copyfile(old[1], new / name)
-                files[name] = old[2]
-            else:
-                data.save(new / name)
-                files[name] = {"bytes": (new / name).stat().st_size,
-                               "sha256": _sha256(new / name)}
-            self._written[name] = (data, new / name, files[name])
-        manifest = {"schema_version": SESSION_SCHEMA, "files": files}
+        files = {STATE: {"bytes": len(text.encode()),
+                         "sha256": hashlib.sha256(text.encode()).hexdigest()}}
+        old = self._critiques
+        if old is not None and old[0] is record.critiques and old[1][0].exists():
+            _link(old[1][0], new / CRITIQUES)
+            files[CRITIQUES] = old[1][1]
+        else:
+            files[CRITIQUES] = _write(record.critiques, new / CRITIQUES)
+        chunks = self._save_chunks(record.trajectories, new)
+        files.update((path.name, entry) for path, entry in chunks)
+        manifest = {"schema_version": SESSION_SCHEMA, "files": files,
+                    "trajectories": [path.name for path, _ in chunks]}
         write_text(new / MANIFEST, json.dumps(manifest, indent=1) + "\n", fsync=True)
         _fsync_dir(new)
         write_text(self.path / POINTER, new.name + "\n", fsync=True)
         _fsync_dir(self.path)
+        self._critiques = (record.critiques, (new / CRITIQUES, files[CRITIQUES]))
+        self._chunks = (record.trajectories, chunks)
         for old_version in versions:
             shutil.rmtree(old_version, ignore_errors=True)
         return new
+
+    def _save_chunks(self, trajectories: TrajectorySet, new: Path) -> list[_Saved]:
+        """Link the chunks of the ``T`` saved before into ``new`` where ``trajectories``
+        begins with it, and write the trajectories after them as one new chunk."""
+        before, old = self._chunks or (trajectories.prefix(0), [])
+        if not (all(path.exists() for path, _ in old) and _extends(trajectories, before)):
+            before, old = trajectories.prefix(0), []
+        done, saved = len(before), []
+        for i, (path, entry) in enumerate(old, start=1):
+            _link(path, new / _chunk(i))
+            saved.append((new / _chunk(i), entry))
+        if len(trajectories) > done:
+            path = new / _chunk(len(old) + 1)
+            saved.append((path, _write(_tail(trajectories, done), path)))
+        return saved
 
     def load(self) -> SessionRecord:
         """Read the current version (read only).
@@ -276,9 +336,14 @@ class SessionFolder:
         try:
             manifest = json.loads(manifest_path.read_text(encoding="utf-8"))
             files = manifest["files"]
-            if manifest.get("schema_version") not in READABLE:
-                raise ValueError(f"schema version {manifest.get('schema_version')!r}")
-            if set(files) != {STATE, *DATA}:
+            schema = manifest.get("schema_version")
+            if schema not in READABLE:
+                raise ValueError(f"schema version {schema!r}")
+            chunks = manifest["trajectories"] if schema >= 3 else [WHOLE_T]
+            if schema >= 3 and not (isinstance(chunks, list) and chunks == [
+                    _chunk(i) for i in range(1, len(chunks) + 1)]):
+                raise ValueError(f"lists the chunks of T as {chunks!r}")
+            if set(files) != {STATE, CRITIQUES, *chunks}:
                 raise ValueError(f"lists {sorted(files)}")
         except FileNotFoundError as exc:
             raise ValueError(f"{manifest_path}: missing (the version {name} is incomplete)"
@@ -292,9 +357,8 @@ class SessionFolder:
             if path.stat().st_size != entry.get("bytes") or _sha256(path) != entry.get("sha256"):
                 raise ValueError(f"{path}: damaged (its size or SHA-256 differs from "
                                  f"{manifest_path})")
-        critiques = CritiqueSet.load(version / "critiques.npz")
-        trajectories = TrajectorySet.load(version / "trajectories.npz")
-        sets: dict[str, object] = {"critiques.npz": critiques, "trajectories.npz": trajectories}
+        critiques = CritiqueSet.load(version / CRITIQUES)
+        trajectories, kept = _load_chunks([version / name for name in chunks], critiques)
         state_path = version / STATE
         try:
             data = json.loads(state_path.read_text(encoding="utf-8"))
@@ -302,9 +366,28 @@ class SessionFolder:
             record.rng()
         except (ValueError, KeyError, TypeError) as exc:
             raise ValueError(f"{state_path}: damaged ({exc})") from exc
-        for fname in DATA:  # the next save links what it read
-            self._written[fname] = (sets[fname], version / fname, files[fname])
-        return record
+        self._critiques = (critiques, (version / CRITIQUES, files[CRITIQUES]))
+        self._chunks = (trajectories, [(path, files[path.name]) for path in kept])
+        return record  # the next save links what it read
+
+
+def _load_chunks(paths: list[Path], critiques: CritiqueSet
+                 ) -> tuple[TrajectorySet, list[Path]]:
+    """``T``, the concatenation of the chunks at ``paths`` (each of ``C``'s ``(A, d)``),
+    and the paths of the chunks that hold trajectories (an old empty ``T`` holds none)."""
+    shape = critiques.features.shape[1:]
+    parts, kept = [], []
+    for path in paths:
+        part = TrajectorySet.load(path)
+        if part.features.shape[1:] != shape:
+            raise ValueError(f"{path}: damaged (its trajectories have (A, d) = "
+                             f"{part.features.shape[1:]}, the critiques {shape})")
+        if len(part):
+            parts.append(part)
+            kept.append(path)
+    if len(parts) == 1:
+        return parts[0], kept
+    return (TrajectorySet.concat(parts) if parts else TrajectorySet.empty(*shape)), kept
 
 
 def save_session(path: str | os.PathLike, record: SessionRecord) -> Path:

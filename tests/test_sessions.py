@@ -1,12 +1,15 @@
 """Session folders: round trip, atomic as a set, hard links, and damage named by file."""
 
+import hashlib
 import json
 import os
+import shutil
 
 import numpy as np
 import pytest
 
 from critique.battle import simulate
+from critique.data import TrajectorySet
 from critique.human import Label
 from critique.sessions import SessionFolder, SessionRecord, load_session, save_session
 from critique.teach import TeachSettings
@@ -65,11 +68,11 @@ def test_a_new_version_replaces_the_old_and_links_unchanged_data(tmp_path, traje
     folder = SessionFolder(tmp_path / "s")
     record = _record(trajectories)
     first = folder.save(record)
-    inode = os.stat(first / "trajectories.npz").st_ino
+    inode = os.stat(first / "trajectories-0001.npz").st_ino
     record.labels = [Label(5, 2, 8, True)]
     second = folder.save(record)
     assert not first.exists() and (tmp_path / "s" / "CURRENT").read_text() == second.name + "\n"
-    assert os.stat(second / "trajectories.npz").st_ino == inode, "unchanged data is linked"
+    assert os.stat(second / "trajectories-0001.npz").st_ino == inode, "unchanged data is linked"
     assert load_session(tmp_path / "s").labels == [Label(5, 2, 8, True)]
 
 
@@ -99,12 +102,12 @@ def _damage_cases(version):
         "manifest.json": lambda: (version / "manifest.json").write_text("{"),
         "critiques.npz": lambda: (version / "critiques.npz").write_bytes(
             (version / "critiques.npz").read_bytes()[:-7] + b"garbage"),
-        "trajectories.npz": lambda: (version / "trajectories.npz").unlink(),
+        "trajectories-0001.npz": lambda: (version / "trajectories-0001.npz").unlink(),
     }
 
 
 @pytest.mark.parametrize("name", ["CURRENT", "manifest.json", "critiques.npz",
-                                  "trajectories.npz"])
+                                  "trajectories-0001.npz"])
 def test_a_damaged_folder_names_the_file_and_is_not_written(tmp_path, trajectories, name):
     version = save_session(tmp_path / "s", _record(trajectories))
     _damage_cases(version)[name]()
@@ -144,29 +147,184 @@ def test_no_session_and_an_unnamed_map_are_errors(tmp_path, trajectories):
         save_session(tmp_path / "s", record)
 
 
-def test_a_folder_of_schema_version_1_loads_without_an_undo_log(tmp_path, trajectories):
-    import hashlib
-
-    version = save_session(tmp_path / "s", _record(trajectories))
+def as_old_schema(version, schema):
+    """Rewrite the saved ``version`` (of one chunk of T, or none) as a folder of schema
+    version ``schema`` (1 or 2) wrote it: T in one ``trajectories.npz``."""
     state = json.loads((version / "session.json").read_text())
-    state["schema_version"] = 1
-    del state["undo_log"]
+    state["schema_version"] = schema
+    if schema == 1:
+        del state["undo_log"]
+    manifest = json.loads((version / "manifest.json").read_text())
+    chunks = manifest.pop("trajectories")
+    if chunks:
+        (version / "trajectories-0001.npz").rename(version / "trajectories.npz")
+        manifest["files"]["trajectories.npz"] = manifest["files"].pop("trajectories-0001.npz")
+    else:
+        empty = TrajectorySet.empty(10, 27)
+        empty.save(version / "trajectories.npz")
+        manifest["files"]["trajectories.npz"] = _entry((version / "trajectories.npz").read_bytes())
+    assert chunks in ([], ["trajectories-0001.npz"])
+    _rewrite_state(version, state, manifest, schema)
+    return state, manifest
+
+
+def _entry(data):
+    return {"bytes": len(data), "sha256": hashlib.sha256(data).hexdigest()}
+
+
+def _rewrite_state(version, state, manifest, schema):
     text = json.dumps(state).encode()
     (version / "session.json").write_bytes(text)
-    manifest = json.loads((version / "manifest.json").read_text())
-    manifest["schema_version"] = 1
-    manifest["files"]["session.json"] = {"bytes": len(text),
-                                         "sha256": hashlib.sha256(text).hexdigest()}
+    manifest["schema_version"] = schema
+    manifest["files"]["session.json"] = _entry(text)
     (version / "manifest.json").write_text(json.dumps(manifest))
+
+
+def test_a_folder_of_schema_version_1_loads_without_an_undo_log(tmp_path, trajectories):
+    version = save_session(tmp_path / "s", _record(trajectories))
+    state, manifest = as_old_schema(version, 1)
     back = load_session(tmp_path / "s")
     assert back.undo_log is None and back.labels == [Label(3, 1, 7, True), Label(4, 0, 9, False)]
     del state["labels"]
     state["schema_version"] = 2
-    text = json.dumps(state).encode()
-    (version / "session.json").write_bytes(text)
-    manifest["files"]["session.json"] = {"bytes": len(text),
-                                         "sha256": hashlib.sha256(text).hexdigest()}
-    (version / "manifest.json").write_text(json.dumps(manifest))
+    _rewrite_state(version, state, manifest, 2)
     with pytest.raises(ValueError, match=r"session.json: damaged \(missing field\(s\) "
                                          r"\['labels', 'undo_log'\]"):
+        load_session(tmp_path / "s")
+
+
+@pytest.fixture(scope="module")
+def more():
+    return simulate(np.ones(27), "map1", 1, np.random.default_rng(1)).trajectories
+
+
+def _chunks(version):
+    return json.loads((version / "manifest.json").read_text())["trajectories"]
+
+
+def test_a_save_after_a_stage_writes_only_the_new_trajectories(tmp_path, trajectories, more):
+    folder = SessionFolder(tmp_path / "s")
+    record = _record(trajectories)
+    first = folder.save(record)
+    inode = os.stat(first / "trajectories-0001.npz").st_ino
+    record.trajectories = TrajectorySet.concat([trajectories, more])  # a new T, as a stage makes
+    second = folder.save(record)
+    assert _chunks(second) == ["trajectories-0001.npz", "trajectories-0002.npz"]
+    assert os.stat(second / "trajectories-0001.npz").st_ino == inode
+    assert TrajectorySet.load(second / "trajectories-0002.npz") == more
+    assert load_session(tmp_path / "s").trajectories == record.trajectories
+    inodes = [os.stat(second / name).st_ino for name in _chunks(second)]
+    record.labels = []
+    third = folder.save(record)  # a label click: no chunk written
+    assert [os.stat(third / name).st_ino for name in _chunks(third)] == inodes
+    again = SessionFolder(tmp_path / "s")  # a resumed session links what it read
+    record = again.load()
+    record.trajectories = TrajectorySet.concat([record.trajectories, trajectories])
+    fourth = again.save(record)
+    assert [os.stat(fourth / name).st_ino for name in _chunks(fourth)][:2] == inodes
+    assert TrajectorySet.load(fourth / "trajectories-0003.npz") == trajectories
+    assert load_session(tmp_path / "s").trajectories == record.trajectories
+
+
+def test_a_t_that_does_not_begin_with_the_saved_one_is_written_again(tmp_path, trajectories,
+                                                                     more):
+    folder = SessionFolder(tmp_path / "s")
+    record = _record(trajectories)
+    folder.save(record)
+    record.trajectories = TrajectorySet.concat([more, trajectories])
+    version = folder.save(record)
+    assert _chunks(version) == ["trajectories-0001.npz"]
+    assert TrajectorySet.load(version / "trajectories-0001.npz") == record.trajectories
+    record.trajectories = trajectories.prefix(1)  # shorter
+    version = folder.save(record)
+    assert load_session(tmp_path / "s").trajectories == trajectories.prefix(1)
+
+
+def test_an_empty_t_has_no_chunk(tmp_path, trajectories):
+    folder = SessionFolder(tmp_path / "s")
+    record = _record(trajectories)
+    record.trajectories = TrajectorySet.empty(10, 27)
+    version = folder.save(record)
+    assert _chunks(version) == [] and not list(version.glob("trajectories*"))
+    back = load_session(tmp_path / "s").trajectories
+    assert len(back) == 0 and back.features.shape[1:] == (10, 27)
+    record.trajectories = trajectories
+    assert _chunks(folder.save(record)) == ["trajectories-0001.npz"]
+
+
+@pytest.mark.parametrize("empty", [False, True])
+def test_a_folder_of_schema_version_2_loads_and_saves_as_version_3(tmp_path, trajectories,
+                                                                  more, empty):
+    record = _record(trajectories)
+    if empty:
+        record.trajectories = TrajectorySet.empty(10, 27)
+    version = save_session(tmp_path / "s", record)
+    as_old_schema(version, 2)
+    folder = SessionFolder(tmp_path / "s")
+    back = folder.load()
+    assert back.trajectories == record.trajectories and back.undo_log == record.undo_log
+    inode = os.stat(version / "trajectories.npz").st_ino
+    back.trajectories = TrajectorySet.concat([back.trajectories, more])
+    new = folder.save(back)
+    assert json.loads((new / "manifest.json").read_text())["schema_version"] == 3
+    assert json.loads((new / "session.json").read_text())["schema_version"] == 3
+    assert _chunks(new) == ["trajectories-0001.npz"] + ([] if empty else ["trajectories-0002.npz"])
+    if not empty:  # the old file is the first chunk, linked
+        assert os.stat(new / "trajectories-0001.npz").st_ino == inode
+    assert load_session(tmp_path / "s").trajectories == back.trajectories
+
+
+def test_a_schema_2_session_resumes_in_the_widget_exactly(tmp_path):
+    from critique.widget import new_session, resume
+
+    small = TeachSettings(practice_episodes=2, n_eval=2, lambdas=(0.0, 0.5), fit_max_iter=20)
+    widget = new_session(tmp_path / "s", small, seed=0)
+    widget.slider.value, widget.decision.value = 1, 2
+    widget.good_buttons[8].click()
+    widget.learn_button.click()
+    widget.wait()
+    widget.slider.value, widget.decision.value = 0, 0
+    widget.good_buttons[6].click()
+    shutil.copytree(tmp_path / "s", tmp_path / "old")
+    as_old_schema(tmp_path / "old" / (tmp_path / "old" / "CURRENT").read_text().strip(), 2)
+    new, old = resume(tmp_path / "s"), resume(tmp_path / "old")
+    assert old.critic.labels == new.critic.labels == [Label(0, 0, 6, True)]
+    for w in (new, old):
+        w.learn_button.click()
+        w.wait()
+    np.testing.assert_array_equal(old.session.theta, new.session.theta)
+    untimed = [[{k: v for k, v in row.items() if k != "wall_time_s"} for row in w.session.history]
+               for w in (old, new)]
+    assert untimed[0] == untimed[1] and len(untimed[0]) == 2
+    assert load_session(tmp_path / "old").trajectories == load_session(tmp_path / "s").trajectories
+    assert len(load_session(tmp_path / "old").trajectories) == 2 * small.practice_episodes
+
+
+def test_a_missing_or_damaged_chunk_is_named(tmp_path, trajectories, more):
+    folder = SessionFolder(tmp_path / "s")
+    record = _record(trajectories)
+    folder.save(record)
+    record.trajectories = TrajectorySet.concat([trajectories, more])
+    version = folder.save(record)
+    chunk = version / "trajectories-0002.npz"
+    chunk.write_bytes(chunk.read_bytes()[:-9] + b"corrupted")
+    with pytest.raises(ValueError, match=r"trajectories-0002\.npz: damaged \(its size or SHA"):
+        load_session(tmp_path / "s")
+    chunk.unlink()
+    with pytest.raises(ValueError, match=r"trajectories-0002\.npz: missing"):
+        load_session(tmp_path / "s")
+    manifest = json.loads((version / "manifest.json").read_text())
+    manifest["trajectories"].reverse()
+    (version / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(ValueError, match=r"manifest\.json: damaged \(lists the chunks of T"):
+        load_session(tmp_path / "s")
+
+
+def test_a_chunk_of_another_shape_than_c_is_named(tmp_path, trajectories):
+    record = _record(trajectories)
+    record.critiques = random_critiques(np.random.default_rng(0), M=4, A=10, d=5)
+    record.theta = np.zeros(5)
+    save_session(tmp_path / "s", record)
+    with pytest.raises(ValueError, match=r"trajectories-0001\.npz: damaged \(its trajectories "
+                                         r"have \(A, d\) = \(10, 27\)"):
         load_session(tmp_path / "s")
