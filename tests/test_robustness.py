@@ -122,7 +122,7 @@ def test_the_plots_draw_each_share_and_fraction_with_its_interval():
                             "ci_high": v + 0.1, "level": 50.0}
                            for (m, s), v in zip([(m, s) for s in robustness.SYSTEMS
                                                  for m in robustness.MAPS],
-                                                [0.1, 0.2, 0.3, 0.4, 0.5, 0.6])])
+                                                [0.1, 0.2, 0.3, 0.4, 0.5, 0.6], strict=True)])
     ax = robustness.plot_level_fractions(levels)
     heights = [round(p.get_height(), 6) for p in ax.patches]
     assert heights == [0.1, 0.2, 0.3, 0.4, 0.5, 0.6]  # supervised on each map, then combined
