@@ -29,6 +29,8 @@ from critique.atomic import atomic_write
 
 ROOT = Path(__file__).resolve().parent.parent
 KERNEL = "critique"
+CELL_TIMEOUT = 6 * 3600
+"""Seconds one cell may run (the robustness study's Table 1 cell takes about an hour)."""
 SEPARATE = ("08_robustness",)
 """Notebooks too long for ``make reproduce``: run by ``--only`` (``make robustness``)."""
 
@@ -50,7 +52,8 @@ def inject_parameters(nb, parameters: dict) -> None:
     nb.cells.insert(tagged[0] + 1, cell)
 
 
-def execute_notebook(path: Path, out: Path, parameters: dict, timeout: int = 3600) -> float:
+def execute_notebook(path: Path, out: Path, parameters: dict, timeout: int = CELL_TIMEOUT
+                     ) -> float:
     """Execute ``path`` with ``parameters`` and write the executed notebook to ``out`` atomically.
 
     Returns:
