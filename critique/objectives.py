@@ -10,7 +10,9 @@
   importance-sampling estimate with ``w_j = p_theta(T_j) / p_theta_j(T_j)``; the
   weights are normalised in log space, so a trajectory of 10,000 decisions is fine.
   ``importance_weights`` gives ``log wbar`` and ``effective_sample_size``
-  ``1 / sum_j wbar_j^2``.
+  ``1 / sum_j wbar_j^2``. With ``utility="truncated"`` the three use truncated
+  importance sampling (Ionides 2008) instead: the estimators and their gradients are
+  described in ``critique.importance``.
 * ``combined_objective``: ``J_lambda = lambda U - (1 - lambda) L`` (Equation 1).
 
 Regularisation: every function takes ``l2 >= 0`` (default 0, off). A loss gets
@@ -42,6 +44,7 @@ import numpy as np
 
 from critique.checks import instance, nonnegative, real
 from critique.data import CritiqueSet, TrajectorySet
+from critique.importance import check_utility, estimator_log_weights, estimator_terms
 from critique.kernels import trajectory_scores, weighted_row_sum
 from critique.softmax import log_softmax, masked_logits, row_dots
 from critique.usermodel import PAPER_USER_MODEL, UserModel
@@ -190,29 +193,45 @@ def naive_loss(
     return float(value), grad - weighted_row_sum(G, critiques.features)
 
 
-def importance_weights(theta: np.ndarray, trajectories: TrajectorySet) -> np.ndarray:
+def importance_weights(
+    theta: np.ndarray, trajectories: TrajectorySet, *, utility: str = "paper"
+) -> np.ndarray:
     """Self-normalised log importance weights ``log wbar_j``, ``(J,)``.
 
     ``w_j = p_theta(T_j) / p_theta_j(T_j)``; the MDP's dynamics cancel, leaving the
     product of policy probabilities over the decisions of ``T_j``.
 
+    Args:
+        theta: ``(d,)`` parameters.
+        trajectories: practice trajectories with their behaviour log-probabilities.
+        utility: the estimator whose weights these are (``critique.importance``):
+            ``"paper"`` gives ``log wbar``, ``"truncated"`` the truncated weights.
+
     Raises:
-        ValueError: if a logit overflows, or ``log p_theta(T_j)`` is ``-inf`` in
-            every trajectory (no weight is defined), naming the trajectory,
-            decision and action.
+        TypeError: if ``utility`` is not a string.
+        ValueError: if ``utility`` is not one of ``critique.importance.UTILITIES``;
+            if a logit overflows, or ``log p_theta(T_j)`` is ``-inf`` in every
+            trajectory (no weight is defined), naming the trajectory, decision and
+            action.
     """
     T = instance("trajectories", trajectories, TrajectorySet)
+    check_utility(utility)
     theta = _theta(theta, T.features.shape[2])
-    return _utility_parts(theta, T)[0] if len(T) else np.zeros(0)
+    if not len(T):
+        return np.zeros(0)
+    return estimator_log_weights(_utility_parts(theta, T)[0], utility)
 
 
-def effective_sample_size(theta: np.ndarray, trajectories: TrajectorySet) -> float:
-    """``1 / sum_j wbar_j^2``: between 1 and ``J``; 0 for an empty set.
+def effective_sample_size(
+    theta: np.ndarray, trajectories: TrajectorySet, *, utility: str = "paper"
+) -> float:
+    """``1 / sum_j vbar_j^2`` of the weights of ``utility``: between 1 and ``J``; 0 for
+    an empty set.
 
     Raises:
-        ValueError: as :func:`importance_weights`.
+        TypeError, ValueError: as :func:`importance_weights`.
     """
-    wbar = np.exp(importance_weights(theta, trajectories))
+    wbar = np.exp(importance_weights(theta, trajectories, utility=utility))
     return float(1.0 / (wbar @ wbar)) if len(wbar) else 0.0
 
 
@@ -242,34 +261,38 @@ def _name_overflow(theta: np.ndarray, T: TrajectorySet) -> NoReturn:
 
 
 def trajectory_utility(
-    theta: np.ndarray, trajectories: TrajectorySet, *, l2: float = 0.0
+    theta: np.ndarray, trajectories: TrajectorySet, *, l2: float = 0.0,
+    utility: str = "paper",
 ) -> tuple[float, np.ndarray]:
     """Importance-sampled utility ``U(theta, T)`` and its gradient.
 
-    ``grad U = sum_j wbar_j (R_j - U) grad log p_theta(T_j)``. The effective
-    sample size of the same weights is :func:`effective_sample_size`.
+    ``grad U = sum_j wbar_j (R_j - U) grad log p_theta(T_j)`` for the paper's
+    estimator. The effective sample size of the same weights is
+    :func:`effective_sample_size` (with the same ``utility``).
 
     Args:
         theta: ``(d,)`` parameters.
         trajectories: practice trajectories with their behaviour log-probabilities.
         l2: weight of ``l2/2 ||theta||^2`` subtracted from ``U``.
+        utility: the estimator (``critique.importance.UTILITIES``): ``"paper"``
+            (self-normalised importance sampling) or ``"truncated"`` (Ionides 2008).
 
     Returns:
         ``(U, dU/dtheta)``; ``U = 0`` for an empty set.
 
     Raises:
-        ValueError: as :func:`importance_weights`.
+        TypeError, ValueError: as :func:`importance_weights`.
     """
     T = instance("trajectories", trajectories, TrajectorySet)
+    check_utility(utility)
     theta, l2 = _theta(theta, T.features.shape[2]), nonnegative("l2", l2)
     value, grad = -0.5 * l2 * theta @ theta, -l2 * theta
     if len(T) == 0:
         return float(value), grad
     log_wbar, score = _utility_parts(theta, T)
-    wbar = np.exp(log_wbar)
-    U = float(wbar @ T.returns)
+    U, c = estimator_terms(log_wbar, T.returns, utility)
     value = value + U
-    grad = grad + weighted_row_sum(wbar * (T.returns - U), score)  # sum_j c_j S_j, in order
+    grad = grad + weighted_row_sum(c, score)  # sum_j c_j S_j, in order
     return float(value), grad
 
 
@@ -281,6 +304,7 @@ def combined_objective(
     user_model: UserModel = PAPER_USER_MODEL,
     *,
     l2: float = 0.0,
+    utility: str = "paper",
 ) -> tuple[float, np.ndarray]:
     """``J_lambda = lambda U(theta, T) - (1 - lambda) L(theta, C) - l2/2 ||theta||^2``.
 
@@ -293,6 +317,7 @@ def combined_objective(
         critiques: critique data ``C`` (or ``None``).
         user_model: the user model of ``L``.
         l2: regularisation weight.
+        utility: the estimator of ``U`` (``critique.importance.UTILITIES``).
 
     Returns:
         ``(J, dJ/dtheta)``, to be maximised.
@@ -300,8 +325,10 @@ def combined_objective(
     Raises:
         TypeError: naming the argument, if ``lam`` or ``l2`` is not a number,
             ``trajectories`` not a ``TrajectorySet`` (or ``None``), ``critiques`` not a
-            ``CritiqueSet`` (or ``None``) or ``user_model`` not a ``UserModel``.
-        ValueError: if ``lam`` is outside ``[0, 1]``; as the terms' functions.
+            ``CritiqueSet`` (or ``None``), ``user_model`` not a ``UserModel`` or
+            ``utility`` not a string.
+        ValueError: if ``lam`` is outside ``[0, 1]`` or ``utility`` is not one of
+            ``critique.importance.UTILITIES``; as the terms' functions.
     """
     lam = real("lam", lam)
     if not (0.0 <= lam <= 1.0):
@@ -309,12 +336,13 @@ def combined_objective(
     instance("trajectories", trajectories, TrajectorySet, optional=True)
     instance("critiques", critiques, CritiqueSet, optional=True)
     instance("user_model", user_model, UserModel)
+    check_utility(utility)
     d = next((s.features.shape[2] for s in (trajectories, critiques) if s is not None), None)
     theta = _theta(theta, len(np.atleast_1d(theta)) if d is None else d)
     l2 = nonnegative("l2", l2)
     value, grad = -0.5 * l2 * float(theta @ theta), -l2 * theta
     if lam > 0 and trajectories is not None and len(trajectories):
-        U, gU = trajectory_utility(theta, trajectories)
+        U, gU = trajectory_utility(theta, trajectories, utility=utility)
         value, grad = value + lam * U, grad + lam * gU
     if lam < 1 and critiques is not None and len(critiques):
         L, gL = expected_all_loss(theta, critiques, user_model)

@@ -1,7 +1,8 @@
 """Optimisers for the objectives.
 
 * ``fit`` maximises ``J_lambda`` (``critique.objectives.combined_objective``) with
-  scipy's L-BFGS-B and the analytic gradient, from a warm start.
+  scipy's L-BFGS-B and the analytic gradient, from a warm start; ``utility`` picks
+  the estimator of ``U`` (``critique.importance``; the paper's by default).
 * ``fit_ccp`` minimises the critique loss ``L`` alone by the convex-concave
   procedure. Per state, ``L_i = logsumexp_a(z_ia) - logsumexp_a(z_ia + log q_ia)``
   with ``z = f . theta``: a convex function minus a convex function. Each step
@@ -21,6 +22,7 @@ import scipy.optimize
 
 from critique.checks import instance, nonnegative, positive_int
 from critique.data import CritiqueSet, TrajectorySet
+from critique.importance import check_utility
 from critique.objectives import combined_objective, expected_all_loss, naive_loss
 from critique.softmax import log_softmax, masked_logits
 from critique.threads import one_blas_thread
@@ -79,6 +81,7 @@ def fit(
     max_iter: int = 200,
     ftol: float = 1e-10,
     gtol: float = 1e-6,
+    utility: str = "paper",
 ) -> FitResult:
     """``argmax_theta J_lambda(theta, C, T)`` by L-BFGS-B (line 8 of Algorithm 1).
 
@@ -92,6 +95,8 @@ def fit(
         max_iter: iteration limit of L-BFGS-B.
         ftol: stop when the relative decrease of ``-J`` falls below this.
         gtol: stop when the largest gradient component falls below this.
+        utility: the estimator of ``U``, one of ``critique.importance.UTILITIES``
+            (``"paper"``, the default, or ``"truncated"``).
 
     Returns:
         A ``FitResult`` with ``value = J_lambda(theta)``.
@@ -99,14 +104,17 @@ def fit(
     Raises:
         TypeError: if ``max_iter`` is not an integer or ``ftol``/``gtol`` not a
             number; as :func:`critique.objectives.combined_objective` for the others.
-        ValueError: if ``max_iter < 1`` or ``ftol``/``gtol`` is negative or not finite.
+        ValueError: if ``max_iter < 1`` or ``ftol``/``gtol`` is negative or not finite,
+            or ``utility`` is not one of ``critique.importance.UTILITIES``.
     """
     _check_stopping(max_iter, ftol, gtol)
+    check_utility(utility)
     d = _n_features(theta0, trajectories, critiques)
     x0 = _start(theta0, d)
 
     def negative(theta: np.ndarray) -> tuple[float, np.ndarray]:
-        value, grad = combined_objective(theta, lam, trajectories, critiques, user_model, l2=l2)
+        value, grad = combined_objective(theta, lam, trajectories, critiques, user_model, l2=l2,
+                                         utility=utility)
         return -value, -grad
 
     res = _lbfgs(negative, x0, max_iter, ftol, gtol)

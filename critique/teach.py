@@ -46,6 +46,7 @@ import pandas as pd
 
 from critique.battle import N_FEATURES, SimulationResult, evaluate_policies, simulate
 from critique.data import CritiqueSet, TrajectorySet
+from critique.importance import check_utility
 from critique.objectives import expected_all_loss
 from critique.optimize import fit
 from critique.usermodel import PAPER_USER_MODEL, UserModel
@@ -113,10 +114,15 @@ class TeachSettings:
     fit_ftol: float = 1e-7
     """Relative decrease of ``-J`` at which a fit stops. 1e-7 changes ``J`` by about 1e-3
     against 1e-10 and needs half the evaluations (measured on 60 battles of User 2)."""
+    utility: str = "paper"
+    """The estimator of the practice utility ``U`` (``critique.importance.UTILITIES``):
+    ``"paper"``, self-normalised importance sampling as in the paper, or
+    ``"truncated"``, truncated importance sampling (Ionides 2008)."""
 
     def __post_init__(self) -> None:
         if self.system not in SYSTEMS:
             raise ValueError(f"system must be one of {SYSTEMS}; got {self.system!r}")
+        check_utility(self.utility, "utility")
         if not 0.0 <= self.explore_prob <= 1.0:
             raise ValueError(f"explore_prob must be in [0, 1]; got {self.explore_prob}")
         low, high = self.explore_divisor
@@ -255,7 +261,7 @@ class TeachingSession:
         start = self.theta
         for lam in grid:  # continuation: each fit starts where the previous lambda's ended
             res = fit(lam, self.trajectories, self.critiques, s.user_model, theta0=start,
-                      l2=s.l2, max_iter=s.fit_max_iter, ftol=s.fit_ftol)
+                      l2=s.l2, max_iter=s.fit_max_iter, ftol=s.fit_ftol, utility=s.utility)
             start = res.theta
             thetas.append(res.theta)
             iterations.append(res.iterations)

@@ -1,0 +1,135 @@
+"""The utility estimators of ``critique.importance``: values, exact gradients, names."""
+
+import numpy as np
+import pytest
+
+from critique import UserModel
+from critique.importance import UTILITIES, check_utility
+from critique.kernels import trajectory_scores, weighted_row_sum
+from critique.objectives import (
+    combined_objective,
+    effective_sample_size,
+    importance_weights,
+    trajectory_utility,
+)
+from critique.policy import log_probs
+from tests.helpers import check_gradient, random_critiques, random_trajectories
+
+
+def _raw_log_weights(theta, T):
+    """``log w_j = log p_theta(T_j) - log p_theta_j(T_j)``, straight from the policy."""
+    lp = log_probs(theta, T.features, T.mask)[np.arange(T.n_decisions), T.actions]
+    return np.add.reduceat(lp - T.behaviour_logp, T.offsets[:-1])
+
+
+def _off_policy(rng, J=20):
+    """Trajectories and a ``theta`` far enough from their behaviour that some of the
+    ``J`` normalised weights exceed ``J^-1/2`` (the truncation is active), none of
+    them near it (no kink within a finite-difference step)."""
+    for _ in range(100):
+        T = random_trajectories(rng, J=J, behaviour=rng.normal(size=5) * 0.5)
+        theta = rng.normal(size=5)
+        wbar = np.exp(importance_weights(theta, T))
+        gap = np.abs(np.log(wbar) + 0.5 * np.log(J)).min()
+        if 1 <= (wbar > J ** -0.5).sum() < J and gap > 1e-3:
+            return T, theta
+    raise AssertionError("no instance with active truncation")
+
+
+def test_truncated_weights_are_ionides_raw_weights_truncated_at_mean_sqrt_j(rng):
+    T, theta = _off_policy(rng)
+    w = np.exp(_raw_log_weights(theta, T))
+    J = len(T)
+    v = np.minimum(w, w.mean() * np.sqrt(J))
+    assert (v < w).any()  # the truncation is active
+    np.testing.assert_allclose(np.exp(importance_weights(theta, T, utility="truncated")),
+                               v / v.sum(), rtol=1e-10)
+    value, _ = trajectory_utility(theta, T, utility="truncated")
+    np.testing.assert_allclose(value, v @ T.returns / v.sum(), rtol=1e-10)
+    np.testing.assert_allclose(effective_sample_size(theta, T, utility="truncated"),
+                               v.sum() ** 2 / (v @ v), rtol=1e-10)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_truncated_gradient_is_exact_where_the_truncation_is_active(seed):
+    T, theta = _off_policy(np.random.default_rng(seed))
+    check_gradient(lambda t: trajectory_utility(t, T, utility="truncated"), theta)
+    check_gradient(lambda t: trajectory_utility(t, T, l2=0.2, utility="truncated"), theta)
+    C = random_critiques(np.random.default_rng(seed))
+    for lam in (0.3, 1.0):
+        check_gradient(lambda t, lam=lam: combined_objective(
+            t, lam, T, C, UserModel(0.1, 0.2, 0.3), l2=0.1, utility="truncated"), theta)
+
+
+def test_the_gradient_differentiates_through_the_truncation_level(rng):
+    # Holding the raw level tau = mean(w) sqrt(J) fixed gives another vector, which
+    # central differences of the value reject.
+    T, theta = _off_policy(rng)
+    _, grad = trajectory_utility(theta, T, utility="truncated")
+    logw = _raw_log_weights(theta, T)
+    w = np.exp(logw - logw.max())
+    tau = w.mean() * np.sqrt(len(T))
+    v = np.minimum(w, tau)
+    U = v @ T.returns / v.sum()
+    _, score = trajectory_scores(T.features, theta, T.mask, T.actions, T.offsets)
+    held = weighted_row_sum(np.where(w < tau, w * (T.returns - U), 0.0) / v.sum(), score)
+    h = 1e-6
+    numeric = np.array([(trajectory_utility(theta + h * e, T, utility="truncated")[0]
+                         - trajectory_utility(theta - h * e, T, utility="truncated")[0]) / (2 * h)
+                        for e in np.eye(5)])
+    np.testing.assert_allclose(grad, numeric, rtol=1e-5, atol=1e-6)
+    assert np.abs(held - numeric).max() > 1e-2 * np.abs(numeric).max()
+
+
+def test_the_paper_estimator_is_unchanged_bit_for_bit(rng):
+    # The formula of the paper's estimator as it was computed before the estimators
+    # were added: U = wbar . R, grad = sum_j wbar_j (R_j - U) S_j.
+    T, theta = _off_policy(rng)
+    log_wbar = importance_weights(theta, T)
+    _, score = trajectory_scores(T.features, theta, T.mask, T.actions, T.offsets)
+    wbar = np.exp(log_wbar)
+    U = float(wbar @ T.returns)
+    grad = -0.1 * theta + weighted_row_sum(wbar * (T.returns - U), score)
+    for value, g in (trajectory_utility(theta, T, l2=0.1),
+                     trajectory_utility(theta, T, l2=0.1, utility="paper")):
+        assert value == float(-0.05 * theta @ theta + U)
+        np.testing.assert_array_equal(g, grad)
+    assert effective_sample_size(theta, T) == 1.0 / (wbar @ wbar)
+
+
+def test_truncation_never_lowers_the_effective_sample_size(rng):
+    for _ in range(20):
+        T = random_trajectories(rng, J=30, behaviour=rng.normal(size=5))
+        theta = rng.normal(size=5) * 2
+        paper = effective_sample_size(theta, T)
+        truncated = effective_sample_size(theta, T, utility="truncated")
+        assert paper <= truncated * (1 + 1e-12) and truncated <= len(T) * (1 + 1e-12)
+
+
+def test_without_active_truncation_the_estimators_agree(rng):
+    theta = rng.normal(size=5)
+    T = random_trajectories(rng, J=20, behaviour=theta)  # on policy: every wbar_j = 1/J
+    value, grad = trajectory_utility(theta, T, utility="truncated")
+    np.testing.assert_allclose(value, T.returns.mean(), rtol=1e-12)
+    np.testing.assert_allclose(grad, trajectory_utility(theta, T)[1], rtol=1e-9, atol=1e-12)
+    one = T.prefix(1)  # J = 1: the level is 1, nothing is truncated
+    assert trajectory_utility(theta, one, utility="truncated")[0] == one.returns[0]
+    assert trajectory_utility(theta, T.prefix(0), utility="truncated")[0] == 0.0
+    assert effective_sample_size(theta, T.prefix(0), utility="truncated") == 0.0
+
+
+def test_an_unknown_utility_lists_the_choices(rng):
+    T, theta = random_trajectories(rng), np.zeros(5)
+    assert UTILITIES == ("paper", "truncated")
+    calls = [lambda u: trajectory_utility(theta, T, utility=u),
+             lambda u: importance_weights(theta, T, utility=u),
+             lambda u: effective_sample_size(theta, T, utility=u),
+             lambda u: combined_objective(theta, 0.5, T, None, utility=u),
+             lambda u: combined_objective(theta, 0.0, None, None, utility=u),
+             check_utility]
+    for call in calls:
+        with pytest.raises(ValueError, match=r"utility must be one of \('paper', 'truncated'\); "
+                                             r"got 'pdis'"):
+            call("pdis")
+        with pytest.raises(TypeError, match=r"utility must be a str.*got NoneType"):
+            call(None)
