@@ -19,6 +19,20 @@ with ``utility="paper"``). The names, for ``TeachSettings(utility=...)``,
   multiple of the mean weight, so the estimate does not depend on the scale of the
   weights; in terms of the normalised weights, ``v_j ∝ min(wbar_j, J^-1/2)``, which
   is how it is computed (in log space, so a weight of ``exp(-2000)`` is fine).
+* ``"pois"``: the paper's estimate minus a penalty on the variance of the weights,
+  the self-normalised surrogate of POIS (Metelli, Papini, Faccio and Restelli 2018,
+  "Policy optimization via importance sampling", NeurIPS):
+  ``U = sum_j wbar_j R_j - POIS_LAMBDA ||R||_inf sqrt(d2 / J)``, where ``d2`` is the
+  exponentiated 2-Renyi divergence between the target and the behaviour
+  distributions of trajectories. Its estimate here is ``d2 / J = 1 / ESS =
+  sum_j wbar_j^2`` (Kong's effective sample size, which POIS relates to ``d2`` by
+  ``ESS = J / d2``), so the penalty is ``POIS_LAMBDA ||R||_inf / sqrt(ESS)``: from
+  ``POIS_LAMBDA ||R||_inf / sqrt(J)`` on the behaviour policy to
+  ``POIS_LAMBDA ||R||_inf`` when one trajectory takes all the weight. It is a
+  lower confidence bound on the utility rather than an estimate of it (POIS's
+  ``lambda = sqrt((1 - delta) / delta)``; ``POIS_LAMBDA = 1`` is ``delta = 1/2``);
+  ``||R||_inf = max_j |R_j|`` does not depend on ``theta``. Its weights, and their
+  effective sample size, are the paper's.
 
 The gradient differentiates through the truncation level. ``tau`` depends on
 ``theta`` through the mean weight; written with the normalised weights the level is
@@ -31,6 +45,9 @@ truncated ones, ``S_j = grad log p_theta(T_j)`` and ``Sbar = sum_k wbar_k S_k``:
 raw level ``tau`` fixed instead would give a different vector, which is not the
 gradient of the value returned (``tests/test_importance.py`` checks both against
 finite differences at a point where the truncation is active).
+
+The gradient of ``"pois"``'s penalty follows from
+``d sum_k wbar_k^2 = 2 sum_j (wbar_j^2 - wbar_j sum_k wbar_k^2) S_j``.
 
 At least one trajectory is never truncated (the ``wbar_j`` sum to 1, so not all of
 them exceed ``J^-1/2``), and with no truncation active the estimate is the paper's.
@@ -46,10 +63,13 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["UTILITIES", "check_utility", "estimator_log_weights", "estimator_terms"]
+__all__ = ["POIS_LAMBDA", "UTILITIES", "check_utility", "estimator_log_weights", "estimator_terms"]
 
-UTILITIES: tuple[str, ...] = ("paper", "truncated")
+UTILITIES: tuple[str, ...] = ("paper", "truncated", "pois")
 """The utility estimators, by name; ``"paper"`` is the default everywhere."""
+
+POIS_LAMBDA = 1.0
+"""The weight of ``"pois"``'s penalty ``||R||_inf / sqrt(ESS)`` (``delta = 1/2``)."""
 
 
 def check_utility(utility: object, name: str = "utility") -> str:
@@ -85,9 +105,9 @@ def estimator_log_weights(log_wbar: np.ndarray, utility: str) -> np.ndarray:
     Raises:
         TypeError, ValueError: as :func:`check_utility`.
     """
-    if check_utility(utility) == "paper":
-        return log_wbar
-    return _log_truncated(log_wbar)[0]
+    if check_utility(utility) == "truncated":
+        return _log_truncated(log_wbar)[0]
+    return log_wbar  # "paper" and "pois" weight by wbar
 
 
 def estimator_terms(
@@ -110,6 +130,12 @@ def estimator_terms(
     if check_utility(utility) == "paper":
         U = float(wbar @ returns)
         return U, wbar * (returns - U)
+    if utility == "pois":
+        U = float(wbar @ returns)
+        q = float(wbar @ wbar)  # 1 / ESS
+        scale = POIS_LAMBDA * float(np.abs(returns).max())
+        c = wbar * (returns - U) - scale * (wbar * wbar - q * wbar) / np.sqrt(q)
+        return U - scale * np.sqrt(q), c
     log_vbar, truncated = _log_truncated(log_wbar)
     vbar = np.exp(log_vbar)
     U = float(vbar @ returns)

@@ -11,8 +11,9 @@
   weights are normalised in log space, so a trajectory of 10,000 decisions is fine.
   ``importance_weights`` gives ``log wbar`` and ``effective_sample_size``
   ``1 / sum_j wbar_j^2``. With ``utility="truncated"`` the three use truncated
-  importance sampling (Ionides 2008) instead: the estimators and their gradients are
-  described in ``critique.importance``.
+  importance sampling (Ionides 2008) instead, and with ``utility="pois"`` the
+  utility is POIS's penalised bound (Metelli et al. 2018): the estimators and their
+  gradients are described in ``critique.importance``.
 * ``combined_objective``: ``J_lambda = lambda U - (1 - lambda) L`` (Equation 1).
 
 Regularisation: every function takes ``l2 >= 0`` (default 0, off). A loss gets
@@ -205,7 +206,8 @@ def importance_weights(
         theta: ``(d,)`` parameters.
         trajectories: practice trajectories with their behaviour log-probabilities.
         utility: the estimator whose weights these are (``critique.importance``):
-            ``"paper"`` gives ``log wbar``, ``"truncated"`` the truncated weights.
+            ``"paper"`` and ``"pois"`` give ``log wbar``, ``"truncated"`` the
+            truncated weights.
 
     Raises:
         TypeError: if ``utility`` is not a string.
@@ -275,7 +277,8 @@ def trajectory_utility(
         trajectories: practice trajectories with their behaviour log-probabilities.
         l2: weight of ``l2/2 ||theta||^2`` subtracted from ``U``.
         utility: the estimator (``critique.importance.UTILITIES``): ``"paper"``
-            (self-normalised importance sampling) or ``"truncated"`` (Ionides 2008).
+            (self-normalised importance sampling), ``"truncated"`` (Ionides 2008) or
+            ``"pois"`` (the bound of Metelli et al. 2018).
 
     Returns:
         ``(U, dU/dtheta)``; ``U = 0`` for an empty set.

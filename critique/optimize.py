@@ -96,7 +96,7 @@ def fit(
         ftol: stop when the relative decrease of ``-J`` falls below this.
         gtol: stop when the largest gradient component falls below this.
         utility: the estimator of ``U``, one of ``critique.importance.UTILITIES``
-            (``"paper"``, the default, or ``"truncated"``).
+            (``"paper"``, the default, ``"truncated"`` or ``"pois"``).
 
     Returns:
         A ``FitResult`` with ``value = J_lambda(theta)``.

@@ -117,7 +117,8 @@ class TeachSettings:
     utility: str = "paper"
     """The estimator of the practice utility ``U`` (``critique.importance.UTILITIES``):
     ``"paper"``, self-normalised importance sampling as in the paper, or
-    ``"truncated"``, truncated importance sampling (Ionides 2008)."""
+    ``"truncated"``, truncated importance sampling (Ionides 2008), or ``"pois"``, the
+    penalised bound of POIS (Metelli et al. 2018)."""
 
     def __post_init__(self) -> None:
         if self.system not in SYSTEMS:

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from critique import UserModel
-from critique.importance import UTILITIES, check_utility
+from critique.importance import POIS_LAMBDA, UTILITIES, check_utility
 from critique.kernels import trajectory_scores, weighted_row_sum
 from critique.objectives import (
     combined_objective,
@@ -14,6 +14,8 @@ from critique.objectives import (
 )
 from critique.policy import log_probs
 from tests.helpers import check_gradient, random_critiques, random_trajectories
+
+CHOICES = r"utility must be one of \('paper', 'truncated', 'pois'\)"
 
 
 def _raw_log_weights(theta, T):
@@ -120,7 +122,7 @@ def test_without_active_truncation_the_estimators_agree(rng):
 
 def test_an_unknown_utility_lists_the_choices(rng):
     T, theta = random_trajectories(rng), np.zeros(5)
-    assert UTILITIES == ("paper", "truncated")
+    assert UTILITIES == ("paper", "truncated", "pois")
     calls = [lambda u: trajectory_utility(theta, T, utility=u),
              lambda u: importance_weights(theta, T, utility=u),
              lambda u: effective_sample_size(theta, T, utility=u),
@@ -128,8 +130,40 @@ def test_an_unknown_utility_lists_the_choices(rng):
              lambda u: combined_objective(theta, 0.0, None, None, utility=u),
              check_utility]
     for call in calls:
-        with pytest.raises(ValueError, match=r"utility must be one of \('paper', 'truncated'\); "
+        with pytest.raises(ValueError, match=CHOICES + r"; "
                                              r"got 'pdis'"):
             call("pdis")
         with pytest.raises(TypeError, match=r"utility must be a str.*got NoneType"):
             call(None)
+
+
+def test_pois_is_the_paper_estimate_minus_the_renyi_penalty(rng):
+    T, theta = _off_policy(rng)
+    log_wbar = importance_weights(theta, T)
+    wbar = np.exp(log_wbar)
+    bound = wbar @ T.returns - POIS_LAMBDA * np.abs(T.returns).max() * np.sqrt(wbar @ wbar)
+    value, _ = trajectory_utility(theta, T, utility="pois")
+    np.testing.assert_allclose(value, bound, rtol=1e-12)
+    np.testing.assert_array_equal(importance_weights(theta, T, utility="pois"), log_wbar)
+    ess = effective_sample_size(theta, T)
+    assert effective_sample_size(theta, T, utility="pois") == ess
+    np.testing.assert_allclose(trajectory_utility(theta, T)[0] - value,
+                               POIS_LAMBDA * np.abs(T.returns).max() / np.sqrt(ess), rtol=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_pois_gradient_is_exact(seed):
+    T, theta = _off_policy(np.random.default_rng(seed))
+    check_gradient(lambda t: trajectory_utility(t, T, utility="pois"), theta)
+    check_gradient(lambda t: trajectory_utility(t, T, l2=0.2, utility="pois"), theta)
+    C = random_critiques(np.random.default_rng(seed))
+    check_gradient(lambda t: combined_objective(t, 0.6, T, C, UserModel(0.1, 0.2, 0.3),
+                                                utility="pois"), theta)
+
+
+def test_pois_keeps_more_effective_samples_at_its_optimum(rng):
+    from critique import fit
+
+    T = random_trajectories(rng, J=30, behaviour=np.zeros(5))
+    paper, pois = (fit(1.0, T, None, l2=1e-3, utility=u).theta for u in ("paper", "pois"))
+    assert effective_sample_size(pois, T) > effective_sample_size(paper, T) + 1.0

@@ -8,12 +8,15 @@ import numpy as np
 import pytest
 
 from critique import fit
+from critique.importance import UTILITIES
 from critique.objectives import combined_objective
 from critique.sessions import SessionRecord, load_session, save_session
 from critique.teach import TeachingSession, TeachSettings
 from tests.helpers import random_trajectories
 
 TINY = dict(practice_episodes=4, n_eval=2, fit_max_iter=15)
+
+CHOICES = r"utility must be one of \('paper', 'truncated', 'pois'\)"
 
 
 def test_fit_maximises_the_chosen_estimator(rng):
@@ -28,21 +31,21 @@ def test_fit_maximises_the_chosen_estimator(rng):
         # its optimum need not be a stationary point)
         assert value > combined_objective(np.zeros(5), 1.0, T, None, utility=utility)[0]
     np.testing.assert_array_equal(fit(1.0, T, None, l2=0.01, utility="paper").theta, paper.theta)
-    with pytest.raises(ValueError, match=r"utility must be one of \('paper', 'truncated'\)"):
+    with pytest.raises(ValueError, match=CHOICES):
         fit(1.0, T, None, utility="per_decision")
 
 
 def test_teach_settings_check_the_utility_name():
     assert TeachSettings().utility == "paper"
     assert TeachSettings(utility="truncated").utility == "truncated"
-    with pytest.raises(ValueError, match=r"utility must be one of \('paper', 'truncated'\); "
+    with pytest.raises(ValueError, match=CHOICES + r"; "
                                          r"got 'Truncated'"):
         TeachSettings(utility="Truncated")
     with pytest.raises(TypeError, match="utility must be a str"):
         TeachSettings(utility=1)  # type: ignore[arg-type]
 
 
-@pytest.mark.parametrize("utility", ["paper", "truncated"])
+@pytest.mark.parametrize("utility", UTILITIES)
 def test_select_fits_with_the_sessions_utility(utility):
     session = TeachingSession(TeachSettings(system="rl", utility=utility, **TINY), None,
                               rng=np.random.default_rng(3))
@@ -50,8 +53,8 @@ def test_select_fits_with_the_sessions_utility(utility):
     s, start = session.settings, session.theta.copy()
     expect = {u: fit(1.0, session.trajectories, None, s.user_model, theta0=start, l2=s.l2,
                      max_iter=s.fit_max_iter, ftol=s.fit_ftol, utility=u).theta
-              for u in ("paper", "truncated")}
-    assert not np.array_equal(expect["paper"], expect["truncated"])
+              for u in UTILITIES}
+    assert len({e.tobytes() for e in expect.values()}) == len(UTILITIES)
     session.select()
     np.testing.assert_array_equal(session.theta, expect[utility])
 
