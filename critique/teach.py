@@ -116,9 +116,9 @@ class TeachSettings:
     against 1e-10 and needs half the evaluations (measured on 60 battles of User 2)."""
     utility: str = "paper"
     """The estimator of the practice utility ``U`` (``critique.importance.UTILITIES``):
-    ``"paper"``, self-normalised importance sampling as in the paper, or
-    ``"truncated"``, truncated importance sampling (Ionides 2008), or ``"pois"``, the
-    penalised bound of POIS (Metelli et al. 2018)."""
+    ``"paper"`` (self-normalised importance sampling, as in the paper), ``"truncated"``
+    (truncated importance sampling, Ionides 2008) or ``"pois"`` (the penalised bound of
+    POIS, Metelli et al. 2018)."""
 
     def __post_init__(self) -> None:
         if self.system not in SYSTEMS:
