@@ -50,10 +50,12 @@ from critique.objectives import expected_all_loss
 from critique.optimize import fit
 from critique.usermodel import PAPER_USER_MODEL, UserModel
 
-__all__ = ["LAMBDA_GRID", "SYSTEMS", "Critic", "TeachSettings", "TeachingSession", "system_grid"]
+__all__ = ["LAMBDA_GRID", "SELECTIONS", "SYSTEMS", "Critic", "TeachSettings", "TeachingSession",
+           "system_grid"]
 
 LAMBDA_GRID: tuple[float, ...] = tuple(round(float(x), 10) for x in np.linspace(0.0, 1.0, 11))
 SYSTEMS = ("combined", "supervised", "rl")
+SELECTIONS = ("best", "stable")
 N_ACTIONS = 10
 BATTLE_COUNTERS = ("critique_battles", "practice_battles", "validation_battles")
 
@@ -113,6 +115,17 @@ class TeachSettings:
     fit_ftol: float = 1e-7
     """Relative decrease of ``-J`` at which a fit stops. 1e-7 changes ``J`` by about 1e-3
     against 1e-10 and needs half the evaluations (measured on 60 battles of User 2)."""
+    selection: str = "best"
+    """How line 11 picks the new policy among the validated candidates: ``"best"`` (the
+    paper) takes the best validated; ``"stable"`` first keeps the candidates whose critique
+    loss (``TeachingSession.critique_loss``) is at most ``stable_tolerance`` above the
+    current policy's, then takes the best validated of them, and keeps the current policy
+    when none qualifies (that stage's history row has ``lambda`` and ``value`` nan, and no
+    candidate is ``chosen``). Without critiques every candidate qualifies."""
+    stable_tolerance: float = 0.01
+    """``"stable"``: how far (mean expected-ALL loss per critiqued state, nats) a candidate's
+    critique loss may rise above the current policy's. 0.01 is a few percent of a typical
+    per-state loss (between 0 and ``log 2`` for the paper's ``delta = 0.5``)."""
 
     def __post_init__(self) -> None:
         if self.system not in SYSTEMS:
@@ -129,6 +142,12 @@ class TeachSettings:
         for name in ("practice_episodes", "n_eval", "fit_max_iter"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} must be >= 1; got {getattr(self, name)}")
+        if self.selection not in SELECTIONS:
+            raise ValueError(f"selection must be one of {SELECTIONS}; got {self.selection!r}")
+        if not (isinstance(self.stable_tolerance, (int, float))
+                and 0.0 <= self.stable_tolerance < float("inf")):
+            raise ValueError(f"stable_tolerance must be a finite number >= 0; got "
+                             f"{self.stable_tolerance!r}")
 
     @property
     def grid(self) -> tuple[float, ...]:
@@ -237,7 +256,8 @@ class TeachingSession:
         return {name: int(getattr(self, name)) for name in BATTLE_COUNTERS}
 
     def select(self, system: str | None = None) -> dict[str, Any]:
-        """Lines 6-12: ``theta_i = argmax J_lambda_i`` for each lambda, scored, best kept.
+        """Lines 6-12: ``theta_i = argmax J_lambda_i`` for each lambda, scored, the best
+        kept (among those that keep the critiques, for ``settings.selection = "stable"``).
 
         Args:
             system: fit the lambdas of this system (``system_grid``) instead of the
@@ -260,16 +280,25 @@ class TeachingSession:
             thetas.append(res.theta)
             iterations.append(res.iterations)
         values = self.evaluate(np.array(thetas), seed).tolist()
-        best = int(np.argmax(values))
-        before, after = (self.critique_loss(t) for t in (self.theta, thetas[best]))
-        self.theta = thetas[best]
-        if values[best] > self.best_value:
-            self.best_value, self.best_theta = values[best], thetas[best]
+        before = self.critique_loss(self.theta)
+        best: int | None = int(np.argmax(values))  # line 11, settings.selection
+        if s.selection == "stable" and not np.isnan(before):
+            keep = [i for i, t in enumerate(thetas)
+                    if self.critique_loss(t) <= before + s.stable_tolerance]
+            best = max(keep, key=lambda i: values[i]) if keep else None
+        if best is None:  # "stable" and no candidate qualifies: keep the current policy
+            after = before
+        else:
+            after = self.critique_loss(thetas[best])
+            self.theta = thetas[best]
+            if values[best] > self.best_value:
+                self.best_value, self.best_theta = values[best], thetas[best]
         now = time.perf_counter()
         stage = len(self.history) + 1
         row = {"stage": stage, "critique_states": len(self.critiques),
                "labels": self.critiques.n_labels, "episodes": len(self.trajectories),
-               "lambda": grid[best], "value": values[best], "best_value": self.best_value,
+               "lambda": np.nan if best is None else grid[best],
+               "value": np.nan if best is None else values[best], "best_value": self.best_value,
                "critique_loss_before": before, "critique_loss_after": after,
                "fits": len(grid), "fit_iterations": sum(iterations),
                **self.battles(), "wall_time_s": now - self._stage_start}

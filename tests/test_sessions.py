@@ -170,3 +170,21 @@ def test_a_folder_of_schema_version_1_loads_without_an_undo_log(tmp_path, trajec
     with pytest.raises(ValueError, match=r"session.json: damaged \(missing field\(s\) "
                                          r"\['labels', 'undo_log'\]"):
         load_session(tmp_path / "s")
+
+
+def test_a_session_saved_before_the_selection_fields_still_loads(tmp_path, trajectories):
+    import hashlib
+
+    record = _record(trajectories)
+    version = save_session(tmp_path / "s", record)
+    state = json.loads((version / "session.json").read_text())
+    for name in ("selection", "stable_tolerance"):  # the settings as saved before they existed
+        del state["settings"][name]
+    text = json.dumps(state).encode()
+    (version / "session.json").write_bytes(text)
+    manifest = json.loads((version / "manifest.json").read_text())
+    manifest["files"]["session.json"] = {"bytes": len(text),
+                                         "sha256": hashlib.sha256(text).hexdigest()}
+    (version / "manifest.json").write_text(json.dumps(manifest))
+    back = load_session(tmp_path / "s")
+    assert back.settings == record.settings and back.settings.selection == "best"

@@ -163,3 +163,77 @@ def test_a_session_resumed_from_its_history_goes_on_counting():
     assert resumed.battles() == s.battles() and resumed.practice_battles == 3
     resumed.run_stage()
     assert resumed.history[-1]["practice_battles"] == 6
+
+
+def _stable_case(selection, **settings):
+    """A combined session after one critique and practice stage whose validation is rigged
+    so that the best validated candidate, lambda = 1 (pure practice), contradicts the
+    critiques more than the current policy does."""
+    settings = {**TINY, **settings}
+    s = TeachingSession(TeachSettings(system="combined", selection=selection, **settings),
+                        SimulatedUser(look_rate=0.5), rng=np.random.default_rng(1))
+    s.critique_stage()
+    s.practice_stage()
+    s.select(system="supervised")  # the current policy fits the critiques
+    s.evaluate = lambda thetas, seed: np.linspace(0.0, 10.0, len(thetas))  # lambda = 1 wins
+    return s
+
+
+def test_best_takes_the_best_validated_even_when_it_contradicts_the_critiques():
+    s = _stable_case("best")
+    row = s.select()
+    assert row["lambda"] == 1.0 and row["critique_loss_after"] > row["critique_loss_before"]
+
+
+def test_stable_keeps_the_best_validated_of_the_candidates_that_keep_the_critiques():
+    s = _stable_case("stable", stable_tolerance=0.0)
+    start = s.theta.copy()
+    row = s.select()
+    cands = s.candidates_frame().query("stage == 2")
+    assert row["lambda"] < 1.0 and row["critique_loss_after"] <= row["critique_loss_before"]
+    assert s.critique_loss(s.theta) == row["critique_loss_after"]
+    assert list(cands["chosen"]) == [lam == row["lambda"] for lam in TINY["lambdas"]]
+    # the chosen one is the best validated among those within the tolerance
+    thetas = []
+    for lam in s.settings.grid:
+        start = fit(lam, s.trajectories, s.critiques, s.settings.user_model, theta0=start,
+                    l2=s.settings.l2, max_iter=s.settings.fit_max_iter,
+                    ftol=s.settings.fit_ftol).theta
+        thetas.append(start)
+    ok = [lam for lam, t in zip(s.settings.grid, thetas, strict=True)
+          if s.critique_loss(t) <= row["critique_loss_before"]]
+    assert row["lambda"] == max(ok)
+
+
+def test_stable_with_a_wide_tolerance_is_best():
+    frames = []
+    for selection in ("best", "stable"):
+        s = TeachingSession(TeachSettings(system="combined", selection=selection,
+                                          stable_tolerance=1e9, **TINY), USER,
+                            rng=np.random.default_rng(2))
+        frames.append(s.run(2).drop(columns="wall_time_s"))
+    assert frames[0].equals(frames[1])
+
+
+def test_stable_keeps_the_current_policy_when_no_candidate_qualifies():
+    s = _stable_case("stable", stable_tolerance=0.0)
+    best_value, theta = s.best_value, s.theta.copy()
+    loss = s.critique_loss
+    s.critique_loss = lambda t: loss(t) if np.array_equal(t, theta) else np.inf
+    row = s.select()
+    np.testing.assert_array_equal(s.theta, theta)
+    assert np.isnan(row["lambda"]) and np.isnan(row["value"])
+    assert row["critique_loss_after"] == row["critique_loss_before"]
+    assert s.best_value == best_value == row["best_value"]
+    assert not s.candidates_frame().query("stage == 2")["chosen"].any()
+    assert np.isfinite(best_value)
+
+
+def test_selection_errors():
+    with pytest.raises(ValueError, match=r"selection must be one of \('best', 'stable'\); "
+                                         r"got 'safest'"):
+        TeachSettings(selection="safest")
+    for bad in (-0.1, float("nan"), float("inf"), "0.1"):
+        with pytest.raises(ValueError, match="stable_tolerance must be a finite number >= 0"):
+            TeachSettings(stable_tolerance=bad)
+    assert TeachSettings().selection == "best"
