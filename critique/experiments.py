@@ -56,6 +56,7 @@ from critique.battle import evaluate_policies
 from critique.clock import PRACTICE_SECONDS, UPDATE_SECONDS, SessionClock
 from critique.data import CritiqueSet
 from critique.profiles import PARTICIPANTS, TABLE1_USERS, get_profile
+from critique.reacting import ReactingUser, reacting
 from critique.runner import Task, run_tasks, stream
 from critique.stats import group_means
 from critique.teach import LAMBDA_GRID, TeachingSession, TeachSettings
@@ -203,8 +204,9 @@ def practice_task(map: str, critiques: CritiqueSet | None, stages: int,
     return pd.DataFrame(rows)
 
 
-def participant_task(user: str, system: str, settings: ExperimentSettings, *,
-                     rng: np.random.Generator) -> dict[str, Any]:
+def participant_task(user: str, system: str, settings: ExperimentSettings,
+                     strength: float | None = None, *, rng: np.random.Generator
+                     ) -> dict[str, Any]:
     """Table 2: one participant teaches one system on a modelled clock (``SessionClock``).
 
     A critique stage starts only if its battle can be watched by the limit; if its
@@ -214,11 +216,19 @@ def participant_task(user: str, system: str, settings: ExperimentSettings, *,
     starts only if it ends by the limit; if not, the session ends and the labels
     just given are not fitted.
 
+    With ``strength`` the participant reacts to what it sees
+    (``critique.reacting.reacting(profile.user, strength=strength)``, the other reaction
+    parameters at their defaults); ``None`` (the default) is the paper's captive user
+    who does not react.
+
     Returns:
         ``user``, ``system``, ``map``, ``labels`` (the labels fitted),
         ``labels_unfitted`` (given but never fitted), ``stages`` (fitted stages),
         ``episodes`` (practice episodes), ``minutes`` (used, at most
-        ``minutes_limit``), the battle counters ``BATTLES`` and ``best_value``.
+        ``minutes_limit``), the battle counters ``BATTLES`` and ``best_value``; with
+        ``strength`` also ``strength``, ``contradicted`` (critique stages that
+        contradicted the user's critiques), ``frustration`` (at the end) and
+        ``reactions`` (``ReactingUser.log``, one dict per critique stage).
 
     Raises:
         ValueError: if the profile's ``seconds_per_watch`` is not > 0.
@@ -232,7 +242,8 @@ def participant_task(user: str, system: str, settings: ExperimentSettings, *,
     minutes = settings.supervised_minutes if system == "supervised" or not captive \
         else settings.combined_minutes
     update = UPDATE_SECONDS if system == "supervised" else PRACTICE_SECONDS if captive else 0.0
-    session = TeachingSession(settings.teach(system, map), p.user, rng=rng)
+    critic = p.user if strength is None else reacting(p.user, strength=strength)
+    session = TeachingSession(settings.teach(system, map), critic, rng=rng)
     tracker = _BestTracker(session, settings.n_test, rng)
     clock, fitted = SessionClock(60.0 * minutes), 0
     while clock.fits(p.seconds_per_watch):
@@ -250,11 +261,16 @@ def participant_task(user: str, system: str, settings: ExperimentSettings, *,
         session.select()
         fitted = session.critiques.n_labels
     best_value = tracker.update()
-    return {"user": user, "system": system, "map": map, "labels": fitted,
-            "labels_unfitted": session.critiques.n_labels - fitted,
-            "stages": len(session.history), "episodes": len(session.trajectories),
-            "minutes": clock.used / 60.0, "minutes_limit": float(minutes),
-            **tracker.battles(), "best_value": best_value}
+    row = {"user": user, "system": system, "map": map, "labels": fitted,
+           "labels_unfitted": session.critiques.n_labels - fitted,
+           "stages": len(session.history), "episodes": len(session.trajectories),
+           "minutes": clock.used / 60.0, "minutes_limit": float(minutes),
+           **tracker.battles(), "best_value": best_value}
+    if isinstance(critic, ReactingUser):
+        row.update(strength=float(critic.strength),
+                   contradicted=int(sum(r["contradicted"] for r in critic.log)),
+                   frustration=critic.frustration, reactions=list(critic.log))
+    return row
 
 
 # ---- the tables --------------------------------------------------------------------

@@ -14,6 +14,7 @@ from critique.critics import (
 )
 from critique.data import CritiqueSet
 from critique.human import HumanCritic
+from critique.reacting import ReactingUser, reacting
 from critique.teach import Critic
 
 
@@ -159,7 +160,8 @@ def _human_critic(recording):
 # for every critic of the package: how to make one ready to critique a recording, and the
 # labels it gives to the first recording with 0 and with 25 labels already in the session
 CRITICS = {SimulatedUser: (lambda rec: SimulatedUser(look_rate=1.0, budget=30), None, 5),
-           HumanCritic: (_human_critic, 5, 5)}
+           HumanCritic: (_human_critic, 5, 5),
+           ReactingUser: (lambda rec: reacting(SimulatedUser(look_rate=1.0, budget=30)), None, 5)}
 
 
 def test_every_critic_satisfies_the_critic_protocol(recordings):
