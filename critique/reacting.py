@@ -52,11 +52,16 @@ reasonableness alone, before any Table 2 run was made with them:
 parameter       default  why
 ==============  =======  =====================================================================
 strength        0.25     a contradicting stage costs 1/8 of the looks; four in a row and the
-                         user is fully frustrated (a session has ~5-10 stages)
+                         user is fully frustrated (a captive combined session of Table 2
+                         has about 9 stages)
 recovery        0.1      trust comes back slower than it goes: 2.5 respecting stages undo
                          one contradicting stage
 threshold       0.1      a rise of 10 points in the share of wrong decisions is plainly
-                         visible, and above the battle-to-battle noise of a fixed policy
+                         visible; for a fixed policy the battle-to-battle change has a
+                         standard deviation of 0.02-0.08 (20 battles each of the uniform
+                         policy and of the expert at 1/3 and 1/10 of its temperature, on
+                         both maps), so a policy that did not change trips it in 0-11% of
+                         the stages
 repeat_window   2        decision steps (20 game cycles, 2/3 s each): "the same moment"
 repeat_share    0.5      the policy repeats most of the mistakes just marked
 look_drop       0.5      a fully frustrated user looks at half as many decisions
@@ -65,8 +70,9 @@ error_rise      0.1      ... and errs 10 points more (our users' own rates are 0
 error_cap       0.5      no error rate above 1/2 (a label no better than a coin)
 ==============  =======  =====================================================================
 
-Every parameter is a number in [0, 1] except ``repeat_window``, an integer >= 0;
-anything else is a ``ValueError`` naming the parameter and its range.
+Every parameter is a number in [0, 1] except ``repeat_window``, an integer >= 0; a
+value out of its range is a ``ValueError`` naming the parameter and its range (a value
+that is not a number, a ``TypeError``).
 ``ReactingUser.log`` holds one row per critique stage (``frame()``): the wrong share,
 the contradiction evidence, the frustration and the parameters used, the expected
 number of decisions looked at, and the labels given and how many of them are errors.
