@@ -328,3 +328,21 @@ def test_a_chunk_of_another_shape_than_c_is_named(tmp_path, trajectories):
     with pytest.raises(ValueError, match=r"trajectories-0001\.npz: damaged \(its trajectories "
                                          r"have \(A, d\) = \(10, 27\)"):
         load_session(tmp_path / "s")
+
+
+def test_a_session_saved_before_the_selection_fields_still_loads(tmp_path, trajectories):
+    import hashlib
+
+    record = _record(trajectories)
+    version = save_session(tmp_path / "s", record)
+    state = json.loads((version / "session.json").read_text())
+    for name in ("selection", "stable_tolerance"):  # the settings as saved before they existed
+        del state["settings"][name]
+    text = json.dumps(state).encode()
+    (version / "session.json").write_bytes(text)
+    manifest = json.loads((version / "manifest.json").read_text())
+    manifest["files"]["session.json"] = {"bytes": len(text),
+                                         "sha256": hashlib.sha256(text).hexdigest()}
+    (version / "manifest.json").write_text(json.dumps(manifest))
+    back = load_session(tmp_path / "s")
+    assert back.settings == record.settings and back.settings.selection == "best"
