@@ -31,13 +31,15 @@ The reference policies of the paper's premise:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
 
 from critique.battle import ai
 from critique.battle.state import SIDE, BattleState
-from critique.softmax import inverse_cdf, log_probs, log_softmax, row_dots
+from critique.jit import lazy_njit
+from critique.softmax import log_probs, log_softmax, row_dots
 
 __all__ = ["Policy", "builtin", "focus_fire", "focus_fire_actions", "focus_fire_naive",
            "log_linear"]
@@ -78,21 +80,21 @@ def log_linear(theta: np.ndarray, temperature: float | np.ndarray = 1.0) -> Poli
 
     def policy(state: BattleState, X: np.ndarray, mask: np.ndarray, uniforms: np.ndarray,
                ) -> tuple[np.ndarray, np.ndarray]:
-        B, S = X.shape[:2]
+        B, S, A = mask.shape
         actions = np.zeros((B, S), dtype=np.int64)
         logp = np.zeros((B, S))
-        rows = np.any(mask, axis=-1)
-        if rows.any():
+        legal = np.ascontiguousarray(mask, dtype=bool).reshape(B * S, A)
+        rows = _legal_rows(legal)  # flat (battle, slot) indices of the decisions, in order
+        if len(rows):
             if scaled.ndim == 1:
                 lp = _log_probs(scaled, X, mask, rows)
             else:
                 if len(scaled) != B:
                     raise ValueError(f"theta has {len(scaled)} rows for a batch of {B} battles")
-                z = np.einsum("nad,nd->na", X[rows], scaled[np.nonzero(rows)[0]])
-                lp = log_softmax(np.where(mask[rows], z, -np.inf))
-            a = inverse_cdf(np.exp(lp), mask[rows], uniforms[rows])
-            actions[rows] = a
-            logp[rows] = lp[np.arange(len(a)), a]
+                z = np.einsum("nad,nd->na", X.reshape(B * S, A, -1)[rows], scaled[rows // S])
+                lp = log_softmax(np.where(legal[rows], z, -np.inf))
+            _sample(np.exp(lp), lp, legal, np.asarray(uniforms, dtype=np.float64), rows, S,
+                    actions.reshape(-1), logp.reshape(-1))
         return actions, logp
 
     return policy
@@ -102,16 +104,83 @@ def _log_probs(theta: np.ndarray, X: np.ndarray, mask: np.ndarray, rows: np.ndar
                ) -> np.ndarray:
     """``log_probs(theta, X[rows], mask[rows])`` without copying the rows' features.
 
-    The logits are the same compiled dot products (:func:`critique.softmax.row_dots`
-    computes each row alone, skipping masked ones), so the result is bit for bit
-    that of :func:`critique.softmax.log_probs`; anything it would reject (a
-    non-finite ``theta`` or legal logit) goes to it, for its error message.
+    ``rows`` is a boolean ``(B, 5)`` selection or the flat indices of the selected
+    ``(battle, slot)`` rows, in order. The logits are the same compiled dot products
+    (:func:`critique.softmax.row_dots` computes each row alone, skipping masked
+    ones), so the result is bit for bit that of :func:`critique.softmax.log_probs`;
+    anything it would reject (a non-finite ``theta`` or legal logit) goes to it, for
+    its error message.
     """
-    z = row_dots(X, theta, mask)[rows]
-    m = mask[rows]
-    if not np.isfinite(z[m]).all() or not np.isfinite(theta).all():
-        return log_probs(theta, X[rows], m)
-    return log_softmax(z)
+    legal = np.ascontiguousarray(mask, dtype=bool).reshape(-1, mask.shape[-1])
+    if rows.dtype == np.bool_:
+        rows = np.flatnonzero(rows)
+    z = row_dots(X, theta, mask).reshape(legal.shape)
+    zr, finite = _gather(z, legal, rows)
+    if not finite or not np.isfinite(theta).all():
+        return log_probs(theta, X.reshape(*legal.shape, -1)[rows], legal[rows])
+    return log_softmax(zr)
+
+
+@lazy_njit(cache=True, nogil=True)
+def _legal_rows(legal):  # pragma: no cover - compiled
+    """Indices of the rows of ``legal`` ``(R, A)`` with a legal action, in order."""
+    R, A = legal.shape
+    rows = np.empty(R, dtype=np.int64)
+    n = 0
+    for r in range(R):
+        for k in range(A):
+            if legal[r, k]:
+                rows[n] = r
+                n += 1
+                break
+    return rows[:n]
+
+
+@lazy_njit(cache=True, nogil=True)
+def _gather(z, legal, rows):  # pragma: no cover - compiled
+    """``z[rows]`` and whether every legal logit of those rows is finite."""
+    A = z.shape[1]
+    out = np.empty((len(rows), A))
+    finite = True
+    for i in range(len(rows)):
+        for k in range(A):
+            v = z[rows[i], k]
+            out[i, k] = v
+            if legal[rows[i], k] and not math.isfinite(v):
+                finite = False
+    return out, finite
+
+
+@lazy_njit(cache=True, nogil=True)
+def _sample(p, lp, legal, uniforms, rows, S, actions, logp):  # pragma: no cover - compiled
+    """:func:`critique.softmax.inverse_cdf` of each row, written to its (battle, slot).
+
+    Row ``i`` is decision ``rows[i]`` (battle ``rows[i] // S``, slot ``rows[i] % S``):
+    the cumulative sums are accumulated left to right as ``np.cumsum`` does, so the
+    comparisons with ``u * cdf[-1]`` are the same; ``logp`` gets ``lp[i, action]``.
+    """
+    A = p.shape[1]
+    cdf = np.empty(A)
+    for i in range(len(rows)):
+        r = rows[i]
+        c = p[i, 0]
+        cdf[0] = c
+        for k in range(1, A):
+            c += p[i, k]
+            cdf[k] = c
+        threshold = uniforms[r // S, r % S] * cdf[A - 1]
+        a = 0
+        for k in range(A):
+            if cdf[k] <= threshold:
+                a += 1
+        last = A - 1  # the last legal action (A - 1 if none, as np.argmax of all False)
+        for k in range(A - 1, -1, -1):
+            if legal[r, k]:
+                last = k
+                break
+        a = min(a, last)
+        actions[r] = a
+        logp[r] = lp[i, a]
 
 
 def builtin(state: BattleState, X: np.ndarray, mask: np.ndarray, uniforms: np.ndarray,

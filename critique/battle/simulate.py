@@ -29,6 +29,7 @@ from critique.battle.maps import BattleMap, get_map, random_map
 from critique.battle.policies import Policy, builtin, focus_fire, focus_fire_naive, log_linear
 from critique.battle.state import CYCLE_LIMIT, DECISION_CYCLES, KILL_BONUS, SIDE, BattleState
 from critique.data import TrajectorySet
+from critique.jit import lazy_njit
 
 __all__ = ["SimulationResult", "episode_rngs", "evaluate_policies", "reference_scores", "run",
            "score", "simulate"]
@@ -134,12 +135,17 @@ def run(
     if batch_size < 1:
         raise ValueError(f"batch_size must be >= 1; got {batch_size}")
     fixed = None if isinstance(map, str) and map == "random" else get_map(map)
-    parts = []
+    plays = []
     for lo in range(0, episodes, batch_size):
         chunk = gens[lo:lo + batch_size]
         maps = [fixed] * len(chunk) if fixed else [random_map(g) for g in chunk]
-        parts.append(_play(policy, maps, chunk, record, cycle_limit, kill_bonus))
-    return _merge(parts, record)
+        plays.append(_play(policy, maps, chunk, record, cycle_limit, kill_bonus))
+    cat = {k: np.concatenate([p[k] for p in plays])
+           for k in ("scores", "wins", "timeouts", "returns", "lengths")}
+    if not record:
+        return SimulationResult(**cat)
+    return SimulationResult(**cat, **_recording(plays, cat["lengths"], cat["returns"],
+                                                kill_bonus))
 
 
 def simulate(
@@ -216,16 +222,26 @@ def reference_scores(map: MapSpec, episodes: int, rng: np.random.Generator,
 
 def _play(policy: Policy, maps: list[BattleMap], gens: list[np.random.Generator],
           record: bool, cycle_limit: int, kill_bonus: float) -> dict[str, Any]:
+    """Play one batch to the end; with ``record``, keep what :func:`_replay` needs.
+
+    That is the start state, every step's orders and log-probabilities and each
+    battle's number of decisions, so that the recording can be written once, in
+    its final order, into arrays allocated for the whole run.
+    """
     state = engine.start(maps, gens, cycle_limit=cycle_limit)
     max_steps = cycle_limit // DECISION_CYCLES
-    uniforms = np.stack([g.random((max_steps, SIDE)) for g in gens])
     B = state.batch
+    uniforms = np.empty((B, max_steps, SIDE))
+    for j, g in enumerate(gens):
+        g.random(out=uniforms[j])
     returns = np.zeros(B)
     lengths = np.zeros(B, dtype=np.int64)
-    log: dict[str, list[np.ndarray]] = {k: [] for k in
-                                        ("X", "mask", "a", "logp", "ep", "t", "u", "r",
-                                                  "snap_ep")}
-    snaps: list[BattleState] = []
+    part: dict[str, Any] = {}
+    if record:
+        part["start"] = state.copy()
+        orders = part["orders"] = np.empty((max_steps, B, SIDE), dtype=np.int64)
+        logps = part["logp"] = np.empty((max_steps, B, SIDE))
+        decisions = part["decisions"] = np.zeros(B, dtype=np.int64)
     buffer = np.empty((B, SIDE, 2 * SIDE, N_FEATURES))
     t = 0
     while not state.done.all():
@@ -233,51 +249,138 @@ def _play(policy: Policy, maps: list[BattleMap], gens: list[np.random.Generator]
         actions, logp = policy(state, X, mask, uniforms[:, t])
         running = ~state.done
         if record:
-            rows = mask.any(-1)
-            eb, eu = np.nonzero(rows)
-            for key, val in (("X", X[rows]), ("mask", mask[rows]), ("a", actions[rows]),
-                             ("logp", logp[rows]), ("ep", eb), ("t", np.full(len(eb), t)),
-                             ("u", eu)):
-                log[key].append(val)
-            log["snap_ep"].append(np.nonzero(running)[0])
-            snaps.append(state.take(log["snap_ep"][-1]))
+            orders[t] = actions
+            logps[t] = logp
+            decisions += np.count_nonzero(mask.any(axis=2), axis=1)
         out = engine.step(state, actions, kill_bonus=kill_bonus)
         returns += out.reward
         lengths += running
-        if record:
-            log["r"].append(out.reward[running])
         t += 1
     scores, wins = score(state)
     timeouts = ~wins & state.alive[:, :SIDE].any(1) & state.alive[:, SIDE:].any(1)
-    part: dict[str, Any] = {"scores": scores, "wins": wins, "timeouts": timeouts,
-                            "returns": returns, "lengths": lengths}
-    if record:
-        ep = np.concatenate(log["ep"])
-        order = np.argsort(ep, kind="stable")  # (battle, step, slot) order
-        part.update({k: np.concatenate(log[k])[order] for k in ("X", "mask", "a", "logp", "t",
-                                                                  "u")})
-        part["ep"] = ep[order]
-        snap_ep = np.concatenate(log["snap_ep"])
-        sorder = np.argsort(snap_ep, kind="stable")  # appended step by step: (battle, step)
-        part["states"] = BattleState.concat(snaps).take(sorder)
-        part["r"] = np.concatenate(log["r"])[sorder]
+    part.update({"scores": scores, "wins": wins, "timeouts": timeouts, "returns": returns,
+                 "lengths": lengths, "end": state, "steps": t})
     return part
 
 
-def _merge(parts: list[dict[str, Any]], record: bool) -> SimulationResult:
-    cat: dict[str, Any] = {k: np.concatenate([p[k] for p in parts])
-           for k in ("scores", "wins", "timeouts", "returns", "lengths")}
-    if not record:
-        return SimulationResult(**cat)
-    counts = np.concatenate([np.bincount(p["ep"], minlength=len(p["scores"])) for p in parts])
-    offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
-    traj = TrajectorySet(
-        np.concatenate([p["X"] for p in parts]), np.concatenate([p["mask"] for p in parts]),
-        np.concatenate([p["a"] for p in parts]), np.concatenate([p["logp"] for p in parts]),
-        offsets, cat["returns"])
-    return SimulationResult(
-        **cat, trajectories=traj, decision_step=np.concatenate([p["t"] for p in parts]),
-        decision_unit=np.concatenate([p["u"] for p in parts]),
-        states=BattleState.concat([p["states"] for p in parts]),
-        state_offsets=np.concatenate([[0], np.cumsum(cat["lengths"])]).astype(np.int64),
-        step_rewards=np.concatenate([p["r"] for p in parts]))
+_FIELDS = ("pos", "hp", "alive", "target", "mode", "ready", "hit_at", "swing_target", "cycle",
+           "done", "grid", "damage", "hits")
+
+
+def _recording(plays: list[dict[str, Any]], lengths: np.ndarray, returns: np.ndarray,
+               kill_bonus: float) -> dict[str, Any]:
+    """The recorded fields of a :class:`SimulationResult`, in (battle, step, slot) order.
+
+    The arrays are allocated once for the whole run and each batch is replayed
+    into them (:func:`_replay`): the same start state and orders give the same
+    battles, whose features and states are copied straight to their final rows.
+    """
+    s0 = plays[0]["start"]
+    if any((p["start"].width, p["start"].height) != (s0.width, s0.height) for p in plays):
+        raise ValueError("states: all batches must have the same map size")
+    decisions = np.concatenate([p["decisions"] for p in plays])
+    offsets = np.concatenate([[0], np.cumsum(decisions)]).astype(np.int64)
+    state_offsets = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
+    N, S = int(offsets[-1]), int(state_offsets[-1])
+    X = np.empty((N, 2 * SIDE, N_FEATURES))
+    rec = {"mask": np.empty((N, 2 * SIDE), dtype=bool), "actions": np.empty(N, dtype=np.int64),
+           "logp": np.empty(N), "step": np.empty(N, dtype=np.int64),
+           "unit": np.empty(N, dtype=np.int64)}
+    states = {n: np.empty((S, *getattr(s0, n).shape[1:]), dtype=getattr(s0, n).dtype)
+              for n in _FIELDS}
+    rewards = np.empty(S)
+    lo = 0
+    for p in plays:
+        hi = lo + len(p["lengths"])
+        _replay(p, kill_bonus, offsets[lo:hi + 1], state_offsets[lo:hi + 1], X, rec, states,
+                rewards)
+        lo = hi
+    for arr in (X, rec["mask"]):
+        arr.flags.writeable = False  # TrajectorySet keeps read-only arrays without a copy
+    trajectories = TrajectorySet(X, rec["mask"], rec["actions"], rec["logp"], offsets, returns)
+    return {"trajectories": trajectories, "decision_step": rec["step"],
+            "decision_unit": rec["unit"],
+            "states": BattleState(**states, width=s0.width, height=s0.height,
+                                  cycle_limit=s0.cycle_limit),
+            "state_offsets": state_offsets, "step_rewards": rewards}
+
+
+def _replay(play: dict[str, Any], kill_bonus: float, offsets: np.ndarray,
+            state_offsets: np.ndarray, X: np.ndarray, rec: dict[str, np.ndarray],
+            states: dict[str, np.ndarray], rewards: np.ndarray) -> None:
+    """Play a batch again from its start with its recorded orders, writing its recording.
+
+    Battle ``b``'s decisions go to rows ``offsets[b]:offsets[b+1]`` of the decision
+    arrays, its states and step rewards to ``state_offsets[b]:state_offsets[b+1]``.
+
+    Raises:
+        RuntimeError: if the replay is not the battle that was played (a policy that
+            changed the state it was given).
+    """
+    state = play["start"]
+    B = state.batch
+    cursor = offsets[:-1].copy()
+    buffer = np.empty((B, SIDE, 2 * SIDE, N_FEATURES))
+    outs = (X.reshape(len(X), -1), rec["mask"], rec["actions"], rec["logp"], rec["step"],
+            rec["unit"], tuple(_bytes(states[n]) for n in _FIELDS))
+    ok = True
+    for t in range(play["steps"]):
+        feats, mask = features(state, out=buffer)
+        live = np.flatnonzero(~state.done)
+        ok &= _record(t, feats.reshape(B * SIDE, -1), mask, play["orders"][t], play["logp"][t],
+                      state.done, tuple(_bytes(getattr(state, n)) for n in _FIELDS),
+                      state_offsets, cursor, offsets[1:], *outs)
+        out = engine.step(state, play["orders"][t], kill_bonus=kill_bonus)
+        rewards[state_offsets[live] + t] = out.reward[live]
+    end = play["end"]
+    if not (ok and np.array_equal(cursor, offsets[1:])
+            and all(np.array_equal(getattr(state, n), getattr(end, n)) for n in _FIELDS)):
+        raise RuntimeError("the battles did not replay as they were played: a policy must "
+                           "not change the state, features or mask it is given")
+
+
+def _bytes(a: np.ndarray) -> np.ndarray:
+    """``(len(a), bytes per row)`` uint8 view of a C-contiguous array."""
+    return a.reshape(len(a), -1).view(np.uint8)
+
+
+@lazy_njit(cache=True, nogil=True)
+def _record(t, X, mask, actions, logp, done, fields, state_offsets, cursor, ends, out_X,
+            out_mask, out_actions, out_logp, out_step, out_unit, out_fields):  # pragma: no cover
+    """Copy step ``t`` of every running battle to its rows; False if a battle overflows them.
+
+    ``X`` is ``(B * 5, 10 * 27)`` (a battle's slots one after the other), ``out_X`` is
+    ``(N, 10 * 27)``; ``fields`` and ``out_fields`` are the state's arrays as bytes.
+    """
+    S = mask.shape[1]
+    ok = True
+    for b in range(len(done)):
+        if done[b]:
+            continue
+        s = state_offsets[b] + t
+        if s >= state_offsets[b + 1]:
+            ok = False
+            continue
+        for f in range(len(fields)):
+            src, dst = fields[f], out_fields[f]
+            for j in range(src.shape[1]):
+                dst[s, j] = src[b, j]
+        n = cursor[b]
+        for u in range(mask.shape[1]):
+            legal = False
+            for k in range(mask.shape[2]):
+                legal = legal or mask[b, u, k]
+            if not legal:
+                continue
+            if n >= ends[b]:
+                ok = False
+                break
+            out_X[n, :] = X[b * S + u, :]
+            out_mask[n, :] = mask[b, u, :]
+            out_actions[n] = actions[b, u]
+            out_logp[n] = logp[b, u]
+            out_step[n] = t
+            out_unit[n] = u
+            n += 1
+        cursor[b] = n
+    return ok
