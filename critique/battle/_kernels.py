@@ -23,6 +23,7 @@ import math
 import numba
 import numpy as np
 
+from critique.battle.features import _fill as _lazy_fill
 from critique.battle.state import (
     BLOCKED_WAIT,
     HIT_CYCLE,
@@ -39,6 +40,7 @@ from critique.battle.state import (
     UNITS,
     WAIT,
 )
+from critique.softmax import _row_dots as _lazy_row_dots
 
 REACT_FRIEND, REACT_ENEMY = 4, 6  # critique.battle.ai's reaction ranges
 _OX = np.ascontiguousarray(OFFSETS[:, 0])
@@ -259,3 +261,67 @@ def step_all_parallel(pos, hp, alive, target, mode, ready, hit_at, swing_target,
         _steps(c * _CHUNK, min(B, (c + 1) * _CHUNK), pos, hp, alive, target, mode, ready,
                hit_at, swing_target, cycle, done, grid, damage, hits, row, actions, cycles,
                cycle_limit, kill_bonus, reward, terminated, truncated, counts)
+
+
+# The log-linear policy's logits, computed with the features battle chunk by battle chunk
+# (critique.battle.policies). It calls the features' and the dot products' own compiled
+# loops, so its numbers are theirs; numba's on-disk cache of this function does not see
+# edits to critique/battle/features.py or critique/softmax.py: after changing _fill or
+# _row_dots, delete critique/battle/__pycache__/_kernels.log_linear_logits-*.nb[ci].
+_fill = _lazy_fill.compiled()
+_row_dots = _lazy_row_dots.compiled()
+
+
+@numba.njit(cache=True, nogil=True)
+def log_linear_logits(pos, hp, alive, target, mode, done, diag, theta, X, mask, shifted,
+                      legal, rows, counts):  # pragma: no cover - compiled
+    """The decisions of every battle and their logits minus each row's maximum.
+
+    For each chunk of ``len(X)`` battles, the features go to the scratch ``X``
+    ``(C, 5, 10, 27)`` and ``mask`` ``(C, 5, 10)`` (``critique.battle.features``) and
+    the logits ``f . theta`` (``-inf`` where illegal) are ``critique.softmax.row_dots``
+    of them. Each row with a legal action, in (battle, slot) order, gets ``shifted[n]``
+    = logits - their maximum (the first step of ``critique.softmax.log_softmax``),
+    ``legal[n]`` its mask and ``rows[n]`` its flat index ``battle * 5 + slot``;
+    ``counts[b]`` is battle ``b``'s number of decisions.
+
+    Returns:
+        ``(n, finite)``: the number of decisions, and whether every legal logit is finite.
+    """
+    B, C = hp.shape[0], X.shape[0]
+    S, A = mask.shape[1], mask.shape[2]
+    X_rows = X.reshape(C * S * A, X.shape[3])
+    mask_rows = mask.reshape(C * S * A)
+    n = 0
+    finite = True
+    for lo in range(0, B, C):
+        hi = min(lo + C, B)
+        for b in range(lo, hi):
+            counts[b] = 0
+        running = False
+        for b in range(lo, hi):
+            running = running or not done[b]
+        if not running:
+            continue
+        _fill(pos[lo:hi], hp[lo:hi], alive[lo:hi], target[lo:hi], mode[lo:hi], done[lo:hi],
+              diag, X, mask)
+        z = _row_dots(X_rows, theta, mask_rows)
+        for c in range(hi - lo):
+            for u in range(S):
+                first = (c * S + u) * A
+                any_legal = False
+                top = -np.inf
+                for k in range(A):
+                    if mask[c, u, k]:
+                        any_legal = True
+                        finite = finite and math.isfinite(z[first + k])
+                    top = max(top, z[first + k])
+                if not any_legal:
+                    continue
+                for k in range(A):
+                    shifted[n, k] = z[first + k] - top
+                    legal[n, k] = mask[c, u, k]
+                rows[n] = (lo + c) * S + u
+                counts[lo + c] += 1
+                n += 1
+    return n, finite

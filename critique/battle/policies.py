@@ -77,27 +77,74 @@ def log_linear(theta: np.ndarray, temperature: float | np.ndarray = 1.0) -> Poli
         scaled = theta / temperature
     else:
         raise ValueError("a temperature per battle needs a theta per battle (B, 27)")
+    return LogLinear(scaled)
 
-    def policy(state: BattleState, X: np.ndarray, mask: np.ndarray, uniforms: np.ndarray,
-               ) -> tuple[np.ndarray, np.ndarray]:
+
+class LogLinear:
+    """The :data:`Policy` made by :func:`log_linear`, at ``theta / temperature`` = ``scaled``.
+
+    Called with the features, it samples from them. :meth:`act` computes the
+    features itself, a chunk of battles at a time, and gives the same actions
+    bit for bit (:func:`critique.battle.run` uses it).
+    """
+
+    CHUNK = 16  # battles whose features are in the scratch at once
+
+    def __init__(self, scaled: np.ndarray) -> None:
+        self.scaled = scaled
+
+    def __call__(self, state: BattleState, X: np.ndarray, mask: np.ndarray,
+                 uniforms: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         B, S, A = mask.shape
-        actions = np.zeros((B, S), dtype=np.int64)
-        logp = np.zeros((B, S))
+        scaled = self.scaled
         legal = np.ascontiguousarray(mask, dtype=bool).reshape(B * S, A)
         rows = _legal_rows(legal)  # flat (battle, slot) indices of the decisions, in order
-        if len(rows):
-            if scaled.ndim == 1:
-                lp = _log_probs(scaled, X, mask, rows)
-            else:
-                if len(scaled) != B:
-                    raise ValueError(f"theta has {len(scaled)} rows for a batch of {B} battles")
-                z = np.einsum("nad,nd->na", X.reshape(B * S, A, -1)[rows], scaled[rows // S])
-                lp = log_softmax(np.where(legal[rows], z, -np.inf))
-            _sample(np.exp(lp), lp, legal, np.asarray(uniforms, dtype=np.float64), rows, S,
-                    actions.reshape(-1), logp.reshape(-1))
-        return actions, logp
+        if not len(rows):
+            return np.zeros((B, S), dtype=np.int64), np.zeros((B, S))
+        if scaled.ndim == 1:
+            lp = _log_probs(scaled, X, mask, rows)
+        else:
+            if len(scaled) != B:
+                raise ValueError(f"theta has {len(scaled)} rows for a batch of {B} battles")
+            z = np.einsum("nad,nd->na", X.reshape(B * S, A, -1)[rows], scaled[rows // S])
+            lp = log_softmax(np.where(legal[rows], z, -np.inf))
+        return self._sample(lp, legal[rows], uniforms, rows, B, S)
 
-    return policy
+    def act(self, state: BattleState, uniforms: np.ndarray,
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """``(actions, logp, decisions)`` of the policy on ``state``, features included.
+
+        ``actions`` and ``logp`` are those of calling the policy with
+        ``critique.battle.features(state)``; ``decisions`` ``(B,)`` counts each battle's
+        friendly units with a legal target. None for a per-battle ``theta`` (2-d) or
+        when ``theta`` or a legal logit is not finite (the call then raises its error).
+        """
+        if self.scaled.ndim != 1:
+            return None
+        from critique.battle import _kernels  # numba and the compiled loops, on first use
+
+        B, S, A = state.batch, SIDE, 2 * SIDE
+        C = min(self.CHUNK, B)
+        shifted, legal = np.empty((B * S, A)), np.empty((B * S, A), dtype=bool)
+        rows, decisions = np.empty(B * S, dtype=np.int64), np.empty(B, dtype=np.int64)
+        diag = max(math.isqrt((state.width - 1) ** 2 + (state.height - 1) ** 2), 1)
+        n, finite = _kernels.log_linear_logits(
+            state.pos, state.hp, state.alive, state.target, state.mode, state.done,
+            float(diag), self.scaled, np.empty((C, S, A, len(self.scaled))),
+            np.empty((C, S, A), dtype=bool), shifted, legal, rows, decisions)
+        if not finite or not np.isfinite(self.scaled).all():
+            return None
+        shifted = shifted[:n]
+        lp = shifted - np.log(np.exp(shifted).sum(axis=1, keepdims=True))  # log_softmax
+        return (*self._sample(lp, legal[:n], uniforms, rows[:n], B, S), decisions)
+
+    @staticmethod
+    def _sample(lp: np.ndarray, legal: np.ndarray, uniforms: np.ndarray, rows: np.ndarray,
+                B: int, S: int) -> tuple[np.ndarray, np.ndarray]:
+        actions, logp = np.zeros((B, S), dtype=np.int64), np.zeros((B, S))
+        _sample(np.exp(lp), lp, legal, np.asarray(uniforms, dtype=np.float64), rows, S,
+                actions.reshape(-1), logp.reshape(-1))
+        return actions, logp
 
 
 def _log_probs(theta: np.ndarray, X: np.ndarray, mask: np.ndarray, rows: np.ndarray,
@@ -155,7 +202,8 @@ def _gather(z, legal, rows):  # pragma: no cover - compiled
 def _sample(p, lp, legal, uniforms, rows, S, actions, logp):  # pragma: no cover - compiled
     """:func:`critique.softmax.inverse_cdf` of each row, written to its (battle, slot).
 
-    Row ``i`` is decision ``rows[i]`` (battle ``rows[i] // S``, slot ``rows[i] % S``):
+    Row ``i`` (probabilities ``p[i]``, log-probabilities ``lp[i]``, mask ``legal[i]``)
+    is decision ``rows[i]`` (battle ``rows[i] // S``, slot ``rows[i] % S``):
     the cumulative sums are accumulated left to right as ``np.cumsum`` does, so the
     comparisons with ``u * cdf[-1]`` are the same; ``logp`` gets ``lp[i, action]``.
     """
@@ -175,7 +223,7 @@ def _sample(p, lp, legal, uniforms, rows, S, actions, logp):  # pragma: no cover
                 a += 1
         last = A - 1  # the last legal action (A - 1 if none, as np.argmax of all False)
         for k in range(A - 1, -1, -1):
-            if legal[r, k]:
+            if legal[i, k]:
                 last = k
                 break
         a = min(a, last)

@@ -26,7 +26,14 @@ import numpy as np
 from critique.battle import engine
 from critique.battle.features import FEATURE_NAMES, N_FEATURES, features
 from critique.battle.maps import BattleMap, get_map, random_map
-from critique.battle.policies import Policy, builtin, focus_fire, focus_fire_naive, log_linear
+from critique.battle.policies import (
+    LogLinear,
+    Policy,
+    builtin,
+    focus_fire,
+    focus_fire_naive,
+    log_linear,
+)
 from critique.battle.state import CYCLE_LIMIT, DECISION_CYCLES, KILL_BONUS, SIDE, BattleState
 from critique.data import TrajectorySet
 from critique.jit import lazy_njit
@@ -244,14 +251,19 @@ def _play(policy: Policy, maps: list[BattleMap], gens: list[np.random.Generator]
         decisions = part["decisions"] = np.zeros(B, dtype=np.int64)
     buffer = np.empty((B, SIDE, 2 * SIDE, N_FEATURES))
     t = 0
+    fused = isinstance(policy, LogLinear)
     while not state.done.all():
-        X, mask = features(state, out=buffer)
-        actions, logp = policy(state, X, mask, uniforms[:, t])
+        acted = policy.act(state, uniforms[:, t]) if fused else None
+        if acted is None:
+            X, mask = features(state, out=buffer)
+            actions, logp = policy(state, X, mask, uniforms[:, t])
+        else:
+            actions, logp, counts = acted
         running = ~state.done
         if record:
             orders[t] = actions
             logps[t] = logp
-            decisions += np.count_nonzero(mask.any(axis=2), axis=1)
+            decisions += counts if acted else np.count_nonzero(mask.any(axis=2), axis=1)
         out = engine.step(state, actions, kill_bonus=kill_bonus)
         returns += out.reward
         lengths += running
