@@ -10,6 +10,8 @@ A policy is a callable ``policy(state, X, mask, uniforms) -> (actions, logp)``:
 and returns ``actions`` ``(B, 5)`` int64 (ignored where the mask row is empty) and
 ``logp`` ``(B, 5)`` float64, the log-probability of each action under the policy
 (0 for the deterministic reference policies).
+It must not modify its arguments: :func:`critique.battle.run` replays a recorded
+batch from its start with the recorded actions to write its recording.
 
 The reference policies of the paper's premise:
 
@@ -37,6 +39,7 @@ from collections.abc import Callable
 import numpy as np
 
 from critique.battle import ai
+from critique.battle.features import N_FEATURES
 from critique.battle.state import SIDE, BattleState
 from critique.jit import lazy_njit
 from critique.softmax import log_probs, log_softmax, row_dots
@@ -92,6 +95,7 @@ class LogLinear:
 
     def __init__(self, scaled: np.ndarray) -> None:
         self.scaled = scaled
+        self._finite = bool(np.isfinite(scaled).all())
 
     def __call__(self, state: BattleState, X: np.ndarray, mask: np.ndarray,
                  uniforms: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -116,10 +120,11 @@ class LogLinear:
 
         ``actions`` and ``logp`` are those of calling the policy with
         ``critique.battle.features(state)``; ``decisions`` ``(B,)`` counts each battle's
-        friendly units with a legal target. None for a per-battle ``theta`` (2-d) or
-        when ``theta`` or a legal logit is not finite (the call then raises its error).
+        friendly units with a legal target. None for a per-battle ``theta`` (2-d), and
+        when ``theta`` has the wrong size or it or a legal logit is not finite (the call
+        then raises its error).
         """
-        if self.scaled.ndim != 1:
+        if self.scaled.shape != (N_FEATURES,) or not self._finite:
             return None
         from critique.battle import _kernels  # numba and the compiled loops, on first use
 
@@ -130,9 +135,9 @@ class LogLinear:
         diag = max(math.isqrt((state.width - 1) ** 2 + (state.height - 1) ** 2), 1)
         n, finite = _kernels.log_linear_logits(
             state.pos, state.hp, state.alive, state.target, state.mode, state.done,
-            float(diag), self.scaled, np.empty((C, S, A, len(self.scaled))),
+            float(diag), self.scaled, np.empty((C, S, A, N_FEATURES)),
             np.empty((C, S, A), dtype=bool), shifted, legal, rows, decisions)
-        if not finite or not np.isfinite(self.scaled).all():
+        if not finite:
             return None
         shifted = shifted[:n]
         lp = shifted - np.log(np.exp(shifted).sum(axis=1, keepdims=True))  # log_softmax

@@ -127,7 +127,9 @@ def run(
         episodes: number of battles ``E``.
         rng: source of the battles' seeds (used only if ``rngs`` is None).
         record: keep trajectories and states (memory: about 2.2 kB per decision
-            plus 2.3 kB per battle step on a 36 x 36 map).
+            plus 2.3 kB per battle step on a 36 x 36 map). Each batch is played, then
+            replayed from its start with the same orders to write the recording once,
+            in its final order (the policy must not change what it is given).
         batch_size: battles simulated together (does not change results).
         cycle_limit: truncation cycle.
         kill_bonus: reward per enemy killed / penalty per friend lost.
@@ -135,6 +137,10 @@ def run(
 
     Returns:
         A :class:`SimulationResult`.
+
+    Raises:
+        RuntimeError: with ``record``, if a batch does not replay as it was played
+            (a policy that changed the state, features or mask it was given).
     """
     gens = episode_rngs(rng, episodes) if rngs is None else list(rngs)
     if len(gens) != episodes:

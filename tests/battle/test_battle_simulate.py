@@ -134,13 +134,16 @@ def test_the_fused_log_linear_step_equals_the_policy_on_the_features():
     assert s.done.any()
 
 
-def test_the_fused_step_leaves_per_battle_and_non_finite_thetas_to_the_policy():
+def test_the_fused_step_leaves_per_battle_wrong_sized_and_non_finite_thetas_to_the_policy():
     s = engine.start(cb.MAP1, [np.random.default_rng(0)] * 2)
     assert cb.log_linear(np.zeros((2, 27))).act(s, np.zeros((2, 5))) is None
     assert cb.log_linear(np.full(27, np.inf)).act(s, np.zeros((2, 5))) is None
     huge = np.zeros(27)
     huge[[0, 2]] = 1e308
     assert cb.log_linear(huge).act(s, np.zeros((2, 5))) is None
+    assert cb.log_linear(np.zeros(26)).act(s, np.zeros((2, 5))) is None
+    with pytest.raises(ValueError, match=r"theta has shape \(26,\); expected \(27,\)"):
+        cb.simulate(np.zeros(26), "map1", 2, np.random.default_rng(0))
     assert cb.log_linear(some_theta(0)).act(s, np.zeros((2, 5))) is not None
 
 
