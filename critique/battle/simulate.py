@@ -269,7 +269,7 @@ def _play(policy: Policy, maps: list[BattleMap], gens: list[np.random.Generator]
         if record:
             orders[t] = actions
             logps[t] = logp
-            decisions += counts if acted else np.count_nonzero(mask.any(axis=2), axis=1)
+            decisions += counts if acted is not None else np.count_nonzero(mask.any(axis=2), axis=1)
         out = engine.step(state, actions, kill_bonus=kill_bonus)
         returns += out.reward
         lengths += running
@@ -281,10 +281,6 @@ def _play(policy: Policy, maps: list[BattleMap], gens: list[np.random.Generator]
     return part
 
 
-_FIELDS = ("pos", "hp", "alive", "target", "mode", "ready", "hit_at", "swing_target", "cycle",
-           "done", "grid", "damage", "hits")
-
-
 def _recording(plays: list[dict[str, Any]], lengths: np.ndarray, returns: np.ndarray,
                kill_bonus: float) -> dict[str, Any]:
     """The recorded fields of a :class:`SimulationResult`, in (battle, step, slot) order.
@@ -294,6 +290,7 @@ def _recording(plays: list[dict[str, Any]], lengths: np.ndarray, returns: np.nda
     battles, whose features and states are copied straight to their final rows.
     """
     s0 = plays[0]["start"]
+    names = s0._arrays()
     if any((p["start"].width, p["start"].height) != (s0.width, s0.height) for p in plays):
         raise ValueError("states: all batches must have the same map size")
     decisions = np.concatenate([p["decisions"] for p in plays])
@@ -305,7 +302,7 @@ def _recording(plays: list[dict[str, Any]], lengths: np.ndarray, returns: np.nda
            "logp": np.empty(N), "step": np.empty(N, dtype=np.int64),
            "unit": np.empty(N, dtype=np.int64)}
     states = {n: np.empty((S, *getattr(s0, n).shape[1:]), dtype=getattr(s0, n).dtype)
-              for n in _FIELDS}
+              for n in names}
     rewards = np.empty(S)
     lo = 0
     for p in plays:
@@ -340,19 +337,19 @@ def _replay(play: dict[str, Any], kill_bonus: float, offsets: np.ndarray,
     cursor = offsets[:-1].copy()
     buffer = np.empty((B, SIDE, 2 * SIDE, N_FEATURES))
     outs = (X.reshape(len(X), -1), rec["mask"], rec["actions"], rec["logp"], rec["step"],
-            rec["unit"], tuple(_bytes(states[n]) for n in _FIELDS))
+            rec["unit"], tuple(_bytes(states[n]) for n in states))
     ok = True
     for t in range(play["steps"]):
         feats, mask = features(state, out=buffer)
         live = np.flatnonzero(~state.done)
         ok &= _record(t, feats.reshape(B * SIDE, -1), mask, play["orders"][t], play["logp"][t],
-                      state.done, tuple(_bytes(getattr(state, n)) for n in _FIELDS),
+                      state.done, tuple(_bytes(getattr(state, n)) for n in states),
                       state_offsets, cursor, offsets[1:], *outs)
         out = engine.step(state, play["orders"][t], kill_bonus=kill_bonus)
         rewards[state_offsets[live] + t] = out.reward[live]
     end = play["end"]
     if not (ok and np.array_equal(cursor, offsets[1:])
-            and all(np.array_equal(getattr(state, n), getattr(end, n)) for n in _FIELDS)):
+            and all(np.array_equal(getattr(state, n), getattr(end, n)) for n in states)):
         raise RuntimeError("the battles did not replay as they were played: a policy must "
                            "not change the state, features or mask it is given")
 
