@@ -153,8 +153,8 @@ def run(
         chunk = gens[lo:lo + batch_size]
         maps = [fixed] * len(chunk) if fixed else [random_map(g) for g in chunk]
         plays.append(_play(policy, maps, chunk, record, cycle_limit, kill_bonus))
-    cat = {k: np.concatenate([p[k] for p in plays])
-           for k in ("scores", "wins", "timeouts", "returns", "lengths")}
+    cat: dict[str, Any] = {k: np.concatenate([p[k] for p in plays])
+                           for k in ("scores", "wins", "timeouts", "returns", "lengths")}
     if not record:
         return SimulationResult(**cat)
     return SimulationResult(**cat, **_recording(plays, cat["lengths"], cat["returns"],
@@ -257,9 +257,9 @@ def _play(policy: Policy, maps: list[BattleMap], gens: list[np.random.Generator]
         decisions = part["decisions"] = np.zeros(B, dtype=np.int64)
     buffer = np.empty((B, SIDE, 2 * SIDE, N_FEATURES))
     t = 0
-    fused = isinstance(policy, LogLinear)
+    fused = policy if isinstance(policy, LogLinear) else None
     while not state.done.all():
-        acted = policy.act(state, uniforms[:, t]) if fused else None
+        acted = fused.act(state, uniforms[:, t]) if fused else None
         if acted is None:
             X, mask = features(state, out=buffer)
             actions, logp = policy(state, X, mask, uniforms[:, t])
