@@ -288,9 +288,12 @@ def _alive(pid: int) -> bool:
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_a_signal_to_a_run_ends_all_its_workers(tmp_path, sig):
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
+    # SIGINT as in a terminal even when these tests run with it ignored (as a background
+    # job of a non-interactive shell does): the run must start with the default disposition
     proc = subprocess.Popen([sys.executable, "-m", "critique", "table1", "--quick", "--workers",
                              "2", "--out", str(tmp_path)], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True, env=env, start_new_session=True)
+                            stderr=subprocess.PIPE, text=True, env=env, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         deadline = time.monotonic() + 120
         while len(kids := _children(proc.pid)) < 3 and proc.poll() is None:  # 2 + the tracker

@@ -316,6 +316,16 @@ def test_a_huge_worker_count_is_capped():
 
 
 def test_an_interrupt_cancels_the_queue_and_ends_the_workers(tmp_path):
+    # Ctrl-C as in a terminal, also when pytest was started with SIGINT ignored (as a
+    # background job of a non-interactive shell is): Python's own handler for the test
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        _interrupt_the_queue(tmp_path)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _interrupt_the_queue(tmp_path):
     tasks = [Task(_sleep_then_mark, (str(tmp_path / f"done{i}"),), (i,), 0) for i in range(4)]
     seen: list[int] = []
 
