@@ -29,7 +29,7 @@ test-slow: $(STAMP)
 reproduce: $(STAMP)
 	$(BIN)/python -m critique.reproduce
 
-# the robustness study (notebook 08): Tables 1 and 2 over fresh draws, about 80 minutes on 2 cores
+# the robustness study (notebook 08): Tables 1 and 2 over fresh draws, over an hour on 2 cores
 robustness: $(STAMP)
 	$(BIN)/python -m critique.reproduce --only 08_robustness
 

@@ -2,7 +2,7 @@
 
 Executes every ``notebooks/NN_topic.ipynb`` in place with nbclient, in full mode
 (``QUICK = False``), so the committed notebooks carry the outputs of a full run;
-the notebooks in :data:`SEPARATE` (the robustness study, about 80 minutes on 2
+the notebooks in :data:`SEPARATE` (the robustness study, over an hour on 2
 cores) only with ``--only`` (``make robustness``);
 the notebooks write ``figures/`` and ``data/results/``. Then ``docs/results.md``
 (and the reference-score block of ``docs/battle.md``) is rendered from the new
