@@ -4,6 +4,9 @@ Imported by the tests as ``from tests.helpers import ...``; ``conftest.py`` hold
 
 from __future__ import annotations
 
+import hashlib
+import json
+
 import numpy as np
 
 from critique import CritiqueSet, TrajectorySet
@@ -69,3 +72,16 @@ def check_gradient(f, theta: np.ndarray, h: float = 1e-6, rtol: float = 1e-5) ->
                         for e in np.eye(len(theta))])
     np.testing.assert_allclose(grad, numeric, rtol=rtol, atol=1e-6 * max(1.0, abs(f(theta)[0])),
                                err_msg="analytic gradient differs from central differences")
+
+
+def edit_saved_state(version, edit) -> None:
+    """Apply ``edit`` to a saved session version's ``session.json`` (a dict) and write it
+    back with a matching manifest entry: a folder as an older release would have saved it."""
+    state = json.loads((version / "session.json").read_text())
+    edit(state)
+    text = json.dumps(state).encode()
+    (version / "session.json").write_bytes(text)
+    manifest = json.loads((version / "manifest.json").read_text())
+    manifest["files"]["session.json"] = {"bytes": len(text),
+                                         "sha256": hashlib.sha256(text).hexdigest()}
+    (version / "manifest.json").write_text(json.dumps(manifest))

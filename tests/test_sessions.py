@@ -14,7 +14,7 @@ from critique.human import Label
 from critique.sessions import SessionFolder, SessionRecord, load_session, save_session
 from critique.teach import TeachSettings
 from critique.usermodel import UserModel
-from tests.helpers import random_critiques
+from tests.helpers import edit_saved_state, random_critiques
 
 
 @pytest.fixture(scope="module")
@@ -331,18 +331,13 @@ def test_a_chunk_of_another_shape_than_c_is_named(tmp_path, trajectories):
 
 
 def test_a_session_saved_before_the_selection_fields_still_loads(tmp_path, trajectories):
-    import hashlib
-
     record = _record(trajectories)
     version = save_session(tmp_path / "s", record)
-    state = json.loads((version / "session.json").read_text())
-    for name in ("selection", "stable_tolerance"):  # the settings as saved before they existed
-        del state["settings"][name]
-    text = json.dumps(state).encode()
-    (version / "session.json").write_bytes(text)
-    manifest = json.loads((version / "manifest.json").read_text())
-    manifest["files"]["session.json"] = {"bytes": len(text),
-                                         "sha256": hashlib.sha256(text).hexdigest()}
-    (version / "manifest.json").write_text(json.dumps(manifest))
+
+    def before_the_fields(state):  # the settings as saved before they existed
+        for name in ("selection", "stable_tolerance"):
+            del state["settings"][name]
+
+    edit_saved_state(version, before_the_fields)
     back = load_session(tmp_path / "s")
     assert back.settings == record.settings and back.settings.selection == "best"

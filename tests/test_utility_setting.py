@@ -1,7 +1,6 @@
 """``utility=``: routed through ``fit`` and ``TeachingSession.select``, checked, saved."""
 
 import dataclasses
-import hashlib
 import json
 
 import numpy as np
@@ -12,7 +11,7 @@ from critique.importance import UTILITIES
 from critique.objectives import combined_objective
 from critique.sessions import SessionRecord, load_session, save_session
 from critique.teach import TeachingSession, TeachSettings
-from tests.helpers import random_trajectories
+from tests.helpers import edit_saved_state, random_trajectories
 
 TINY = dict(practice_episodes=4, n_eval=2, fit_max_iter=15)
 
@@ -59,16 +58,6 @@ def test_select_fits_with_the_sessions_utility(utility):
     np.testing.assert_array_equal(session.theta, expect[utility])
 
 
-def _rewrite_state(version, edit):
-    state = json.loads((version / "session.json").read_text())
-    edit(state)
-    text = json.dumps(state).encode()
-    (version / "session.json").write_bytes(text)
-    manifest = json.loads((version / "manifest.json").read_text())
-    manifest["files"]["session.json"] = {"bytes": len(text),
-                                         "sha256": hashlib.sha256(text).hexdigest()}
-    (version / "manifest.json").write_text(json.dumps(manifest))
-
 
 @pytest.mark.parametrize("utility", ["paper", "truncated"])
 def test_sessions_save_the_utility_and_load_folders_saved_before_it(tmp_path, utility):
@@ -83,9 +72,9 @@ def test_sessions_save_the_utility_and_load_folders_saved_before_it(tmp_path, ut
     assert json.loads((version / "session.json").read_text())["settings"]["utility"] == utility
     assert load_session(tmp_path / "s").settings == record.settings
     # a folder written before the field existed has no "utility": it is the paper's
-    _rewrite_state(version, lambda state: state["settings"].pop("utility"))
+    edit_saved_state(version, lambda state: state["settings"].pop("utility"))
     old = load_session(tmp_path / "s").settings
     assert old == dataclasses.replace(record.settings, utility="paper")
-    _rewrite_state(version, lambda state: state["settings"].update(utility="pdis"))
+    edit_saved_state(version, lambda state: state["settings"].update(utility="pdis"))
     with pytest.raises(ValueError, match="utility must be one of"):
         load_session(tmp_path / "s")
