@@ -6,7 +6,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 KERNEL := critique
 
-.PHONY: test test-slow reproduce robustness bench bench-full lab lock lint clean-venv
+.PHONY: test test-slow reproduce conjectures robustness bench bench-full lab lock lint clean-venv
 
 $(STAMP): requirements.lock pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -28,6 +28,10 @@ test-slow: $(STAMP)
 
 reproduce: $(STAMP)
 	$(BIN)/python -m critique.reproduce
+
+# the paper's conjectures (notebook 07): reacting users, stable practice, estimators (over an hour)
+conjectures: $(STAMP)
+	$(BIN)/python -m critique.reproduce --only 07_paper_conjectures
 
 # the robustness study (notebook 08): Tables 1 and 2 over fresh draws, over an hour on 2 cores
 robustness: $(STAMP)

@@ -55,6 +55,7 @@ import pandas as pd
 from critique.battle import evaluate_policies
 from critique.clock import PRACTICE_SECONDS, UPDATE_SECONDS, SessionClock
 from critique.data import CritiqueSet
+from critique.objectives import effective_sample_size
 from critique.profiles import PARTICIPANTS, TABLE1_USERS, get_profile
 from critique.reacting import ReactingUser, reacting
 from critique.runner import Task, run_tasks, stream
@@ -101,6 +102,10 @@ class ExperimentSettings:
     """Table 2: the combined session's length (for a captive user)."""
     captive: bool = True
     """Table 2: the user waits through practice stages (as in the paper's study)."""
+    selection: str = "best"
+    """``TeachSettings.selection`` of every session (the paper: ``"best"``)."""
+    utility: str = "paper"
+    """``TeachSettings.utility`` of every session (the paper: ``"paper"``)."""
 
     def __post_init__(self) -> None:
         for name in ("runs", "stages", "practice_episodes", "rl_long_stages",
@@ -115,6 +120,7 @@ class ExperimentSettings:
                                  f"got {getattr(self, name)!r}")
         if not self.l2 >= 0:
             raise ValueError(f"ExperimentSettings.l2 must be >= 0; got {self.l2!r}")
+        self.teach("combined", "map1")  # names a bad selection or utility now, not in a task
 
     @classmethod
     def quick(cls) -> ExperimentSettings:
@@ -129,7 +135,8 @@ class ExperimentSettings:
         """The Algorithm 1 settings of one session."""
         return TeachSettings(system=system, map=map, practice_episodes=self.practice_episodes,
                              lambdas=self.lambdas, n_eval=self.n_eval, l2=self.l2,
-                             fit_max_iter=self.fit_max_iter)
+                             fit_max_iter=self.fit_max_iter, selection=self.selection,
+                             utility=self.utility)
 
 
 def critique_segments(critiques: CritiqueSet, percents=PERCENTS) -> list[CritiqueSet]:
@@ -184,7 +191,11 @@ def collect_task(user: str, settings: ExperimentSettings, *, rng: np.random.Gene
 
 def practice_task(map: str, critiques: CritiqueSet | None, stages: int,
                   settings: ExperimentSettings, *, rng: np.random.Generator) -> pd.DataFrame:
-    """Table 1: practice from fixed critiques (``None``: pure RL); one row per ``|T|``."""
+    """Table 1: practice from fixed critiques (``None``: pure RL); one row per ``|T|``:
+    ``episodes``, ``value`` (of the best policy so far), ``lambda``, ``fits``, the battle
+    counters and ``ess``, Kong's effective sample size of the practice trajectories'
+    weights under the stage's policy (``effective_sample_size`` with the session's
+    ``utility``; nan at ``|T| = 0``)."""
     system = "rl" if critiques is None else "combined"
     teach = settings.teach(system, map)
     session = (TeachingSession(teach, None, rng=rng) if critiques is None
@@ -196,11 +207,13 @@ def practice_task(map: str, critiques: CritiqueSet | None, stages: int,
     else:  # |T| = 0: pure supervised, Table 2's supervised fit (lambda = 0, one candidate)
         first = session.select(system="supervised")
     rows = [{"episodes": 0, "value": tracker.update(), "lambda": first["lambda"],
-             "fits": first["fits"], **tracker.battles()}]
+             "fits": first["fits"], **tracker.battles(), "ess": np.nan}]
     for _ in range(stages):
         row = session.run_stage()
         rows.append({"episodes": row["episodes"], "value": tracker.update(),
-                     "lambda": row["lambda"], "fits": row["fits"], **tracker.battles()})
+                     "lambda": row["lambda"], "fits": row["fits"], **tracker.battles(),
+                     "ess": effective_sample_size(session.theta, session.trajectories,
+                                                  utility=teach.utility)})
     return pd.DataFrame(rows)
 
 

@@ -2,8 +2,9 @@
 
 Executes every ``notebooks/NN_topic.ipynb`` in place with nbclient, in full mode
 (``QUICK = False``), so the committed notebooks carry the outputs of a full run;
-the notebooks in :data:`SEPARATE` (the robustness study, over an hour on 2
-cores) only with ``--only`` (``make robustness``);
+the notebooks in :data:`SEPARATE` (the paper's conjectures and the robustness
+study, each over an hour on 2 cores) only with ``--only`` (``make conjectures``,
+``make robustness``);
 the notebooks write ``figures/`` and ``data/results/``. Then ``docs/results.md``
 (and the reference-score block of ``docs/battle.md``) is rendered from the new
 tables by :func:`critique.report.write_results_md`. Prints what it ran and how
@@ -31,8 +32,9 @@ ROOT = Path(__file__).resolve().parent.parent
 KERNEL = "critique"
 CELL_TIMEOUT = 6 * 3600
 """Seconds one cell may run (the robustness study's Table 1 cell takes about an hour)."""
-SEPARATE = ("08_robustness",)
-"""Notebooks too long for ``make reproduce``: run by ``--only`` (``make robustness``)."""
+SEPARATE = ("07_paper_conjectures", "08_robustness")
+"""Notebooks too long for ``make reproduce``: run by ``--only`` (``make conjectures``,
+``make robustness``)."""
 
 
 def inject_parameters(nb, parameters: dict) -> None:

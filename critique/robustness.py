@@ -58,7 +58,7 @@ from critique.runner import Task, run_tasks, stream
 from critique.stats import group_means, paired_differences, proportion_ci
 
 __all__ = ["MAX_REPEATS", "TABLE1_KEY", "TABLE2_KEY", "RobustnessSettings",
-           "plot_finding_shares", "plot_level_fractions", "table1_robustness",
+           "level_comparison", "plot_finding_shares", "plot_level_fractions", "table1_robustness",
            "table2_robustness"]
 
 TABLE1_KEY = stream("table1_robustness")
@@ -201,32 +201,72 @@ def table2_robustness(settings: RobustnessSettings, seed: int = 0, executor=None
              for j, system in enumerate(SYSTEMS)]
     done = run_tasks(tasks, executor, cache_dir, "table2 robustness", progress)
     sessions = pd.DataFrame([{**row, "draw": t.key[1]} for t, row in zip(tasks, done, strict=True)])
+    out = level_comparison(sessions, s.level, seed)
+    comparison = out["comparison"].drop(columns="system").rename(columns={
+        "minus_baseline": "combined_minus_supervised", "baseline_better": "supervised_better",
+        "system_better": "combined_better", "share_baseline_better": "share_supervised_better"})
+    return {"levels": out["levels"], "comparison": comparison, "per_draw": out["per_draw"],
+            "participants": sessions}
+
+
+def level_comparison(sessions: pd.DataFrame, level: float, seed: int = 0, *,
+                     by: tuple[str, ...] = (), systems: tuple[str, ...] = SYSTEMS,
+                     baseline: str = "supervised") -> dict[str, pd.DataFrame]:
+    """Table 2's comparison at ``level`` over draws: who reaches it, per map and system.
+
+    Args:
+        sessions: one row per session with ``draw``, ``map``, ``system`` (one of
+            ``systems``), ``best_value`` and the ``by`` columns.
+        level: the performance level.
+        seed: seeds the bootstrap intervals.
+        by: columns that split the study (each value of them is compared on its own).
+        systems: the systems compared, in the order of the rows.
+        baseline: the system every other one is compared with.
+
+    Returns:
+        ``{"per_draw", "levels", "comparison"}``: per ``by``, draw, map (``map1``,
+        ``map2``, ``both maps``) and system the participants reaching the level and
+        their fraction; per ``by``, map and system the mean fraction over the draws
+        with a bootstrap 95% CI; per ``by``, map and system other than ``baseline``
+        the difference system minus baseline paired by draw (``minus_baseline``, with
+        a bootstrap CI), the draws in which the baseline does better
+        (``baseline_better``), worse (``system_better``) or the same (``ties``), and
+        the share in which it does better with a Wilson 95% interval.
+    """
+    keys = [*by]
     rows = []
-    for d, g in sessions.groupby("draw", sort=True):
+    for group, g in sessions.groupby([*keys, "draw"], sort=True):
+        head = dict(zip([*keys, "draw"], group, strict=True))
         for map in MAPS:
-            for system in SYSTEMS:
+            for system in systems:
                 sel = g[(g["system"] == system) & ((g["map"] == map) | (map == "both maps"))]
-                reached = int((sel["best_value"] >= s.level).sum())
-                rows.append({"draw": d, "map": map, "system": system, "reached": reached,
+                reached = int((sel["best_value"] >= level).sum())
+                rows.append({**head, "map": map, "system": system, "reached": reached,
                              "participants": len(sel), "fraction": reached / len(sel)})
     per_draw = pd.DataFrame(rows)
-    levels = group_means(per_draw, ["map", "system"], "fraction", seed).assign(level=s.level)
-    diffs = paired_differences(per_draw, ["map", "draw"], "system", "fraction", "supervised")
-    comparison = group_means(diffs, ["map"], "fraction", seed).rename(
-        columns={"mean": "combined_minus_supervised"})
-    wide = per_draw.pivot(index=["map", "draw"], columns="system", values="fraction")
+    levels = group_means(per_draw, [*keys, "map", "system"], "fraction", seed).assign(level=level)
+    diffs = paired_differences(per_draw, [*keys, "map", "draw"], "system", "fraction", baseline)
+    comparison = group_means(diffs, [*keys, "map", "system"], "fraction", seed).rename(
+        columns={"mean": "minus_baseline"})
+    wide = per_draw.pivot(index=[*keys, "map", "draw"], columns="system", values="fraction")
     counts = []
-    for map, g in wide.groupby(level="map", sort=True):
-        better = int((g["supervised"] > g["combined"]).sum())
-        ci = proportion_ci(better, len(g))
-        counts.append({"map": map, "supervised_better": better,
-                       "combined_better": int((g["combined"] > g["supervised"]).sum()),
-                       "ties": int((g["combined"] == g["supervised"]).sum()),
-                       "share_supervised_better": better / len(g),
-                       "share_low": ci.low, "share_high": ci.high, "share_method": ci.method})
-    comparison = comparison.merge(pd.DataFrame(counts), on="map").assign(level=s.level)
-    return {"levels": levels, "comparison": comparison, "per_draw": per_draw,
-            "participants": sessions}
+    for group, g in wide.groupby(level=[*keys, "map"] if keys else "map", sort=True):
+        group = group if isinstance(group, tuple) else (group,)
+        for system in systems:
+            if system == baseline:
+                continue
+            better = int((g[baseline] > g[system]).sum())
+            ci = proportion_ci(better, len(g))
+            counts.append({**dict(zip([*keys, "map"], group, strict=True)), "system": system,
+                           "baseline_better": better,
+                           "system_better": int((g[system] > g[baseline]).sum()),
+                           "ties": int((g[system] == g[baseline]).sum()),
+                           "share_baseline_better": better / len(g),
+                           "share_low": ci.low, "share_high": ci.high,
+                           "share_method": ci.method})
+    comparison = comparison.merge(pd.DataFrame(counts), on=[*keys, "map", "system"]
+                                  ).assign(level=level)
+    return {"per_draw": per_draw, "levels": levels, "comparison": comparison}
 
 
 def plot_finding_shares(findings: pd.DataFrame, ax: plt.Axes | None = None) -> plt.Axes:

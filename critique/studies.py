@@ -22,15 +22,17 @@ import pandas as pd
 from critique.battle import evaluate_policies
 from critique.critics import SimulatedUser
 from critique.data import CritiqueSet
+from critique.importance import check_utility
+from critique.objectives import effective_sample_size
 from critique.optimize import CRITIQUE_LOSSES, fit_critiques
 from critique.policy import probs
-from critique.runner import stream, task_rng
+from critique.runner import Task, run_tasks, stream, task_rng
 from critique.teach import TeachingSession, TeachSettings
 from critique.usermodel import PAPER_USER_MODEL, UserModel
 
 __all__ = ["any_label_problem", "collect_critiques", "loss_comparison", "loss_task",
            "mass_on_good", "naive_vs_expected_all", "score_user_models",
-           "stability_study", "user_model_task"]
+           "stability_study", "stability_task", "user_model_task"]
 
 L2 = 1e-2
 
@@ -161,10 +163,53 @@ def loss_task(user: SimulatedUser, map: str, stages: int, n_test: int, *,
     return frame.assign(labels=critiques.n_labels)
 
 
+def stability_task(user: SimulatedUser, stages: int, settings: TeachSettings,
+                   utilities: tuple[str, ...] = (), *, rng: np.random.Generator
+                   ) -> dict[str, pd.DataFrame]:
+    """One combined-system session of ``user``, ``stages`` loops of Algorithm 1.
+
+    Args:
+        user: the critic.
+        stages: loops of Algorithm 1.
+        settings: the session's settings.
+        utilities: estimators (``critique.importance.UTILITIES``) whose effective sample
+            size of the practice trajectories under each stage's policy is added to the
+            history as ``ess[<utility>]`` (none by default).
+        rng: the session's random generator.
+
+    Returns:
+        ``{"history": TeachingSession.frame() (plus the ESS columns), "candidates":
+        TeachingSession.candidates_frame()}``.
+    """
+    for u in utilities:
+        check_utility(u, "utilities")
+    session = TeachingSession(settings, user, rng=rng)
+    ess: dict[str, list[float]] = {u: [] for u in utilities}
+    for _ in range(stages):
+        session.run_stage()
+        for u in utilities:
+            ess[u].append(effective_sample_size(session.theta, session.trajectories, utility=u))
+    history = session.frame()
+    for u in utilities:
+        history[f"ess[{u}]"] = ess[u]
+    return {"history": history, "candidates": session.candidates_frame()}
+
+
 def stability_study(users: Mapping[str, SimulatedUser], stages: int, settings: TeachSettings,
-                    seeds: int, seed: int = 0) -> dict[str, pd.DataFrame]:
-    """Combined-system sessions of every user, ``seeds`` runs each (run ``r`` of the
-    ``i``-th user draws from the stream ``(10, i, r)`` of ``critique.runner.SEED_STREAMS``).
+                    seeds: int, seed: int = 0, executor=None, cache_dir=None,
+                    progress: bool = False, utilities: tuple[str, ...] = ()
+                    ) -> dict[str, pd.DataFrame]:
+    """Combined-system sessions of every user, ``seeds`` runs each (``stability_task``;
+    run ``r`` of the ``i``-th user draws from the stream ``(10, i, r)`` of
+    ``critique.runner.SEED_STREAMS``, whatever the settings).
+
+    Args:
+        users, stages, settings: the sessions.
+        seeds: runs per user.
+        seed: the study's seed.
+        executor, cache_dir, progress: as in :func:`critique.runner.run_tasks`
+            (the default runs the sessions here, in order, uncached).
+        utilities: as in :func:`stability_task`.
 
     Returns:
         ``"candidates"``: every validated candidate in long form
@@ -175,15 +220,16 @@ def stability_study(users: Mapping[str, SimulatedUser], stages: int, settings: T
         From them the notebook measures which lambda validation chooses and how
         often practice returns a policy that disagrees more with the critiques.
     """
-    histories, candidates = [], []
     prefix = stream("lambda_stability")
-    for i, (name, user) in enumerate(users.items()):
-        for r in range(seeds):
-            session = TeachingSession(settings, user, rng=task_rng(seed, (prefix, i, r)))
-            session.run(stages)
-            cands = session.candidates_frame()
-            histories.append(_beside(session.frame(), cands).assign(user=name, run=r))
-            candidates.append(cands.assign(user=name, run=r))
+    names = list(users)
+    tasks = [Task(stability_task, (users[name], stages, settings, tuple(utilities)),
+                  (prefix, i, r), seed) for i, name in enumerate(names) for r in range(seeds)]
+    done = run_tasks(tasks, executor, cache_dir, "stability sessions", progress)
+    histories, candidates = [], []
+    for t, out in zip(tasks, done, strict=True):
+        name, r = names[t.key[1]], t.key[2]
+        histories.append(_beside(out["history"], out["candidates"]).assign(user=name, run=r))
+        candidates.append(out["candidates"].assign(user=name, run=r))
     return {"history": pd.concat(histories, ignore_index=True),
             "candidates": pd.concat(candidates, ignore_index=True)}
 

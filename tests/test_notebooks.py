@@ -30,8 +30,9 @@ def quick_runs(tmp_path_factory):
     return out, executed
 
 
-def test_there_are_eight_notebooks():
-    assert [p.stem[:2] for p in NOTEBOOKS] == ["00", "01", "02", "03", "04", "05", "06", "08"]
+def test_there_are_nine_notebooks():
+    assert [p.stem[:2] for p in NOTEBOOKS] == ["00", "01", "02", "03", "04", "05", "06", "07",
+                                               "08"]
 
 
 @pytest.mark.slow

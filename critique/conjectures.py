@@ -1,0 +1,303 @@
+"""The paper's own explanations as experiments: reacting users, stable practice, estimators.
+
+Section 6.2 of the paper explains why its supervised system beat the combined one in
+the user study: some practice stages returned policies that "appeared to ignore the
+user's previous critiques", users found this frustrating, and "it likely impacted
+the quality of their critiques". Separately, the practice utility barely helps
+pure RL, whose self-normalised importance weights collapse onto one trajectory.
+This module turns both explanations into three studies (notebook 07):
+
+1. :func:`reaction_study`: Table 2 (``critique.experiments.participant_task``) with
+   users who react to the policy (``critique.reacting``), for every reaction
+   strength of ``ConjectureSettings.strengths`` and ``draws`` fresh draws of every
+   participant's sessions, with the supervised system, the combined one and, at the
+   strengths ``stable_strengths``, the combined one with the stable selection
+   (``TeachSettings(selection="stable")``). The level comparison of each strength is
+   ``critique.robustness.level_comparison``'s, with the supervised system as baseline.
+2. :func:`stability_share`: notebook 06's combined sessions of Table 1's ``map1``
+   users (``critique.studies.stability_study``, same seed stream), once with each
+   selection rule: the share of stages whose policy contradicts the critiques more
+   than the policy it replaced, and the effective sample size of every estimator
+   over each session.
+3. :func:`estimator_study`: pure RL on both maps with every practice utility of
+   ``ConjectureSettings.utilities`` (``critique.importance``): the value at every
+   ``|T|`` and the effective sample size of each stage's weights, ``rl_runs`` runs
+   of 100 episodes, the first ``rl_long_runs`` of them (by default all) continued to
+   500.
+
+Common random numbers. A task's seed key does not name the strength, the selection
+or the estimator it runs with: draw ``d`` of participant ``i`` with the supervised
+system has the key ``(c, d, i, 0)`` and with the combined one, either selection,
+``(c, d, i, 1)``, at every strength, ``c = stream("conjectures reactions")``; run
+``r`` of pure RL on map ``m`` the key ``(e, m, r)`` with every estimator, ``e =
+stream("conjectures estimators")``. A comparison across strengths, selections or
+estimators is then paired: the sessions of one participant, draw and system start
+from the same battle and the same labelling draws, and at strength 0 a reacting user
+labels exactly as the captive one. The 100-episode value of a run continued to 500
+episodes is the 100-episode run itself.
+"""
+
+from __future__ import annotations
+
+import numbers
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+
+from critique.experiments import ExperimentSettings, participant_task, practice_task
+from critique.importance import UTILITIES, check_utility
+from critique.profiles import PARTICIPANTS, TABLE1_USERS
+from critique.robustness import MAX_REPEATS, level_comparison
+from critique.runner import Task, run_tasks, stream
+from critique.stats import group_means, proportion_ci
+from critique.studies import stability_study
+from critique.teach import SELECTIONS
+
+__all__ = [
+    "ESTIMATORS_KEY",
+    "REACTIONS_KEY",
+    "SYSTEMS",
+    "ConjectureSettings",
+    "estimator_study",
+    "plot_reaction_grid",
+    "reaction_study",
+    "stability_share",
+]
+
+REACTIONS_KEY = stream("conjectures reactions")
+"""First element of every reaction-study task's seed key."""
+ESTIMATORS_KEY = stream("conjectures estimators")
+"""First element of every estimator-study task's seed key."""
+SYSTEMS = ("supervised", "combined", "combined, stable")
+"""The systems of the reaction study (the third only at ``stable_strengths``)."""
+
+
+def _check_strengths(name: str, values: Any, allow_empty: bool) -> None:
+    if not isinstance(values, tuple) or (not values and not allow_empty):
+        raise ValueError(f"ConjectureSettings.{name} must be a{'' if allow_empty else ' non-empty'}"
+                         f" tuple of numbers in [0, 1]; got {values!r}")
+    for v in values:
+        if isinstance(v, bool) or not isinstance(v, numbers.Real) or not 0.0 <= float(v) <= 1.0:
+            raise ValueError(f"ConjectureSettings.{name}: every strength must be a number in "
+                             f"[0, 1]; got {v!r}")
+    if len(set(values)) != len(values):
+        raise ValueError(f"ConjectureSettings.{name} must be distinct; got {values!r}")
+
+
+@dataclass(frozen=True)
+class ConjectureSettings:
+    """Settings of the three studies of this module."""
+
+    strengths: tuple[float, ...] = (0.0, 0.25, 1.0)
+    """Reaction study: the reaction strengths (``critique.reacting``; 0: captive users,
+    0.25: the default fixed before any run, 1: one contradicting stage frustrates fully)."""
+    stable_strengths: tuple[float, ...] = (1.0,)
+    """Reaction study: the strengths (a subset of ``strengths``) at which the combined
+    system also runs with the stable selection."""
+    draws: int = 10
+    """Reaction study: fresh draws of every participant's sessions per strength."""
+    level: float = 50.0
+    """Reaction study: the performance level compared (Table 2's +50)."""
+    stability_runs: int = 3
+    """Stability study: sessions per user and selection rule (notebook 06: 3)."""
+    stability_stages: int = 10
+    """Stability study: stages per session (notebook 06: 10)."""
+    rl_runs: int = 5
+    """Estimator study: pure-RL runs per map and estimator (100 episodes each)."""
+    rl_long_runs: int = 5
+    """Estimator study: how many of those runs continue to ``rl_long_stages`` stages."""
+    rl_long_stages: int = 50
+    """Estimator study: stages of a continued run (50 x 10 = 500 episodes)."""
+    utilities: tuple[str, ...] = UTILITIES
+    """Estimator study: the practice utilities compared (``critique.importance.UTILITIES``)."""
+    experiment: ExperimentSettings = field(default_factory=ExperimentSettings)
+    """The settings of each session (stages, battles, fits, session minutes)."""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.experiment, ExperimentSettings):
+            raise TypeError(f"ConjectureSettings.experiment must be an ExperimentSettings; "
+                            f"got {type(self.experiment).__name__}")
+        _check_strengths("strengths", self.strengths, allow_empty=False)
+        _check_strengths("stable_strengths", self.stable_strengths, allow_empty=True)
+        if not set(self.stable_strengths) <= set(self.strengths):
+            raise ValueError(f"ConjectureSettings.stable_strengths {self.stable_strengths} must "
+                             f"be among strengths {self.strengths}")
+        for name, low in (("draws", 2), ("stability_runs", 1), ("stability_stages", 1),
+                          ("rl_runs", 1), ("rl_long_runs", 0), ("rl_long_stages", 1)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, numbers.Integral) \
+                    or not low <= int(value) <= MAX_REPEATS:
+                raise ValueError(f"ConjectureSettings.{name} must be an integer in "
+                                 f"[{low}, {MAX_REPEATS}]; got {value!r}")
+        if self.rl_long_runs > self.rl_runs:
+            raise ValueError(f"ConjectureSettings.rl_long_runs ({self.rl_long_runs}) must be "
+                             f"at most rl_runs ({self.rl_runs})")
+        if self.rl_long_runs and self.rl_long_stages < self.experiment.stages:
+            raise ValueError(f"ConjectureSettings.rl_long_stages ({self.rl_long_stages}) must "
+                             f"be at least experiment.stages ({self.experiment.stages})")
+        if not isinstance(self.utilities, tuple) or not self.utilities:
+            raise ValueError(f"ConjectureSettings.utilities must be a non-empty tuple of "
+                             f"{UTILITIES}; got {self.utilities!r}")
+        for u in self.utilities:
+            check_utility(u, "ConjectureSettings.utilities")
+        if not np.isfinite(self.level):
+            raise ValueError(f"ConjectureSettings.level must be finite; got {self.level!r}")
+
+    @classmethod
+    def quick(cls) -> ConjectureSettings:
+        """Smoke settings: strength 1 only (with the stable selection too), 2 draws of
+        sessions of 5 and 10 minutes, 1 stability session of 3 stages, 1 pure-RL run of 4
+        stages continued to 6, and otherwise ``ExperimentSettings.quick()``."""
+        return cls(strengths=(1.0,), stable_strengths=(1.0,), draws=2, stability_runs=1,
+                   stability_stages=3, rl_runs=1, rl_long_runs=1, rl_long_stages=6,
+                   experiment=replace(ExperimentSettings.quick(), stages=4,
+                                      supervised_minutes=5.0, combined_minutes=10.0))
+
+
+def reaction_study(settings: ConjectureSettings, seed: int = 0, executor=None, cache_dir=None,
+                   progress: bool = True) -> dict[str, pd.DataFrame]:
+    """Table 2 with reacting users over the grid of reaction strengths.
+
+    Args:
+        settings: the study's settings.
+        seed: the study's seed.
+        executor, cache_dir, progress: as in :func:`critique.runner.run_tasks`.
+
+    Returns:
+        ``{"levels", "comparison", "per_draw", "sessions", "reactions"}``: the three
+        frames of ``critique.robustness.level_comparison`` split by ``strength``
+        (every system against the supervised one); every session's row
+        (``participant_task``'s with ``strength``, ``draw`` and ``system`` naming one
+        of ``SYSTEMS``); and every critique stage's reaction (``ReactingUser.log``,
+        with the session's ``strength``, ``draw``, ``user`` and ``system``).
+    """
+    s, names = settings, list(PARTICIPANTS)
+    stable = replace(s.experiment, selection="stable")
+    tasks = []
+    for strength in s.strengths:
+        systems = SYSTEMS if strength in s.stable_strengths else SYSTEMS[:2]
+        for d in range(s.draws):
+            for i, u in enumerate(names):
+                for j, system in enumerate(systems):
+                    exp = stable if system == "combined, stable" else s.experiment
+                    tasks.append(Task(participant_task,
+                                      (u, system.split(",")[0], exp, float(strength)),
+                                      (REACTIONS_KEY, d, i, min(j, 1)), seed))
+    done = run_tasks(tasks, executor, cache_dir, "reaction study", progress)
+    rows, reactions = [], []
+    for t, row in zip(tasks, done, strict=True):
+        row = dict(row)
+        log = row.pop("reactions")
+        stable = t.args[2].selection == "stable"
+        row.update(draw=t.key[1], system=SYSTEMS[2] if stable else row["system"])
+        rows.append(row)
+        reactions += [{"strength": row["strength"], "draw": row["draw"], "user": row["user"],
+                       "system": row["system"], **r} for r in log]
+    sessions = pd.DataFrame(rows)
+    out = level_comparison(sessions, s.level, seed, by=("strength",), systems=SYSTEMS[:2])
+    if s.stable_strengths:
+        with_stable = level_comparison(sessions[sessions["strength"].isin(s.stable_strengths)],
+                                       s.level, seed, by=("strength",), systems=SYSTEMS)
+        for name in out:
+            stable_rows = with_stable[name][with_stable[name]["system"] == SYSTEMS[2]]
+            out[name] = pd.concat([out[name], stable_rows], ignore_index=True).sort_values(
+                [c for c in ("strength", "draw", "map", "system") if c in out[name]],
+                kind="stable", ignore_index=True)
+    return {**out, "sessions": sessions, "reactions": pd.DataFrame(reactions)}
+
+
+def stability_share(settings: ConjectureSettings, seed: int = 0, executor=None, cache_dir=None,
+                    progress: bool = True) -> dict[str, pd.DataFrame]:
+    """Notebook 06's combined sessions with each selection rule, and how often they
+    contradict the critiques.
+
+    Every session of Table 1's ``map1`` users runs once with each rule of
+    ``critique.teach.SELECTIONS`` from the same seed (so the ``"best"`` sessions are
+    notebook 06's when the settings are its), with the effective sample size of every
+    estimator of ``critique.importance.UTILITIES`` recorded after each stage.
+
+    Returns:
+        ``{"history", "shares"}``: every stage (``stability_study``'s history with a
+        ``selection`` column); per selection and user the stages after the first whose
+        policy has a higher critique loss than the one it replaced (``contradicting``,
+        by more than ``1e-9``), the stages compared, their share with a Wilson 95%
+        interval, and the mean critique loss after a stage.
+    """
+    exp = settings.experiment
+    users = {name: p.user for name, p in TABLE1_USERS.items() if p.map == "map1"}
+    histories = []
+    for selection in SELECTIONS:
+        teach = replace(exp.teach("combined", "map1"), selection=selection)
+        study = stability_study(users, settings.stability_stages, teach, settings.stability_runs,
+                                seed, executor, cache_dir, progress, utilities=UTILITIES)
+        histories.append(study["history"].assign(selection=selection))
+    history = pd.concat(histories, ignore_index=True)
+    h = history.dropna(subset=["critique_loss_before"])
+    rows = []
+    for (selection, user), g in h.groupby(["selection", "user"], sort=False):
+        worse = int((g["critique_loss_after"] > g["critique_loss_before"] + 1e-9).sum())
+        ci = proportion_ci(worse, len(g))
+        rows.append({"selection": selection, "user": user, "contradicting": worse,
+                     "stages": len(g), "share": worse / len(g), "ci_low": ci.low,
+                     "ci_high": ci.high, "ci_method": ci.method,
+                     "critique_loss_after": float(g["critique_loss_after"].mean())})
+    return {"history": history, "shares": pd.DataFrame(rows)}
+
+
+def estimator_study(settings: ConjectureSettings, seed: int = 0, executor=None, cache_dir=None,
+                    progress: bool = True) -> dict[str, pd.DataFrame]:
+    """Pure RL on both maps with every practice utility of ``settings.utilities``.
+
+    Returns:
+        ``{"runs", "cells"}``: every run's rows (``practice_task``'s: ``episodes``,
+        ``value``, ``ess`` ...; with ``utility``, ``map`` and ``run``); per utility, map
+        and ``|T|`` the mean value over the runs that reached it, with a bootstrap CI,
+        and the median effective sample size (``ess_median``).
+    """
+    s, exp = settings, settings.experiment
+    maps = sorted({p.map for p in TABLE1_USERS.values()})
+    tasks = []
+    for u in s.utilities:
+        e = replace(exp, utility=u)
+        for mi, m in enumerate(maps):
+            for r in range(s.rl_runs):
+                stages = s.rl_long_stages if r < s.rl_long_runs else exp.stages
+                tasks.append(Task(practice_task, (m, None, stages, e), (ESTIMATORS_KEY, mi, r),
+                                  seed))
+    done = run_tasks(tasks, executor, cache_dir, "estimator study", progress)
+    runs = pd.concat([f.assign(utility=t.args[3].utility, map=t.args[0], run=t.key[2])
+                      for t, f in zip(tasks, done, strict=True)], ignore_index=True)
+    keys = ["utility", "map", "episodes"]
+    cells = group_means(runs, keys, "value", seed).merge(
+        runs.groupby(keys, as_index=False)["ess"].median().rename(columns={"ess": "ess_median"}),
+        on=keys)
+    return {"runs": runs, "cells": cells}
+
+
+def plot_reaction_grid(levels: pd.DataFrame, map: str = "both maps",
+                       ax: plt.Axes | None = None) -> plt.Axes:
+    """The fraction of participants reaching the level against the reaction strength,
+    one line per system, with 95% intervals over the draws.
+
+    Args:
+        levels: ``reaction_study(...)["levels"]``.
+        map: which rows (``map1``, ``map2`` or ``both maps``).
+        ax: where to draw.
+    """
+    ax = ax or plt.subplots(figsize=(6, 3.5))[1]
+    sel = levels[levels["map"] == map]
+    for k, (system, g) in enumerate(sel.groupby("system", sort=False)):
+        g = g.sort_values("strength")
+        x = g["strength"].to_numpy() + (k - 1) * 0.01
+        mean = g["mean"].to_numpy()
+        err = np.vstack([mean - g["ci_low"].to_numpy(), g["ci_high"].to_numpy() - mean])
+        ax.errorbar(x, mean, yerr=err, marker="o", capsize=3, label=system,
+                    color=("tab:orange", "tab:blue", "tab:green")[SYSTEMS.index(system)])
+    level = float(sel["level"].iloc[0]) if len(sel) else float("nan")
+    ax.set(xlabel="reaction strength (0: captive users who do not react)", ylim=(0, 1.05),
+           ylabel=f"fraction reaching {level:+.0f}\n(mean over draws, 95% CI)", title=map)
+    ax.legend(frameon=False, fontsize=8)
+    return ax

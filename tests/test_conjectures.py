@@ -1,0 +1,137 @@
+"""The paper's conjectures as experiments (``critique.conjectures``)."""
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from critique.conjectures import (
+    ESTIMATORS_KEY,
+    REACTIONS_KEY,
+    SYSTEMS,
+    ConjectureSettings,
+    estimator_study,
+    reaction_study,
+    stability_share,
+)
+from critique.experiments import ExperimentSettings, participant_task, practice_task
+from critique.profiles import PARTICIPANTS
+from critique.robustness import level_comparison
+from critique.runner import task_rng
+
+ROOT = Path(__file__).resolve().parent.parent
+TINY = ExperimentSettings(runs=1, stages=2, practice_episodes=2, lambdas=(0.0, 1.0), n_eval=2,
+                          n_test=2, fit_max_iter=5, collect_max_stages=6, rl_long_stages=1,
+                          supervised_minutes=2.0, combined_minutes=3.0)
+
+
+@pytest.mark.parametrize(("field", "value", "match"), [
+    ("strengths", (), "strengths must be a non-empty tuple"),
+    ("strengths", (0.0, 1.5), "every strength must be a number in"),
+    ("strengths", [0.0], "strengths must be a non-empty tuple"),
+    ("strengths", (0.5, 0.5), "strengths must be distinct"),
+    ("stable_strengths", (0.5,), "must be among strengths"),
+    ("draws", 1, r"draws must be an integer in \[2"),
+    ("rl_runs", 0, r"rl_runs must be an integer in \[1"),
+    ("rl_long_runs", 6, "rl_long_runs .6. must be at most rl_runs"),
+    ("rl_long_stages", 3, "rl_long_stages .3. must be at least experiment.stages"),
+    ("utilities", ("paper", "per-decision"), "must be one of"),
+    ("level", float("inf"), "level must be finite"),
+])
+def test_settings_out_of_range_name_the_field(field, value, match):
+    with pytest.raises(ValueError, match=match):
+        ConjectureSettings(**{field: value})
+
+
+def test_an_unknown_selection_or_utility_lists_the_choices():
+    with pytest.raises(ValueError, match=r"selection must be one of \('best', 'stable'\)"):
+        ExperimentSettings(selection="keep")
+    with pytest.raises(ValueError, match=r"utility must be one of \('paper', 'truncated'"):
+        ExperimentSettings(utility="per-decision")
+    with pytest.raises(TypeError, match=r"ConjectureSettings\.experiment"):
+        ConjectureSettings(experiment={"stages": 1})
+
+
+def test_the_defaults_are_the_papers_system():
+    assert ExperimentSettings().teach("combined", "map1").selection == "best"
+    assert ExperimentSettings().teach("combined", "map1").utility == "paper"
+    q = ConjectureSettings.quick()
+    assert q.draws == 2 and set(q.stable_strengths) <= set(q.strengths)
+
+
+def test_reaction_study_pairs_every_strength_and_system_on_one_key():
+    s = ConjectureSettings(strengths=(0.0, 1.0), stable_strengths=(1.0,), draws=2,
+                           experiment=TINY)
+    out = reaction_study(s, seed=3, progress=False)
+    sessions = out["sessions"]
+    n = len(PARTICIPANTS)
+    assert len(sessions) == 2 * n * 2 + 2 * n * 3  # strength 0: two systems, 1: three
+    assert set(sessions[sessions["strength"] == 0.0]["system"]) == set(SYSTEMS[:2])
+    # the first critique stage of a session does not depend on the strength or the selection
+    first = out["reactions"][out["reactions"]["stage"] == 1]
+    combined = first[first["system"].str.startswith("combined")]
+    for _, g in combined.groupby(["draw", "user"]):
+        assert g["wrong_share"].nunique() == 1 and g["labels"].nunique() == 1
+    # a session is participant_task on the documented key
+    row = sessions[(sessions["strength"] == 1.0) & (sessions["system"] == "combined, stable")
+                   ].iloc[3]
+    i, d = list(PARTICIPANTS).index(row["user"]), int(row["draw"])
+    again = participant_task(row["user"], "combined", replace(TINY, selection="stable"), 1.0,
+                             rng=task_rng(3, (REACTIONS_KEY, d, i, 1)))
+    assert again["best_value"] == row["best_value"] and again["labels"] == row["labels"]
+    # the levels are the sessions' counts
+    per = out["per_draw"].set_index(["strength", "draw", "map", "system"])
+    for (strength, d, system), g in sessions.groupby(["strength", "draw", "system"]):
+        reached = int((g["best_value"] >= s.level).sum())
+        assert per.loc[(strength, d, "both maps", system), "reached"] == reached
+    comp = out["comparison"]
+    assert set(comp[comp["strength"] == 0.0]["system"]) == {"combined"}
+    assert set(comp[comp["strength"] == 1.0]["system"]) == {"combined", "combined, stable"}
+
+
+def test_the_stable_selection_never_takes_a_policy_that_contradicts_more():
+    s = ConjectureSettings(stability_runs=1, stability_stages=3, experiment=TINY)
+    out = stability_share(s, seed=1, progress=False)
+    h = out["history"].dropna(subset=["critique_loss_before"])
+    stable, best = h[h["selection"] == "stable"], h[h["selection"] == "best"]
+    tol = TINY.teach("combined", "map1").stable_tolerance
+    assert (stable["critique_loss_after"] <= stable["critique_loss_before"] + tol + 1e-9).all()
+    assert len(stable) == len(best) > 0
+    shares = out["shares"].set_index(["selection", "user"])
+    for (selection, user), g in h.groupby(["selection", "user"]):
+        worse = int((g["critique_loss_after"] > g["critique_loss_before"] + 1e-9).sum())
+        assert shares.loc[(selection, user), "contradicting"] == worse
+    assert {"ess[paper]", "ess[truncated]", "ess[pois]"} <= set(out["history"].columns)
+    assert (out["history"]["ess[paper]"] >= 1 - 1e-9).all()
+
+
+def test_a_continued_pure_rl_run_starts_as_the_short_run():
+    s = ConjectureSettings(rl_runs=2, rl_long_runs=1, rl_long_stages=3,
+                           utilities=("paper", "truncated"), experiment=TINY)
+    out = estimator_study(s, seed=2, progress=False)
+    runs = out["runs"]
+    long = runs[(runs["utility"] == "truncated") & (runs["map"] == "map2") & (runs["run"] == 0)]
+    assert long["episodes"].tolist() == [0, 2, 4, 6]
+    short = practice_task("map2", None, TINY.stages, replace(TINY, utility="truncated"),
+                          rng=task_rng(2, (ESTIMATORS_KEY, 1, 0)))
+    pd.testing.assert_frame_equal(long.iloc[:3][short.columns].reset_index(drop=True), short)
+    cells = out["cells"].set_index(["utility", "map", "episodes"])
+    assert cells.loc[("paper", "map1", 4), "n"] == 2 and cells.loc[("paper", "map1", 6), "n"] == 1
+    assert np.isnan(runs[runs["episodes"] == 0]["ess"]).all()
+    assert (runs[runs["episodes"] > 0]["ess"] >= 1 - 1e-9).all()
+
+
+def test_the_committed_robustness_comparison_follows_from_its_sessions():
+    results = ROOT / "data" / "results"
+    sessions = pd.read_csv(results / "table2_robustness_participants.csv")
+    out = level_comparison(sessions, 50.0, 0)
+    for name in ("levels", "per_draw"):
+        committed = pd.read_csv(results / f"table2_robustness_{name}.csv")
+        pd.testing.assert_frame_equal(out[name], committed, check_dtype=False, atol=5e-6)
+    comp = out["comparison"].set_index("map")
+    committed = pd.read_csv(results / "table2_robustness_comparison.csv").set_index("map")
+    assert (comp["system"] == "combined").all()
+    assert np.allclose(comp["minus_baseline"], committed["combined_minus_supervised"], atol=5e-6)
+    assert (comp["baseline_better"] == committed["supervised_better"]).all()
