@@ -15,6 +15,10 @@ feature value, which reads the 43 MB and does nothing else. ``cold_fit_read_floo
 is the cold fit's evaluations times that: what the fit would cost if each
 evaluation did no more than read the features once.
 
+``estimators`` repeats the cold fit and the sweep with every practice utility of
+``critique.importance.UTILITIES`` (alternating, medians), with the effective sample
+size at the cold fit's optimum.
+
 ``blas_threads`` is an A/B of the BLAS thread limit (``critique.threads``): in a
 fresh process where OpenBLAS keeps its default thread count (the benchmark's
 own pin to one thread removed), the cold fit with the package's one-thread limit
@@ -37,7 +41,8 @@ import numpy as np
 
 from critique import CritiqueSet, TrajectorySet, UserModel, fit
 from critique.kernels import row_dots
-from critique.objectives import combined_objective
+from critique.importance import UTILITIES
+from critique.objectives import combined_objective, effective_sample_size
 from critique.policy import log_probs, sample
 
 LAMBDAS = np.linspace(0.0, 1.0, 11)
@@ -82,13 +87,40 @@ def _median_time(f, repeats: int) -> float:
     return float(np.median(times))
 
 
-def sweep(T: TrajectorySet, C: CritiqueSet, model: UserModel, theta0: np.ndarray) -> int:
+def sweep(T: TrajectorySet, C: CritiqueSet, model: UserModel, theta0: np.ndarray,
+          utility: str = "paper") -> int:
     """Fit the 11 lambdas from 0 to 1, each warm-started from the previous; total iterations."""
     theta, iterations = theta0, 0
     for lam in LAMBDAS:
-        res = fit(float(lam), T, C, model, theta0=theta, l2=1e-2)
+        res = fit(float(lam), T, C, model, theta0=theta, l2=1e-2, utility=utility)
         theta, iterations = res.theta, iterations + res.iterations
     return iterations
+
+
+def estimators(T: TrajectorySet, C: CritiqueSet, model: UserModel, repeats: int) -> dict:
+    """The cold fit and the sweep with every practice utility (``critique.importance``),
+    alternating between the estimators round by round; medians, and the effective sample
+    size of the cold fit's optimum under its own estimator."""
+    theta = np.zeros(T.features.shape[2])
+    times: dict[str, dict[str, list[float]]] = {u: {"cold": [], "sweep": []} for u in UTILITIES}
+    for _ in range(repeats):
+        for u in UTILITIES:
+            t0 = time.perf_counter()
+            fit(0.5, T, C, model, l2=1e-2, utility=u)
+            times[u]["cold"].append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            sweep(T, C, model, theta, u)
+            times[u]["sweep"].append(time.perf_counter() - t0)
+    out = {}
+    for u in UTILITIES:
+        cold = fit(0.5, T, C, model, l2=1e-2, utility=u)
+        out[u] = {"cold_fit_s": float(np.median(times[u]["cold"])),
+                  "cold_fit_iterations": cold.iterations,
+                  "cold_fit_evaluations": cold.evaluations,
+                  "cold_fit_ess": effective_sample_size(cold.theta, T, utility=u),
+                  "sweep_11_lambdas_s": float(np.median(times[u]["sweep"])),
+                  "sweep_iterations": sweep(T, C, model, theta, u)}
+    return out
 
 
 _AB = """
@@ -164,5 +196,6 @@ def run(repeats: int = 7) -> dict:
         "sweep_11_lambdas_s": t_sweep,
         "sweep_iterations": sweep(T, C, model, theta),
         "blas_threads": blas_threads_ab(),
+        "estimators": estimators(T, C, model, max(3, repeats // 2)),
         "targets": {"value_and_grad_s": 0.010, "cold_fit_s": 0.3, "sweep_11_lambdas_s": 1.5},
     }

@@ -73,6 +73,19 @@ def _core(core: dict[str, Any]) -> str:
     return markdown_table(("measurement (median)", "measured", "target"), rows)
 
 
+def _estimators(core: dict[str, Any]) -> str:
+    e = core.get("estimators")
+    if not e:
+        return "(not measured: run `make bench`)"
+    rows = [(f"`{u}`", f"{r['cold_fit_s']:.2f} s", f"{r['cold_fit_iterations']} / "
+             f"{r['cold_fit_evaluations']}", f"{r['cold_fit_ess']:.2f}",
+             f"{r['sweep_11_lambdas_s']:.2f} s", f"{r['sweep_iterations']}")
+            for u, r in e.items()]
+    return markdown_table(("utility", "cold fit (median)", "iterations / evaluations",
+                           "ESS at its optimum", "sweep of 11 lambdas (median)",
+                           "sweep iterations"), rows)
+
+
 def _workload(core: dict[str, Any]) -> str:
     w = core["workload"]
     return (f"{w['trajectories']} trajectories, {w['decisions']:,} decisions, A = {w['actions']}, "
@@ -186,6 +199,7 @@ def tables(results: dict[str, Any], float32: dict[str, Any] | None = None,
     machine = (f"Python {results['python']}, numpy {results['numpy']}, {results['machine']}, "
                f"{results['cpus']} CPUs, {results['threads']} BLAS thread")
     return {"machine": machine, "core_workload": _workload(core), "core": _core(core),
+            "core_estimators": _estimators(core),
             "battle": _battle(results["bench_battle"]),
             "experiments": _experiments(results["bench_experiments"]),
             "widget": _widget(results.get("bench_widget")),

@@ -2,7 +2,8 @@
 folders, all-or-nothing table sets, and interrupts that end the workers.
 
 The ``slow`` tests run ``python -m critique table1 --quick`` three times (about a
-minute each).
+minute each): on two workers, on a dask cluster, and killed half way on two workers
+then resumed on one.
 """
 
 import errno
@@ -71,9 +72,10 @@ def test_dask_cluster_gives_identical_csvs(reference, tmp_path):
 
 
 @pytest.mark.slow
-def test_one_worker_killed_half_way_and_resumed_gives_identical_csvs(reference, tmp_path):
+def test_a_run_killed_half_way_and_resumed_on_one_worker_gives_identical_csvs(reference,
+                                                                              tmp_path):
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
-    cmd = [sys.executable, "-m", "critique", "table1", "--quick", "--workers", "1",
+    cmd = [sys.executable, "-m", "critique", "table1", "--quick", "--workers", "2",
            "--out", str(tmp_path)]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env,
                             start_new_session=True)

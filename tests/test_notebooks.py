@@ -5,6 +5,8 @@ carry a complete run; and the values the notebooks computed are checked.
 The QUICK executions take minutes, so the tests that use them are in the slow tier
 (``make test-slow``); the checks of the committed notebooks are fast."""
 
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import nbformat
@@ -19,15 +21,17 @@ NOTEBOOKS = sorted((ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
 
 @pytest.fixture(scope="module")
 def quick_runs(tmp_path_factory):
-    """Execute every notebook once in QUICK mode; their outputs land in one folder."""
+    """Execute every notebook once in QUICK mode, two at a time (each in its own kernel,
+    so on two cores a notebook's serial parts overlap with another's); their outputs
+    land in one folder, under names no two notebooks share."""
     out = tmp_path_factory.mktemp("quick")
-    executed = {}
-    for path in NOTEBOOKS:
-        target = out / path.name
-        execute_notebook(path, target, {"QUICK": True, "SEED": 0, "OUT_DIR": str(out)},
-                         timeout=600)
-        executed[path.stem] = nbformat.read(target, as_version=4)
-    return out, executed
+    params = {"QUICK": True, "SEED": 0, "OUT_DIR": str(out)}
+    with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as pool:
+        runs = {path.stem: pool.submit(execute_notebook, path, out / path.name, params, 600)
+                for path in NOTEBOOKS}
+        for future in runs.values():
+            future.result()
+    return out, {stem: nbformat.read(out / f"{stem}.ipynb", as_version=4) for stem in runs}
 
 
 def test_there_are_nine_notebooks():

@@ -1,5 +1,11 @@
 """The critique widget in a real browser: JupyterLab on a free localhost port, headless
-Chromium driven by Playwright. Skipped where Chromium or Playwright is missing."""
+Chromium driven by Playwright. Skipped where Chromium or Playwright is missing.
+
+The test takes a screenshot of the widget; it writes it to the path in the environment
+variable ``CRITIQUE_SCREENSHOT`` if that is set (the README's
+``figures/critique_widget.png`` is made with
+``CRITIQUE_SCREENSHOT=$PWD/figures/critique_widget.png make test-slow``), and otherwise
+nowhere, so that running the tests never changes a tracked file."""
 
 import contextlib
 import os
@@ -151,4 +157,7 @@ def test_a_person_critiques_in_jupyterlab(lab, page):
     if news.count():
         news.first.click()
     time.sleep(1.0)  # let the new frame image paint
-    write_bytes(ROOT / "figures" / "critique_widget.png", widget.screenshot())
+    shot = widget.screenshot()
+    assert shot.startswith(b"\x89PNG")
+    if os.environ.get("CRITIQUE_SCREENSHOT"):
+        write_bytes(os.environ["CRITIQUE_SCREENSHOT"], shot)
