@@ -143,7 +143,8 @@ class ConjectureSettings:
                              f"{UTILITIES}; got {self.utilities!r}")
         for u in self.utilities:
             check_utility(u, "ConjectureSettings.utilities")
-        if not np.isfinite(self.level):
+        if isinstance(self.level, bool) or not isinstance(self.level, numbers.Real) \
+                or not np.isfinite(self.level):
             raise ValueError(f"ConjectureSettings.level must be finite; got {self.level!r}")
 
     @classmethod
@@ -217,7 +218,13 @@ def stability_share(settings: ConjectureSettings, seed: int = 0, executor=None, 
     Every session of Table 1's ``map1`` users runs once with each rule of
     ``critique.teach.SELECTIONS`` from the same seed (so the ``"best"`` sessions are
     notebook 06's when the settings are its), with the effective sample size of every
-    estimator of ``critique.importance.UTILITIES`` recorded after each stage.
+    estimator of ``critique.importance.UTILITIES`` recorded after each stage (``"pois"``
+    weights the trajectories as ``"paper"`` does and only penalises the estimate, so
+    its column equals ``"paper"``'s).
+
+    A stage counts as contradicting by notebook 06's rule, a rise of the critique loss
+    by more than ``1e-9``; the stable selection accepts rises up to its
+    ``stable_tolerance``, so its stages can count too (the history holds both losses).
 
     Returns:
         ``{"history", "shares"}``: every stage (``stability_study``'s history with a

@@ -55,12 +55,14 @@ import pandas as pd
 from critique.battle import evaluate_policies
 from critique.clock import PRACTICE_SECONDS, UPDATE_SECONDS, SessionClock
 from critique.data import CritiqueSet
+from critique.findings import paper_layout, table1_findings
+from critique.importance import check_utility
 from critique.objectives import effective_sample_size
 from critique.profiles import PARTICIPANTS, TABLE1_USERS, get_profile
 from critique.reacting import ReactingUser, reacting
 from critique.runner import Task, run_tasks, stream
 from critique.stats import group_means
-from critique.teach import LAMBDA_GRID, TeachingSession, TeachSettings
+from critique.teach import LAMBDA_GRID, SELECTIONS, TeachingSession, TeachSettings
 
 __all__ = ["BATTLES", "LEVELS", "PERCENTS", "PRACTICE_SECONDS", "UPDATE_SECONDS",
            "ExperimentSettings", "SessionClock", "critique_segments", "paper_layout", "table1",
@@ -120,7 +122,10 @@ class ExperimentSettings:
                                  f"got {getattr(self, name)!r}")
         if not self.l2 >= 0:
             raise ValueError(f"ExperimentSettings.l2 must be >= 0; got {self.l2!r}")
-        self.teach("combined", "map1")  # names a bad selection or utility now, not in a task
+        if self.selection not in SELECTIONS:
+            raise ValueError(f"ExperimentSettings.selection must be one of {SELECTIONS}; got "
+                             f"{self.selection!r}")
+        check_utility(self.utility, "ExperimentSettings.utility")
 
     @classmethod
     def quick(cls) -> ExperimentSettings:
@@ -288,14 +293,6 @@ def participant_task(user: str, system: str, settings: ExperimentSettings,
 
 # ---- the tables --------------------------------------------------------------------
 
-def paper_layout(cells: pd.DataFrame, value: str) -> pd.DataFrame:
-    """Cells ``(map, user, percent, episodes, value)`` as a Table 1 in the paper's layout:
-    rows ``(map, user, percent)`` with pure RL first on each map, columns ``|T|``."""
-    table = cells.pivot_table(index=["map", "user", "percent"], columns="episodes",
-                              values=value, sort=False)
-    return table.reindex(sorted(table.index, key=lambda k: (k[0], k[1] != "RL", k[1], k[2])))
-
-
 def table1(settings: ExperimentSettings, seed: int = 0, executor=None, cache_dir=None,
            progress: bool = True) -> dict[str, pd.DataFrame]:
     """Table 1 with simulated users.
@@ -386,43 +383,3 @@ def table2(settings: ExperimentSettings, seed: int = 0, executor=None, cache_dir
                 f"{int((sel['best_value'] >= level).sum())}/{len(sel)}" for level in LEVELS]
     table = pd.DataFrame(columns, index=pd.Index(LEVELS, name="performance level"))
     return {"table": table, "participants": per}
-
-
-def table1_findings(table: pd.DataFrame, share: float = 0.75) -> pd.DataFrame:
-    """The paper's five findings of Section 6.1, checked on a Table 1 (``table1()["table"]``).
-
-    A finding stated "in almost all cases" holds when at least ``share`` of its
-    comparisons go the paper's way; each row says how many did.
-
-    Returns:
-        One row per finding: ``finding``, ``holds`` (bool) and ``evidence`` (text).
-    """
-    cols = list(table.columns)
-    users = table[table.index.get_level_values("user") != "RL"]
-    rl = table[table.index.get_level_values("user") == "RL"]
-    rows = []
-    best_rl = rl.max(axis=1)
-    rows.append(("pure RL finds no winning policy within 100 episodes on either map",
-                 bool((best_rl <= 0).all()),
-                 "; ".join(f"{m}: best {v:.1f}" for (m, _, _), v in best_rl.items())))
-    up = total = 0
-    for _, g in users.groupby(level=["map", "user"], sort=False):
-        g = g.sort_index(level="percent")
-        diffs = np.diff(g.to_numpy(), axis=0)
-        up, total = up + int((diffs > 0).sum()), total + diffs.size
-    rows.append(("at a fixed |T|, more critique data does better", up >= share * total,
-                 f"{up} of {total} steps from one share of the data to the next improve"))
-    better = users[cols[-1]] > users[cols[0]]
-    rows.append(("for fixed critique data, practice improves the value",
-                 bool(better.mean() >= share),
-                 f"{int(better.sum())} of {len(better)} rows end above where they start"))
-    full = users.xs(100, level="percent")[cols[0]]
-    rows.append(("with 100% of the critiques, pure supervised (|T| = 0) wins for most users",
-                 bool((full > 0).sum() > len(full) / 2),
-                 "; ".join(f"{u}: {v:.1f}" for (_, u), v in full.items())))
-    upto75 = users[users.index.get_level_values("percent") <= 75].max(axis=1)
-    per_user = upto75.groupby(level="user").max()
-    rows.append(("every user reaches a winning policy with at most 75% of its critiques",
-                 bool((per_user > 0).all()),
-                 "; ".join(f"{u}: best {v:.1f}" for u, v in per_user.items())))
-    return pd.DataFrame(rows, columns=["finding", "holds", "evidence"])

@@ -222,6 +222,61 @@ def _lambda_stability(d: Path) -> str:
                            "mean chosen lambda"), rows)
 
 
+def _cell(mean: float, low: float, high: float, digits: int = 2, sign: bool = False) -> str:
+    return f"{_f(mean, digits, sign)} {_ci(low, high, digits, sign)}"
+
+
+def _conjectures_reactions(d: Path) -> str:
+    levels = _read(d, "conjectures_reactions_levels")
+    comp = _read(d, "conjectures_reactions_comparison")
+    levels = levels[levels["map"] == "both maps"].set_index(["strength", "system"])
+    comp = comp[comp["map"] == "both maps"].set_index(["strength", "system"])
+    rows = []
+    for strength in sorted(levels.index.get_level_values("strength").unique()):
+        for system in ("supervised", "combined", "combined, stable"):
+            if (strength, system) not in levels.index:
+                continue
+            lv = levels.loc[(strength, system)]
+            row = [f"{strength:g}", system, _cell(lv["mean"], lv.ci_low, lv.ci_high)]
+            if system == "supervised":
+                row += ["", ""]
+            else:
+                c = comp.loc[(strength, system)]
+                row += [_cell(c.minus_baseline, c.ci_low, c.ci_high, sign=True),
+                        f"{c.baseline_better} / {c.system_better} / {c.ties}"]
+            rows.append(row)
+    level = f"{levels['level'].iloc[0]:+.0f}" if len(levels) else ""
+    return markdown_table(("strength", "system", f"fraction reaching {level}",
+                           "minus supervised (paired by draw)",
+                           "draws: supervised better / worse / same"), rows)
+
+
+def _conjectures_stability(d: Path) -> str:
+    s = _read(d, "conjectures_stability_shares")
+    rows = [(r.selection, r.user, f"{r.contradicting} of {r.stages}",
+             _cell(r.share, r.ci_low, r.ci_high), _f(r.critique_loss_after, 3))
+            for r in s.itertuples()]
+    return markdown_table(("selection", "user", "stages contradicting the critiques",
+                           "share (Wilson 95% CI)", "mean critique loss after a stage"), rows)
+
+
+def _conjectures_estimators(d: Path) -> str:
+    cells = _read(d, "conjectures_estimators_cells")
+    runs = _read(d, "conjectures_estimators_runs")
+    rows = []
+    for (map, utility), g in cells.groupby(["map", "utility"], sort=False):
+        g = g.set_index("episodes")
+        every = g.index[g["n"] == g["n"].max()].max()  # the last |T| that every run reached
+        values = [f"{e}: {_cell(r['mean'], r['ci_low'], r['ci_high'], 1, True)} ({int(r['n'])})"
+                  for e in sorted({every, g.index.max()}) for r in [g.loc[e]]]
+        ess = runs[(runs["map"] == map) & (runs["utility"] == utility)]["ess"].dropna()
+        rows.append((map, utility, " / ".join(values), _f(float(ess.median()), 2),
+                     _f(float(ess.quantile(0.9)), 2), _f(paper.RL_500[map], 1, True)))
+    return markdown_table(("map", "utility", "pure RL at |T|: mean [95% CI] (runs)",
+                           "ESS, median over stages and runs", "ESS, 90th percentile",
+                           "the paper, 500 episodes"), rows)
+
+
 _TABLES: dict[str, Callable[[Path], str]] = {
     "table1": _table1, "table1_findings": _table1_findings, "table1_rl_500": _table1_rl_500,
     "table1_work": _table1_work, "table2": _table2("table2_table"),
@@ -232,6 +287,9 @@ _TABLES: dict[str, Callable[[Path], str]] = {
     "naive_vs_all_synthetic": _naive_vs_all_synthetic,
     "naive_vs_all_battle": _naive_vs_all_battle, "lambda_stability": _lambda_stability,
     "reference_scores": reference_scores_markdown,
+    "conjectures_reactions": _conjectures_reactions,
+    "conjectures_stability": _conjectures_stability,
+    "conjectures_estimators": _conjectures_estimators,
 }
 
 

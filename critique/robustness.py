@@ -12,7 +12,7 @@ makes one Table 1: its 16 user rows plus the pure-RL rows. Pure RL uses no
 critiques, so one set of ``rl_runs`` pure-RL runs per map is shared by every
 collection's table; finding 1 (pure RL) therefore holds in every collection or in
 none, and the pure-RL cells' intervals are over those runs. The five findings of
-``critique.experiments.table1_findings`` are checked on each collection's table
+``critique.findings.table1_findings`` are checked on each collection's table
 and reported as the share of collections in which each holds, with a 95% Wilson
 score interval (``critique.stats.proportion_ci``); each cell as the mean over the
 collections (a collection's cell being the mean of its runs) with a bootstrap 95%
@@ -48,11 +48,10 @@ from critique.experiments import (
     ExperimentSettings,
     collect_task,
     critique_segments,
-    paper_layout,
     participant_task,
     practice_task,
-    table1_findings,
 )
+from critique.findings import paper_layout, table1_findings
 from critique.profiles import PARTICIPANTS, TABLE1_USERS
 from critique.runner import Task, run_tasks, stream
 from critique.stats import group_means, paired_differences, proportion_ci

@@ -18,9 +18,8 @@ prefix experiment                task keys
 2      table1 rl                 ``(2, map, run)``: pure RL, 100 episodes
 3      table1 rl_long            ``(3, map, run)``: pure RL, 500 episodes
 4      table1 practice           ``(4, user, percent, run)``: practice from a cut
-5      table2                    ``(5, participant, system)``; captive and not captive
-                                 share it on purpose (common random numbers: the two
-                                 clocks see the same sessions)
+5      table2                    ``(5, participant, system)``, captive or not (the two
+                                 clocks see the same sessions, on purpose)
 6      user_model_variants       ``(6, user, repeat)`` (``repeated_study``)
 7      misspecification          ``(7, user, repeat)``
 8      naive_vs_all_battle       ``(8, user, repeat)``
@@ -28,10 +27,8 @@ prefix experiment                task keys
 10     lambda_stability          ``(10, user, run)`` (``studies.stability_study``)
 11     table1_robustness         Table 1 over fresh collections (``robustness``)
 12     table2_robustness         Table 2 over fresh draws (``robustness``)
-13     conjectures reactions     ``(13, draw, participant, system)``: Table 2 with reacting
-                                 users, the same key at every strength (``conjectures``)
-14     conjectures estimators    ``(14, map, run)``: pure RL, the same key with every
-                                 practice utility (``conjectures``)
+13     conjectures reactions     ``(13, draw, participant, system)`` (``conjectures``)
+14     conjectures estimators    ``(14, map, run)`` (``conjectures``)
 15-19  (reserved)                free for new experiments: add them to ``SEED_STREAMS``
 ====== ========================= =================================================
 
@@ -86,7 +83,6 @@ __all__ = ["MAX_WORKERS", "SEED_STREAMS", "Task", "make_executor", "repeated_stu
 
 MAX_WORKERS = 1024
 """The most local worker processes ``make_executor`` starts (each holds a Python and numpy)."""
-
 SEED_STREAMS: dict[str, int] = {
     "table1 collect": 1, "table1 rl": 2, "table1 rl_long": 3, "table1 practice": 4,
     "table2": 5, "user_model_variants": 6, "misspecification": 7, "naive_vs_all_battle": 8,

@@ -7,6 +7,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
+import critique.conjectures as conjectures
+import critique.robustness as robustness
 from critique.conjectures import (
     ESTIMATORS_KEY,
     REACTIONS_KEY,
@@ -18,7 +20,7 @@ from critique.conjectures import (
 )
 from critique.experiments import ExperimentSettings, participant_task, practice_task
 from critique.profiles import PARTICIPANTS
-from critique.robustness import level_comparison
+from critique.robustness import RobustnessSettings, level_comparison
 from critique.runner import task_rng
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -46,10 +48,14 @@ def test_settings_out_of_range_name_the_field(field, value, match):
 
 
 def test_an_unknown_selection_or_utility_lists_the_choices():
-    with pytest.raises(ValueError, match=r"selection must be one of \('best', 'stable'\)"):
+    with pytest.raises(ValueError, match=r"ExperimentSettings\.selection must be one of "
+                                         r"\('best', 'stable'\)"):
         ExperimentSettings(selection="keep")
-    with pytest.raises(ValueError, match=r"utility must be one of \('paper', 'truncated'"):
+    with pytest.raises(ValueError, match=r"ExperimentSettings\.utility must be one of "
+                                         r"\('paper', 'truncated'"):
         ExperimentSettings(utility="per-decision")
+    with pytest.raises(ValueError, match=r"ConjectureSettings\.level must be finite"):
+        ConjectureSettings(level="high")
     with pytest.raises(TypeError, match=r"ConjectureSettings\.experiment"):
         ConjectureSettings(experiment={"stages": 1})
 
@@ -61,12 +67,14 @@ def test_the_defaults_are_the_papers_system():
     assert q.draws == 2 and set(q.stable_strengths) <= set(q.strengths)
 
 
-def test_reaction_study_pairs_every_strength_and_system_on_one_key():
+def test_reaction_study_pairs_every_strength_and_system_on_one_key(monkeypatch):
+    two = {name: PARTICIPANTS[name] for name in ("P01", "P07")}  # one supervised on each map
+    monkeypatch.setattr(conjectures, "PARTICIPANTS", two)
     s = ConjectureSettings(strengths=(0.0, 1.0), stable_strengths=(1.0,), draws=2,
                            experiment=TINY)
     out = reaction_study(s, seed=3, progress=False)
     sessions = out["sessions"]
-    n = len(PARTICIPANTS)
+    n = len(two)
     assert len(sessions) == 2 * n * 2 + 2 * n * 3  # strength 0: two systems, 1: three
     assert set(sessions[sessions["strength"] == 0.0]["system"]) == set(SYSTEMS[:2])
     # the first critique stage of a session does not depend on the strength or the selection
@@ -77,7 +85,7 @@ def test_reaction_study_pairs_every_strength_and_system_on_one_key():
     # a session is participant_task on the documented key
     row = sessions[(sessions["strength"] == 1.0) & (sessions["system"] == "combined, stable")
                    ].iloc[3]
-    i, d = list(PARTICIPANTS).index(row["user"]), int(row["draw"])
+    i, d = list(two).index(row["user"]), int(row["draw"])
     again = participant_task(row["user"], "combined", replace(TINY, selection="stable"), 1.0,
                              rng=task_rng(3, (REACTIONS_KEY, d, i, 1)))
     assert again["best_value"] == row["best_value"] and again["labels"] == row["labels"]
@@ -86,12 +94,28 @@ def test_reaction_study_pairs_every_strength_and_system_on_one_key():
     for (strength, d, system), g in sessions.groupby(["strength", "draw", "system"]):
         reached = int((g["best_value"] >= s.level).sum())
         assert per.loc[(strength, d, "both maps", system), "reached"] == reached
+    # each system minus supervised, paired by draw
+    frac = out["per_draw"][out["per_draw"]["map"] == "both maps"].pivot_table(
+        index=["strength", "draw"], columns="system", values="fraction")
     comp = out["comparison"]
+    for r in comp[comp["map"] == "both maps"].itertuples():
+        diff = (frac.loc[r.strength, r.system] - frac.loc[r.strength, "supervised"]).mean()
+        assert r.minus_baseline == pytest.approx(diff)
     assert set(comp[comp["strength"] == 0.0]["system"]) == {"combined"}
     assert set(comp[comp["strength"] == 1.0]["system"]) == {"combined", "combined, stable"}
 
 
-def test_the_stable_selection_never_takes_a_policy_that_contradicts_more():
+def test_at_strength_0_a_reacting_participant_is_the_captive_one():
+    for system in ("supervised", "combined"):
+        key = (REACTIONS_KEY, 0, 4, int(system == "combined"))
+        captive = participant_task("P05", system, TINY, None, rng=task_rng(5, key))
+        still = participant_task("P05", system, TINY, 0.0, rng=task_rng(5, key))
+        assert still["frustration"] == 0.0 and still["contradicted"] >= 0
+        for name, value in captive.items():
+            assert still[name] == value, name
+
+
+def test_the_stable_selection_never_takes_a_policy_beyond_its_tolerance():
     s = ConjectureSettings(stability_runs=1, stability_stages=3, experiment=TINY)
     out = stability_share(s, seed=1, progress=False)
     h = out["history"].dropna(subset=["critique_loss_before"])
@@ -123,15 +147,18 @@ def test_a_continued_pure_rl_run_starts_as_the_short_run():
     assert (runs[runs["episodes"] > 0]["ess"] >= 1 - 1e-9).all()
 
 
-def test_the_committed_robustness_comparison_follows_from_its_sessions():
+def test_the_committed_robustness_tables_follow_from_its_sessions(monkeypatch):
     results = ROOT / "data" / "results"
     sessions = pd.read_csv(results / "table2_robustness_participants.csv")
-    out = level_comparison(sessions, 50.0, 0)
-    for name in ("levels", "per_draw"):
+    by_key = {(r.draw, r.user, r.system): r._asdict() for r in sessions.itertuples(index=False)}
+
+    def committed_sessions(tasks, *args, **kwargs):
+        return [{k: v for k, v in by_key[(t.key[1], t.args[0], t.args[1])].items() if k != "draw"}
+                for t in tasks]
+
+    monkeypatch.setattr(robustness, "run_tasks", committed_sessions)
+    out = robustness.table2_robustness(RobustnessSettings(draws=int(sessions["draw"].max()) + 1))
+    for name in ("levels", "comparison", "per_draw"):
         committed = pd.read_csv(results / f"table2_robustness_{name}.csv")
         pd.testing.assert_frame_equal(out[name], committed, check_dtype=False, atol=5e-6)
-    comp = out["comparison"].set_index("map")
-    committed = pd.read_csv(results / "table2_robustness_comparison.csv").set_index("map")
-    assert (comp["system"] == "combined").all()
-    assert np.allclose(comp["minus_baseline"], committed["combined_minus_supervised"], atol=5e-6)
-    assert (comp["baseline_better"] == committed["supervised_better"]).all()
+    assert set(level_comparison(sessions, 50.0, 0)["comparison"]["system"]) == {"combined"}

@@ -26,11 +26,14 @@ def quick_runs(tmp_path_factory):
     land in one folder, under names no two notebooks share."""
     out = tmp_path_factory.mktemp("quick")
     params = {"QUICK": True, "SEED": 0, "OUT_DIR": str(out)}
-    with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as pool:
+    pool = ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn"))
+    try:
         runs = {path.stem: pool.submit(execute_notebook, path, out / path.name, params, 600)
                 for path in NOTEBOOKS}
         for future in runs.values():
             future.result()
+    finally:  # a failed notebook cancels the ones not started
+        pool.shutdown(cancel_futures=True)
     return out, {stem: nbformat.read(out / f"{stem}.ipynb", as_version=4) for stem in runs}
 
 
