@@ -32,14 +32,13 @@ prefix experiment                task keys
 15-19  (reserved)                free for new experiments: add them to ``SEED_STREAMS``
 ====== ========================= =================================================
 
-A finished task is written to ``cache_dir/<name>-<hash>.npz`` (the format, which
-cannot run code when read, is described in ``critique.cache``), where the hash
-covers the function, its arguments (every array's dtype, shape and bytes), the
-key, the seed, the package version, the source code of the package, the versions
-of Python and of the libraries in the provenance records
-(``critique.tables.versions``), and the CPU the compiled kernels are built for
-(so no result of other code, other libraries or another kind of machine is
-reused); an interrupted experiment run again only computes what is missing. An
+A finished task is written to ``cache_dir/<name>-<hash>.npz`` (``critique.cache``:
+a format that cannot run code when read), where the hash covers the function, its
+arguments (every array's dtype, shape and bytes), the key, the seed, the package
+version, every file of the package, the versions of Python and of the libraries in
+the provenance records (``critique.tables.versions``), and the CPU the compiled
+kernels are built for (so no result of other code, other libraries or another kind
+of machine is reused); an interrupted experiment run again only computes what is missing. An
 entry that cannot be used (unreadable, damaged, another task's) is reported on
 stderr with its path and recomputed; an entry that cannot be written (a full
 disk, a folder in its place) is reported with its path, once per ``run_tasks``
@@ -135,15 +134,16 @@ class Task:
 
 @functools.cache
 def _code_digest() -> str:
-    """A hash of every source file of the package, the versions (``critique``'s,
-    Python's, the libraries') and the CPU."""
+    """A hash of every file of the package (source and data, such as the saved expert;
+    not ``__pycache__``), the versions (``critique``'s, Python's, the libraries'), the CPU."""
     import llvmlite.binding
 
     from critique.tables import versions
 
-    h = hashlib.sha256()
-    for path in sorted(Path(critique.__file__).parent.rglob("*.py")):
-        h.update(path.read_bytes())
+    h, root = hashlib.sha256(), Path(critique.__file__).parent
+    for path in sorted(p for p in root.rglob("*") if p.is_file()
+                       and "__pycache__" not in p.relative_to(root).parts):
+        h.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes())
     h.update(json.dumps(versions(), sort_keys=True).encode())
     h.update(f"{platform.machine()} {llvmlite.binding.get_host_cpu_name()}".encode())
     return h.hexdigest()

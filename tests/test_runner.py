@@ -23,6 +23,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+import critique
 from critique import CritiqueSet, runner
 from critique.runner import Task, make_executor, run_tasks
 
@@ -86,6 +87,29 @@ def test_the_cache_key_covers_library_versions(monkeypatch):
         assert task.digest() != before
     finally:
         runner._code_digest.cache_clear()
+
+
+def test_the_cache_key_covers_every_file_of_the_package_but_its_bytecode(tmp_path,
+                                                                         monkeypatch):
+    package = tmp_path / "critique"
+    (package / "__pycache__").mkdir(parents=True)
+    for name, text in (("__init__.py", ""), ("a.py", "x = 1"), ("expert_theta.json", "[0]"),
+                       ("__pycache__/a.cpython-311.pyc", "old")):
+        (package / name).write_text(text)
+    monkeypatch.setattr(critique, "__file__", str(package / "__init__.py"))
+    task = Task(_slow_or_failing, (1,), (1,), 0)
+    digests = []
+    try:
+        for name, text in ((None, None), ("__pycache__/a.cpython-311.pyc", "new"),
+                           ("expert_theta.json", "[1]"), ("a.py", "x = 2")):
+            if name:
+                (package / name).write_text(text)
+            runner._code_digest.cache_clear()
+            digests.append(task.digest())
+    finally:
+        runner._code_digest.cache_clear()
+    assert digests[0] == digests[1]  # bytecode is not the package
+    assert len(set(digests[1:])) == 3  # a data file and a source file are
 
 
 def test_cached_results_come_back_exactly(tmp_path, fresh):
