@@ -40,8 +40,8 @@ import numba
 import numpy as np
 
 from critique import CritiqueSet, TrajectorySet, UserModel, fit
-from critique.kernels import row_dots
 from critique.importance import UTILITIES
+from critique.kernels import row_dots
 from critique.objectives import combined_objective, effective_sample_size
 from critique.policy import log_probs, sample
 
