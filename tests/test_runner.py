@@ -442,13 +442,20 @@ def test_every_experiment_has_its_own_seed_stream(monkeypatch):
             raise Stop
         return fake
 
-    for name, call in (
-            ("lambda_stability", lambda: studies.stability_study(
-                {"u": user}, 1, TeachSettings(), 1)),
-            ("naive_vs_all_synthetic", lambda: studies.naive_vs_expected_all([0.5], [0.0], 1))):
-        monkeypatch.setattr(studies, "task_rng", keys_of(name))
+    monkeypatch.setattr(studies, "run_tasks", capture("lambda_stability"))
+    with pytest.raises(Stop):
+        studies.stability_study({"u": user}, 1, TeachSettings(), 1)
+    monkeypatch.setattr(studies, "task_rng", keys_of("naive_vs_all_synthetic"))
+    with pytest.raises(Stop):
+        studies.naive_vs_expected_all([0.5], [0.0], 1)
+    import critique.conjectures as conjectures
+
+    quick = conjectures.ConjectureSettings.quick()
+    for name, call in (("conjectures reactions", conjectures.reaction_study),
+                       ("conjectures estimators", conjectures.estimator_study)):
+        monkeypatch.setattr(conjectures, "run_tasks", capture(name))
         with pytest.raises(Stop):
-            call()
+            call(quick, progress=False)
     # Table 1 collects before it practises: its first run_tasks call is the collection
     assert used.pop("table1") == {runner.SEED_STREAMS["table1 collect"]}
     assert used.pop("table2") == {runner.SEED_STREAMS["table2"]}
