@@ -267,9 +267,9 @@ def _conjectures_estimators(d: Path) -> str:
     for (map, utility), g in cells.groupby(["map", "utility"], sort=False):
         g = g.set_index("episodes")
         every = g.index[g["n"] == g["n"].max()].max()  # the last |T| that every run reached
+        ends = sorted({every, g.index.max()} | ({100} & set(g.index)))  # 100: Table 1's |T|
         values = [f"{e}: {_cell(r['mean'], r['ci_low'], r['ci_high'], 1, True)} ({int(r['n'])})"
-                  for e in sorted({every, g.index.max()} | ({100} & set(g.index)))  # Table 1's
-                  for r in [g.loc[e]]]
+                  for e in ends for r in [g.loc[e]]]
         ess = runs[(runs["map"] == map) & (runs["utility"] == utility)]["ess"].dropna()
         rows.append((map, utility, " / ".join(values), _f(float(ess.median()), 2),
                      _f(float(ess.quantile(0.9)), 2), _f(paper.RL_500[map], 1, True)))
