@@ -219,7 +219,7 @@ def level_comparison(sessions: pd.DataFrame, level: float, seed: int = 0, *,
         level: the performance level.
         seed: seeds the bootstrap intervals.
         by: columns that split the study (each value of them is compared on its own).
-        systems: the systems compared, in the order of the rows.
+        systems: the systems compared (sessions of other systems are left out).
         baseline: the system every other one is compared with.
 
     Returns:
@@ -231,6 +231,9 @@ def level_comparison(sessions: pd.DataFrame, level: float, seed: int = 0, *,
         a bootstrap CI), the draws in which the baseline does better
         (``baseline_better``), worse (``system_better``) or the same (``ties``), and
         the share in which it does better with a Wilson 95% interval.
+
+    Raises:
+        ValueError: naming the group, if a system has no session on a map in a group.
     """
     keys = [*by]
     rows = []
@@ -239,6 +242,9 @@ def level_comparison(sessions: pd.DataFrame, level: float, seed: int = 0, *,
         for map in MAPS:
             for system in systems:
                 sel = g[(g["system"] == system) & ((g["map"] == map) | (map == "both maps"))]
+                if not len(sel):
+                    raise ValueError(f"level_comparison: no session of system {system!r} on "
+                                     f"{map} in {head}")
                 reached = int((sel["best_value"] >= level).sum())
                 rows.append({**head, "map": map, "system": system, "reached": reached,
                              "participants": len(sel), "fraction": reached / len(sel)})

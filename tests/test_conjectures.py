@@ -162,3 +162,10 @@ def test_the_committed_robustness_tables_follow_from_its_sessions(monkeypatch):
         committed = pd.read_csv(results / f"table2_robustness_{name}.csv")
         pd.testing.assert_frame_equal(out[name], committed, check_dtype=False, atol=5e-6)
     assert set(level_comparison(sessions, 50.0, 0)["comparison"]["system"]) == {"combined"}
+
+
+def test_a_missing_system_in_a_group_is_named():
+    sessions = pd.read_csv(ROOT / "data" / "results" / "table2_robustness_participants.csv")
+    with pytest.raises(ValueError, match=r"no session of system 'combined' on map1 in "
+                                         r"\{'draw': 0\}"):
+        level_comparison(sessions[sessions["system"] == "supervised"], 50.0)
