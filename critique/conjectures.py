@@ -192,8 +192,8 @@ def reaction_study(settings: ConjectureSettings, seed: int = 0, executor=None, c
     for t, row in zip(tasks, done, strict=True):
         row = dict(row)
         log = row.pop("reactions")
-        stable = t.args[2].selection == "stable"
-        row.update(draw=t.key[1], system=SYSTEMS[2] if stable else row["system"])
+        row.update(draw=t.key[1], system=SYSTEMS[2] if t.args[2].selection == "stable"
+                   else row["system"])
         rows.append(row)
         reactions += [{"strength": row["strength"], "draw": row["draw"], "user": row["user"],
                        "system": row["system"], **r} for r in log]
