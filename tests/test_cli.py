@@ -1,9 +1,9 @@
 """The command line: determinism across executors, resumption, bad arguments and
 folders, all-or-nothing table sets, and interrupts that end the workers.
 
-The ``slow`` tests run ``python -m critique table1 --quick`` three times (about a
-minute each): on two workers, on a dask cluster, and killed half way on two workers
-then resumed on one.
+The ``slow`` tests run ``python -m critique table1 --quick`` twice (about a minute
+each): on two workers, and killed half way on two workers then resumed on one; and
+``table2 --quick`` (seconds) on two workers and on a dask cluster.
 """
 
 import errno
@@ -60,15 +60,20 @@ def test_quick_table_has_the_paper_layout(reference):
 
 
 @pytest.mark.slow
-def test_dask_cluster_gives_identical_csvs(reference, tmp_path):
+def test_dask_cluster_gives_identical_csvs(tmp_path):
     from dask.distributed import LocalCluster
 
+    # Table 2 (20 sessions, seconds) rather than Table 1 (a minute): the same runner
+    r = _cli("table2", "--quick", "--workers", "2", "--out", str(tmp_path / "local"))
+    assert r.returncode == 0, r.stderr
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                       dashboard_address=None) as cluster:
-        r = _cli("table1", "--quick", "--scheduler", cluster.scheduler_address,
-                 "--out", str(tmp_path))
+        r = _cli("table2", "--quick", "--scheduler", cluster.scheduler_address,
+                 "--out", str(tmp_path / "dask"))
     assert r.returncode == 0, r.stderr
-    assert _tables(tmp_path) == reference
+    for name in ("table", "participants"):
+        local = (tmp_path / "local" / f"table2_quick_{name}.csv").read_bytes()
+        assert (tmp_path / "dask" / f"table2_quick_{name}.csv").read_bytes() == local
 
 
 @pytest.mark.slow
