@@ -50,7 +50,7 @@ import pandas as pd
 from critique.experiments import ExperimentSettings, participant_task, practice_task
 from critique.importance import UTILITIES, check_utility
 from critique.profiles import PARTICIPANTS, TABLE1_USERS
-from critique.robustness import MAX_REPEATS, level_comparison
+from critique.robustness import check_counts, level_comparison
 from critique.runner import Task, run_tasks, stream
 from critique.stats import group_means, proportion_ci
 from critique.studies import stability_study
@@ -125,13 +125,8 @@ class ConjectureSettings:
         if not set(self.stable_strengths) <= set(self.strengths):
             raise ValueError(f"ConjectureSettings.stable_strengths {self.stable_strengths} must "
                              f"be among strengths {self.strengths}")
-        for name, low in (("draws", 2), ("stability_runs", 1), ("stability_stages", 1),
-                          ("rl_runs", 1), ("rl_long_runs", 0), ("rl_long_stages", 1)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, numbers.Integral) \
-                    or not low <= int(value) <= MAX_REPEATS:
-                raise ValueError(f"ConjectureSettings.{name} must be an integer in "
-                                 f"[{low}, {MAX_REPEATS}]; got {value!r}")
+        check_counts(self, (("draws", 2), ("stability_runs", 1), ("stability_stages", 1),
+                            ("rl_runs", 1), ("rl_long_runs", 0), ("rl_long_stages", 1)))
         if self.rl_long_runs > self.rl_runs:
             raise ValueError(f"ConjectureSettings.rl_long_runs ({self.rl_long_runs}) must be "
                              f"at most rl_runs ({self.rl_runs})")

@@ -56,9 +56,9 @@ from critique.profiles import PARTICIPANTS, TABLE1_USERS
 from critique.runner import Task, run_tasks, stream
 from critique.stats import group_means, paired_differences, proportion_ci
 
-__all__ = ["MAX_REPEATS", "TABLE1_KEY", "TABLE2_KEY", "RobustnessSettings",
-           "level_comparison", "plot_finding_shares", "plot_level_fractions", "table1_robustness",
-           "table2_robustness"]
+__all__ = ["MAX_REPEATS", "TABLE1_KEY", "TABLE2_KEY", "RobustnessSettings", "check_counts",
+           "level_comparison", "plot_finding_shares", "plot_level_fractions",
+           "table1_robustness", "table2_robustness"]
 
 TABLE1_KEY = stream("table1_robustness")
 """First element of every Table 1 robustness task's seed key."""
@@ -68,6 +68,21 @@ MAX_REPEATS = 1000
 """The most collections, draws or runs a study may ask for."""
 SYSTEMS = ("supervised", "combined")
 MAPS = ("map1", "map2", "both maps")
+
+
+def check_counts(settings: object, fields: tuple[tuple[str, int], ...]) -> None:
+    """Check that each ``(name, low)`` of ``fields`` is an integer field of ``settings`` in
+    ``[low, MAX_REPEATS]``.
+
+    Raises:
+        ValueError: naming the class, the field and the range.
+    """
+    for name, low in fields:
+        value = getattr(settings, name)
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral) \
+                or not low <= int(value) <= MAX_REPEATS:
+            raise ValueError(f"{type(settings).__name__}.{name} must be an integer in "
+                             f"[{low}, {MAX_REPEATS}]; got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -88,12 +103,7 @@ class RobustnessSettings:
     """The settings of each task (stages, battles, fits, session minutes)."""
 
     def __post_init__(self) -> None:
-        for name, low in (("collections", 2), ("draws", 2), ("runs", 1), ("rl_runs", 1)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, numbers.Integral) \
-                    or not low <= int(value) <= MAX_REPEATS:
-                raise ValueError(f"RobustnessSettings.{name} must be an integer in "
-                                 f"[{low}, {MAX_REPEATS}]; got {value!r}")
+        check_counts(self, (("collections", 2), ("draws", 2), ("runs", 1), ("rl_runs", 1)))
         if not isinstance(self.experiment, ExperimentSettings):
             raise TypeError(f"RobustnessSettings.experiment must be an ExperimentSettings; "
                             f"got {type(self.experiment).__name__}")
