@@ -103,23 +103,24 @@ def estimators(T: TrajectorySet, C: CritiqueSet, model: UserModel, repeats: int)
     size of the cold fit's optimum under its own estimator."""
     theta = np.zeros(T.features.shape[2])
     times: dict[str, dict[str, list[float]]] = {u: {"cold": [], "sweep": []} for u in UTILITIES}
+    last: dict[str, tuple] = {}  # every round gives the same fit: keep the last one's counts
     for _ in range(repeats):
         for u in UTILITIES:
             t0 = time.perf_counter()
-            fit(0.5, T, C, model, l2=1e-2, utility=u)
+            cold = fit(0.5, T, C, model, l2=1e-2, utility=u)
             times[u]["cold"].append(time.perf_counter() - t0)
             t0 = time.perf_counter()
-            sweep(T, C, model, theta, u)
+            iterations = sweep(T, C, model, theta, u)
             times[u]["sweep"].append(time.perf_counter() - t0)
+            last[u] = (cold, iterations)
     out = {}
-    for u in UTILITIES:
-        cold = fit(0.5, T, C, model, l2=1e-2, utility=u)
+    for u, (cold, iterations) in last.items():
         out[u] = {"cold_fit_s": float(np.median(times[u]["cold"])),
                   "cold_fit_iterations": cold.iterations,
                   "cold_fit_evaluations": cold.evaluations,
                   "cold_fit_ess": effective_sample_size(cold.theta, T, utility=u),
                   "sweep_11_lambdas_s": float(np.median(times[u]["sweep"])),
-                  "sweep_iterations": sweep(T, C, model, theta, u)}
+                  "sweep_iterations": iterations}
     return out
 
 
