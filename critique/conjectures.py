@@ -5,7 +5,7 @@ the user study: some practice stages returned policies that "appeared to ignore 
 user's previous critiques", users found this frustrating, and "it likely impacted
 the quality of their critiques". Separately, the practice utility barely helps
 pure RL, whose self-normalised importance weights collapse onto one trajectory.
-This module turns both explanations into three studies (notebook 07):
+This module turns both explanations into four studies (notebook 07):
 
 1. :func:`reaction_study`: Table 2 (``critique.experiments.participant_task``) with
    users who react to the policy (``critique.reacting``), for every reaction
@@ -24,6 +24,10 @@ This module turns both explanations into three studies (notebook 07):
    ``|T|`` and the effective sample size of each stage's weights, ``rl_runs`` runs
    of 100 episodes, the first ``rl_long_runs`` of them (by default all) continued to
    500.
+4. :func:`table1_options`: Table 1 (``critique.experiments.table1``) once with each
+   option of the practice stages (the paper's system, the stable selection, every
+   other utility), from the same collected critiques: the cells, the paper's five
+   findings, and every option's cells minus the paper's.
 
 Common random numbers. A task's seed key does not name the strength, the selection
 or the estimator it runs with: draw ``d`` of participant ``i`` with the supervised
@@ -34,7 +38,10 @@ stream("conjectures estimators")``. A comparison across strengths, selections or
 estimators is then paired: the sessions of one participant, draw and system start
 from the same battle and the same labelling draws, and at strength 0 a reacting user
 labels exactly as the captive one. The 100-episode value of a run continued to 500
-episodes is the 100-episode run itself.
+episodes is the 100-episode run itself. The Table 1 study runs with Table 1's own
+seed keys (streams ``table1 collect``, ``table1 rl`` and ``table1 practice``), and
+the stability study with notebook 06's (``lambda_stability``), on purpose: their
+paper-system rows are those notebooks' runs.
 """
 
 from __future__ import annotations
@@ -47,17 +54,26 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from critique.experiments import ExperimentSettings, participant_task, practice_task
+from critique.experiments import (
+    PERCENTS,
+    ExperimentSettings,
+    collect_task,
+    cut_tasks,
+    participant_task,
+    practice_task,
+)
+from critique.findings import paper_layout, table1_findings
 from critique.importance import UTILITIES, check_utility
 from critique.profiles import PARTICIPANTS, TABLE1_USERS
 from critique.robustness import check_counts, level_comparison
 from critique.runner import Task, run_tasks, stream
-from critique.stats import group_means, proportion_ci
+from critique.stats import group_means, paired_differences, proportion_ci
 from critique.studies import stability_study
 from critique.teach import SELECTIONS
 
 __all__ = [
     "ESTIMATORS_KEY",
+    "OPTION_COLOURS",
     "REACTIONS_KEY",
     "SYSTEMS",
     "ConjectureSettings",
@@ -65,6 +81,7 @@ __all__ = [
     "plot_reaction_grid",
     "reaction_study",
     "stability_share",
+    "table1_options",
 ]
 
 REACTIONS_KEY = stream("conjectures reactions")
@@ -73,6 +90,9 @@ ESTIMATORS_KEY = stream("conjectures estimators")
 """First element of every estimator-study task's seed key."""
 SYSTEMS = ("supervised", "combined", "combined, stable")
 """The systems of the reaction study (the third only at ``stable_strengths``)."""
+OPTION_COLOURS = {"paper": "tab:blue", "selection=stable": "tab:green",
+                  "utility=truncated": "tab:purple", "utility=pois": "tab:orange"}
+"""A colour per option of :func:`table1_options`, the same in every figure."""
 
 
 def _check_strengths(name: str, values: Any, allow_empty: bool) -> None:
@@ -89,7 +109,7 @@ def _check_strengths(name: str, values: Any, allow_empty: bool) -> None:
 
 @dataclass(frozen=True)
 class ConjectureSettings:
-    """Settings of the three studies of this module."""
+    """Settings of the four studies of this module."""
 
     strengths: tuple[float, ...] = (0.0, 0.25, 1.0)
     """Reaction study: the reaction strengths (``critique.reacting``; 0: captive users,
@@ -112,7 +132,10 @@ class ConjectureSettings:
     rl_long_stages: int = 50
     """Estimator study: stages of a continued run (50 x 10 = 500 episodes)."""
     utilities: tuple[str, ...] = UTILITIES
-    """Estimator study: the practice utilities compared (``critique.importance.UTILITIES``)."""
+    """Estimator study and Table 1 study: the practice utilities compared
+    (``critique.importance.UTILITIES``)."""
+    table1_users: tuple[str, ...] = tuple(TABLE1_USERS)
+    """Table 1 study: the users (of ``critique.profiles.TABLE1_USERS``) whose cells run."""
     experiment: ExperimentSettings = field(default_factory=ExperimentSettings)
     """The settings of each session (stages, battles, fits, session minutes)."""
 
@@ -138,6 +161,11 @@ class ConjectureSettings:
                              f"{UTILITIES}; got {self.utilities!r}")
         for u in self.utilities:
             check_utility(u, "ConjectureSettings.utilities")
+        if not isinstance(self.table1_users, tuple) or not self.table1_users or any(
+                u not in TABLE1_USERS for u in self.table1_users) \
+                or len(set(self.table1_users)) != len(self.table1_users):
+            raise ValueError(f"ConjectureSettings.table1_users must be a non-empty tuple of "
+                             f"distinct names of {tuple(TABLE1_USERS)}; got {self.table1_users!r}")
         if isinstance(self.level, bool) or not isinstance(self.level, numbers.Real) \
                 or not np.isfinite(self.level):
             raise ValueError(f"ConjectureSettings.level must be finite; got {self.level!r}")
@@ -146,9 +174,11 @@ class ConjectureSettings:
     def quick(cls) -> ConjectureSettings:
         """Smoke settings: strength 1 only (with the stable selection too), 2 draws of
         sessions of 5 and 10 minutes, 1 stability session of 3 stages, 1 pure-RL run of 4
-        stages continued to 6, and otherwise ``ExperimentSettings.quick()``."""
+        stages continued to 6, Table 1's cells of User 4 only, and otherwise
+        ``ExperimentSettings.quick()``."""
         return cls(strengths=(1.0,), stable_strengths=(1.0,), draws=2, stability_runs=1,
                    stability_stages=3, rl_runs=1, rl_long_runs=1, rl_long_stages=6,
+                   table1_users=("User 4",),
                    experiment=replace(ExperimentSettings.quick(), stages=4,
                                       supervised_minutes=5.0, combined_minutes=10.0))
 
@@ -277,6 +307,73 @@ def estimator_study(settings: ConjectureSettings, seed: int = 0, executor=None, 
         runs.groupby(keys, as_index=False)["ess"].median().rename(columns={"ess": "ess_median"}),
         on=keys)
     return {"runs": runs, "cells": cells}
+
+
+def table1_options(settings: ConjectureSettings, seed: int = 0, executor=None, cache_dir=None,
+                   progress: bool = True) -> dict[str, pd.DataFrame]:
+    """Table 1 (``critique.experiments.table1``) with each option of the practice stages.
+
+    The options (``OPTIONS``'s names): the paper's system, the stable selection, and
+    the paper's selection with every other utility of ``settings.utilities``. Each
+    user of ``settings.table1_users`` collects its critiques once, with the paper's
+    system, and every option practises from the same cuts with the same seed keys as
+    ``table1`` (its streams ``table1 collect``, ``table1 rl`` and ``table1 practice``,
+    on purpose): so the ``"paper"`` rows are Table 1's runs when the settings are its,
+    and each option's run is paired with the paper's run of the same cell and index.
+
+    Returns:
+        ``{"table", "findings", "comparison", "cells", "runs", "collection"}``: per
+        option, the table in the paper's layout (index ``option, map, user, percent``)
+        and ``table1_findings`` on it; per option other than ``"paper"``, map (and
+        ``both maps``) and ``|T|``, the mean over the users' cells of the option's cell
+        minus the paper's (``paired_differences``), with a bootstrap CI over the cells
+        and the cells in which the option is higher (``better``) and lower (``worse``);
+        the cells with bootstrap CIs over the runs; every run's rows
+        (``practice_task``'s with ``option``, ``map``, ``user``, ``percent``, ``run``);
+        the labels of each cut.
+    """
+    exp, names = settings.experiment, list(TABLE1_USERS)
+    maps = sorted({p.map for p in TABLE1_USERS.values()})
+    users = list(settings.table1_users)
+    collect = [Task(collect_task, (u, exp), (stream("table1 collect"), names.index(u)), seed)
+               for u in users]
+    collected = run_tasks(collect, executor, cache_dir, "table1 options collect", progress)
+    options = [("paper", exp), ("selection=stable", replace(exp, selection="stable"))] + [
+        (f"utility={u}", replace(exp, utility=u)) for u in settings.utilities if u != "paper"]
+    tasks, labels, meta = [], [], []
+    for name, e in options:
+        for m in sorted({TABLE1_USERS[u].map for u in users}):
+            rl = [Task(practice_task, (m, None, e.stages, e),
+                       (stream("table1 rl"), maps.index(m), r), seed) for r in range(e.runs)]
+            tasks += rl
+            meta += [(name, "RL", 0, r) for r in range(e.runs)]
+        for u, c in zip(users, collected, strict=True):
+            cut, cuts = cut_tasks(u, c["critiques"], e, (stream("table1 practice"),
+                                                         names.index(u)), seed)
+            tasks += cut
+            meta += [(name, u, PERCENTS[t.key[2]], t.key[3]) for t in cut]
+            labels += cuts if name == "paper" else []
+    done = run_tasks(tasks, executor, cache_dir, "table1 options practice", progress)
+    runs = pd.concat([pd.DataFrame({"option": o, "map": t.args[0], "user": u, "percent": pct,
+                                    "run": r}, index=f.index).join(f)
+                      for t, f, (o, u, pct, r) in zip(tasks, done, meta, strict=True)],
+                     ignore_index=True)
+    keys = ["map", "user", "percent", "episodes"]
+    cells = group_means(runs, ["option", *keys], "value", seed)
+    order = [o for o, _ in options]
+    table = pd.concat({o: paper_layout(cells[cells["option"] == o], "mean") for o in order},
+                      names=["option"])
+    findings = pd.concat([table1_findings(table.xs(o)).assign(option=o) for o in order],
+                         ignore_index=True)[["option", "finding", "holds", "evidence"]]
+    crit = cells[cells["user"] != "RL"]
+    diffs = paired_differences(crit, keys, "option", "mean", "paper")
+    diffs = pd.concat([diffs, diffs.assign(map="both maps")], ignore_index=True)
+    comparison = group_means(diffs, ["option", "map", "episodes"], "mean", seed).merge(
+        diffs.assign(better=diffs["mean"] > 0, worse=diffs["mean"] < 0).groupby(
+            ["option", "map", "episodes"], as_index=False)[["better", "worse"]].sum(),
+        on=["option", "map", "episodes"])
+    return {"table": table, "findings": findings, "comparison": comparison, "cells": cells,
+            "runs": runs, "collection": pd.DataFrame(labels)}
 
 
 def plot_reaction_grid(levels: pd.DataFrame, map: str = "both maps",

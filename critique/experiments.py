@@ -65,8 +65,8 @@ from critique.stats import group_means
 from critique.teach import LAMBDA_GRID, SELECTIONS, TeachingSession, TeachSettings
 
 __all__ = ["BATTLES", "LEVELS", "PERCENTS", "PRACTICE_SECONDS", "UPDATE_SECONDS",
-           "ExperimentSettings", "SessionClock", "critique_segments", "paper_layout", "table1",
-           "table1_findings", "table2"]
+           "ExperimentSettings", "SessionClock", "critique_segments", "cut_tasks", "paper_layout",
+           "table1", "table1_findings", "table2"]
 
 PERCENTS = (25, 50, 75, 100)
 LEVELS = (-50, 0, 50, 80, 100)
@@ -150,6 +150,25 @@ def critique_segments(critiques: CritiqueSet, percents=PERCENTS) -> list[Critiqu
     total = critiques.n_labels
     return [critiques.prefix(int(np.searchsorted(cum, total * p / 100, side="right")))
             for p in percents]
+
+
+def cut_tasks(user: str, critiques: CritiqueSet, settings: ExperimentSettings,
+              key: tuple[int, ...], seed: int, runs: int | None = None
+              ) -> tuple[list[Task], list[dict[str, Any]]]:
+    """Table 1's practice runs from each cut (``critique_segments``) of one user's critiques.
+
+    Returns:
+        The ``practice_task`` tasks on the user's map, ``runs`` per cut (by default
+        ``settings.runs``; run ``r`` of cut ``k`` has the seed key ``(*key, k, r)``),
+        and one row per cut: ``user``, ``percent``, ``states`` and ``labels``.
+    """
+    tasks, cuts = [], []
+    for k, seg in enumerate(critique_segments(critiques)):
+        cuts.append({"user": user, "percent": PERCENTS[k], "states": len(seg),
+                     "labels": seg.n_labels})
+        tasks += [Task(practice_task, (TABLE1_USERS[user].map, seg, settings.stages, settings),
+                       (*key, k, r), seed) for r in range(settings.runs if runs is None else runs)]
+    return tasks, cuts
 
 
 class _BestTracker:
@@ -320,13 +339,9 @@ def table1(settings: ExperimentSettings, seed: int = 0, executor=None, cache_dir
     collected = run_tasks(collect, executor, cache_dir, "table1 collect", progress)
     practice, labels = [], []
     for i, (u, c) in enumerate(zip(users, collected, strict=True)):
-        for k, seg in enumerate(critique_segments(c["critiques"])):
-            labels.append({"user": u, "percent": PERCENTS[k], "states": len(seg),
-                           "labels": seg.n_labels})
-            practice += [Task(practice_task, (TABLE1_USERS[u].map, seg, settings.stages,
-                                              settings),
-                              (stream("table1 practice"), i, k, r), seed)
-                         for r in range(settings.runs)]
+        tasks, cuts = cut_tasks(u, c["critiques"], settings, (stream("table1 practice"), i),
+                                seed)
+        practice, labels = practice + tasks, labels + cuts
     done = run_tasks(rl_long + rl + practice, executor, cache_dir, "table1 practice", progress)
     long_frames, second = done[: len(rl_long)], done[len(rl_long):]
     long_rows = []

@@ -47,7 +47,7 @@ from critique.experiments import (
     PERCENTS,
     ExperimentSettings,
     collect_task,
-    critique_segments,
+    cut_tasks,
     participant_task,
     practice_task,
 )
@@ -147,11 +147,10 @@ def table1_robustness(settings: RobustnessSettings, seed: int = 0, executor=None
     practice, labels = [], []
     for t, c in zip(collect, collected, strict=True):
         i, col = t.key[2], t.key[3]
-        for k, seg in enumerate(critique_segments(c["critiques"])):
-            labels.append({"collection": col, "user": users[i], "percent": PERCENTS[k],
-                           "states": len(seg), "labels": seg.n_labels})
-            practice += [Task(practice_task, (TABLE1_USERS[users[i]].map, seg, exp.stages, exp),
-                              (TABLE1_KEY, 2, i, col, k, r), seed) for r in range(s.runs)]
+        tasks, cuts = cut_tasks(users[i], c["critiques"], exp, (TABLE1_KEY, 2, i, col), seed,
+                                s.runs)
+        practice += tasks
+        labels += [{"collection": col, **cut} for cut in cuts]
     done = run_tasks(rl + practice, executor, cache_dir, "table1 robustness practice", progress)
     frames = []
     for t, frame in zip(rl + practice, done, strict=True):

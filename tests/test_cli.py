@@ -1,9 +1,9 @@
 """The command line: determinism across executors, resumption, bad arguments and
 folders, all-or-nothing table sets, and interrupts that end the workers.
 
-The ``slow`` tests run ``python -m critique table1 --quick`` twice (about a minute
-each): on two workers, and killed half way on two workers then resumed on one; and
-``table2 --quick`` (seconds) on two workers and on a dask cluster.
+The ``slow`` tests run ``python -m critique table1 --quick`` on two workers (about a
+minute), and ``table2 --quick`` (seconds) on two workers, on a dask cluster, and
+killed part way on two workers then resumed on one.
 """
 
 import errno
@@ -59,45 +59,55 @@ def test_quick_table_has_the_paper_layout(reference):
     assert rows == expect
 
 
+def _tables2(out: Path) -> dict[str, bytes]:
+    tables = {p.name: p.read_bytes() for p in sorted(out.glob("table2_quick_*.csv"))}
+    assert set(tables) == {"table2_quick_table.csv", "table2_quick_participants.csv"}
+    return tables
+
+
+@pytest.fixture(scope="module")
+def reference2(tmp_path_factory):
+    # Table 2 (20 sessions, seconds) rather than Table 1 (a minute): the same runner
+    out = tmp_path_factory.mktemp("table2_workers2")
+    r = _cli("table2", "--quick", "--workers", "2", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    return _tables2(out)
+
+
 @pytest.mark.slow
-def test_dask_cluster_gives_identical_csvs(tmp_path):
+def test_dask_cluster_gives_identical_csvs(reference2, tmp_path):
     from dask.distributed import LocalCluster
 
-    # Table 2 (20 sessions, seconds) rather than Table 1 (a minute): the same runner
-    r = _cli("table2", "--quick", "--workers", "2", "--out", str(tmp_path / "local"))
-    assert r.returncode == 0, r.stderr
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                       dashboard_address=None) as cluster:
         r = _cli("table2", "--quick", "--scheduler", cluster.scheduler_address,
-                 "--out", str(tmp_path / "dask"))
+                 "--out", str(tmp_path))
     assert r.returncode == 0, r.stderr
-    for name in ("table", "participants"):
-        local = (tmp_path / "local" / f"table2_quick_{name}.csv").read_bytes()
-        assert (tmp_path / "dask" / f"table2_quick_{name}.csv").read_bytes() == local
+    assert _tables2(tmp_path) == reference2
 
 
 @pytest.mark.slow
-def test_a_run_killed_half_way_and_resumed_on_one_worker_gives_identical_csvs(reference,
+def test_a_run_killed_part_way_and_resumed_on_one_worker_gives_identical_csvs(reference2,
                                                                               tmp_path):
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
-    cmd = [sys.executable, "-m", "critique", "table1", "--quick", "--workers", "2",
+    cmd = [sys.executable, "-m", "critique", "table2", "--quick", "--workers", "2",
            "--out", str(tmp_path)]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env,
                             start_new_session=True)
     cache = tmp_path / ".cache"
     deadline = time.monotonic() + 600
-    while len(list(cache.glob("*.npz"))) < 12 and proc.poll() is None:
+    while len(list(cache.glob("*.npz"))) < 6 and proc.poll() is None:
         assert time.monotonic() < deadline, "the run made no progress"
-        time.sleep(0.2)
+        time.sleep(0.1)
     assert proc.poll() is None, "the run finished before it could be killed"
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     done = len(list(cache.glob("*.npz")))
-    assert not (tmp_path / "table1_quick_table.csv").exists() and 12 <= done < 24
-    r = _cli("table1", "--quick", "--workers", "1", "--out", str(tmp_path))
+    assert not (tmp_path / "table2_quick_table.csv").exists() and 6 <= done < 20
+    r = _cli("table2", "--quick", "--workers", "1", "--out", str(tmp_path))
     assert r.returncode == 0, r.stderr
-    assert f"{done - 4}/20" in r.stderr  # resumed: the cached tasks are not run again
-    assert _tables(tmp_path) == reference
+    assert f"{done}/20" in r.stderr  # resumed: the cached tasks are not run again
+    assert _tables2(tmp_path) == reference2
 
 
 @pytest.mark.parametrize(("args", "message"), [

@@ -17,8 +17,9 @@ from critique.conjectures import (
     estimator_study,
     reaction_study,
     stability_share,
+    table1_options,
 )
-from critique.experiments import ExperimentSettings, participant_task, practice_task
+from critique.experiments import ExperimentSettings, participant_task, practice_task, table1
 from critique.profiles import PARTICIPANTS
 from critique.robustness import RobustnessSettings, level_comparison
 from critique.runner import task_rng
@@ -41,6 +42,9 @@ TINY = ExperimentSettings(runs=1, stages=2, practice_episodes=2, lambdas=(0.0, 1
     ("rl_long_stages", 3, "rl_long_stages .3. must be at least experiment.stages"),
     ("utilities", ("paper", "per-decision"), "must be one of"),
     ("level", float("inf"), "level must be finite"),
+    ("table1_users", (), "table1_users must be a non-empty tuple"),
+    ("table1_users", ("User 9",), r"table1_users must be .* of \('User 1'"),
+    ("table1_users", ("User 1", "User 1"), "table1_users must be .*distinct"),
 ])
 def test_settings_out_of_range_name_the_field(field, value, match):
     with pytest.raises(ValueError, match=match):
@@ -169,3 +173,39 @@ def test_a_missing_system_in_a_group_is_named():
     with pytest.raises(ValueError, match=r"no session of system 'combined' on map1 in "
                                          r"\{'draw': 0\}"):
         level_comparison(sessions[sessions["system"] == "supervised"], 50.0)
+
+
+def test_table1_options_pair_every_option_with_table1s_own_runs():
+    tiny = replace(TINY, stages=1, collect_max_stages=1)
+    settings = ConjectureSettings(experiment=tiny, table1_users=("User 4", "User 1"))
+    out = table1_options(settings, seed=3, progress=False)
+    runs = out["runs"]
+    assert list(runs["option"].unique()) == ["paper", "selection=stable", "utility=truncated",
+                                             "utility=pois"]
+    # the paper's option is Table 1 itself: the same collections, cuts, keys and values
+    order = ["map", "user", "percent", "run", "episodes"]
+    ref = table1(tiny, seed=3, progress=False)["runs"]
+    ref = ref[ref["user"].isin(["RL", "User 4", "User 1"])].sort_values(order, ignore_index=True)
+    mine = runs[runs["option"] == "paper"].sort_values(order, ignore_index=True)
+    for column in ref.columns:
+        pd.testing.assert_series_equal(mine[column], ref[column], check_dtype=False)
+    # every option starts from the same cuts: the pure-supervised |T| = 0 point of the
+    # critique rows does not depend on how practice selects or weighs
+    start = runs[(runs["episodes"] == 0) & (runs["user"] != "RL")]
+    assert start.groupby(["user", "percent", "run"])["value"].nunique().eq(1).all()
+    assert set(out["comparison"]["option"]) == {"selection=stable", "utility=truncated",
+                                                "utility=pois"}
+    assert set(out["comparison"]["map"]) == {"map1", "map2", "both maps"}
+    cmp = out["comparison"]
+    cells = out["cells"]
+    one = cmp[(cmp["option"] == "utility=truncated") & (cmp["map"] == "map1")
+              & (cmp["episodes"] == 2)]
+    a = cells[(cells["option"] == "utility=truncated") & (cells["map"] == "map1")
+              & (cells["episodes"] == 2) & (cells["user"] != "RL")]["mean"].to_numpy()
+    b = cells[(cells["option"] == "paper") & (cells["map"] == "map1")
+              & (cells["episodes"] == 2) & (cells["user"] != "RL")]["mean"].to_numpy()
+    assert one["mean"].item() == pytest.approx((a - b).mean())
+    assert one["better"].item() == int((a > b).sum()) and one["worse"].item() == int((a < b).sum())
+    assert set(out["findings"]["option"]) == set(runs["option"])
+    assert out["table"].index.names == ["option", "map", "user", "percent"]
+    assert set(out["collection"]["user"]) == {"User 4", "User 1"}
