@@ -158,3 +158,38 @@ def test_log_linear_policy_keeps_its_errors_and_its_samples():
     rows = mask.any(-1)
     np.testing.assert_array_equal(policies._log_probs(theta, X, mask, rows),
                                   log_probs(theta, X[rows], mask[rows]))
+
+
+def test_the_logits_cache_goes_when_a_compiled_callee_s_file_changes(tmp_path):
+    callee = tmp_path / "features.py"
+    callee.write_text("def _fill(): pass\n")
+    cache = tmp_path / "__pycache__"
+    cache.mkdir()
+    files = [cache / "_kernels.log_linear_logits-275.py311.nbi",
+             cache / "_kernels.log_linear_logits-275.py311.1.nbc"]
+    other = cache / "_kernels._steps-78.py311.nbi"
+    for f in [*files, other]:
+        f.write_bytes(b"compiled")
+    name = "_kernels.log_linear_logits"
+    # no stamp yet: the cache may predate the stamp, so it goes
+    assert _kernels._drop_stale_cache(cache, name, (callee,))
+    assert not any(f.exists() for f in files) and other.exists()
+    for f in files:  # numba compiles and caches again
+        f.write_bytes(b"compiled")
+    assert not _kernels._drop_stale_cache(cache, name, (callee,))
+    assert all(f.exists() for f in files)
+    callee.write_text("def _fill(): return 1\n")  # the callee is edited
+    assert _kernels._drop_stale_cache(cache, name, (callee,))
+    assert not any(f.exists() for f in files) and other.exists()
+    assert not _kernels._drop_stale_cache(None, name, (callee,))  # caching off
+
+
+def test_the_installed_logits_cache_carries_the_stamp_of_its_callees():
+    import importlib
+    from pathlib import Path
+
+    cache = Path(_kernels.log_linear_logits._cache._cache_path)
+    assert (cache / "_kernels.log_linear_logits.sources").exists()
+    callees = tuple(importlib.import_module(m).__file__
+                    for m in ("critique.battle.features", "critique.softmax"))
+    assert not _kernels._drop_stale_cache(cache, "_kernels.log_linear_logits", callees)
