@@ -337,10 +337,10 @@ def table1(settings: ExperimentSettings, seed: int = 0, executor=None, cache_dir
                for mi, m in enumerate(maps) for r in range(settings.runs)]
     # the practice runs need the collected critiques; everything else runs beside them
     collected = run_tasks(collect, executor, cache_dir, "table1 collect", progress)
-    practice, labels = [], []
+    practice: list[Task] = []
+    labels: list[dict[str, Any]] = []
     for i, (u, c) in enumerate(zip(users, collected, strict=True)):
-        tasks, cuts = cut_tasks(u, c["critiques"], settings, (stream("table1 practice"), i),
-                                seed)
+        tasks, cuts = cut_tasks(u, c["critiques"], settings, (stream("table1 practice"), i), seed)
         practice, labels = practice + tasks, labels + cuts
     done = run_tasks(rl_long + rl + practice, executor, cache_dir, "table1 practice", progress)
     long_frames, second = done[: len(rl_long)], done[len(rl_long):]
