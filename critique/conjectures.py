@@ -50,7 +50,6 @@ import numbers
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
@@ -64,6 +63,7 @@ from critique.experiments import (
 )
 from critique.findings import paper_layout, table1_findings
 from critique.importance import UTILITIES, check_utility
+from critique.plots import plot_reaction_grid
 from critique.profiles import PARTICIPANTS, TABLE1_USERS
 from critique.robustness import check_counts, level_comparison
 from critique.runner import Task, run_tasks, stream
@@ -156,9 +156,15 @@ class ConjectureSettings:
         if self.rl_long_runs and self.rl_long_stages < self.experiment.stages:
             raise ValueError(f"ConjectureSettings.rl_long_stages ({self.rl_long_stages}) must "
                              f"be at least experiment.stages ({self.experiment.stages})")
-        if not isinstance(self.utilities, tuple) or not self.utilities:
+        if self.experiment.selection != "best" or self.experiment.utility != "paper":
+            raise ValueError("ConjectureSettings.experiment must be the paper's system "
+                             "(selection='best', utility='paper'): the studies set the "
+                             f"options themselves; got selection={self.experiment.selection!r}"
+                             f", utility={self.experiment.utility!r}")
+        if not isinstance(self.utilities, tuple) or not self.utilities \
+                or len(set(self.utilities)) != len(self.utilities):
             raise ValueError(f"ConjectureSettings.utilities must be a non-empty tuple of "
-                             f"{UTILITIES}; got {self.utilities!r}")
+                             f"distinct names of {UTILITIES}; got {self.utilities!r}")
         for u in self.utilities:
             check_utility(u, "ConjectureSettings.utilities")
         if not isinstance(self.table1_users, tuple) or not self.table1_users or any(
@@ -313,24 +319,35 @@ def table1_options(settings: ConjectureSettings, seed: int = 0, executor=None, c
                    progress: bool = True) -> dict[str, pd.DataFrame]:
     """Table 1 (``critique.experiments.table1``) with each option of the practice stages.
 
-    The options (``OPTIONS``'s names): the paper's system, the stable selection, and
-    the paper's selection with every other utility of ``settings.utilities``. Each
-    user of ``settings.table1_users`` collects its critiques once, with the paper's
-    system, and every option practises from the same cuts with the same seed keys as
-    ``table1`` (its streams ``table1 collect``, ``table1 rl`` and ``table1 practice``,
-    on purpose): so the ``"paper"`` rows are Table 1's runs when the settings are its,
-    and each option's run is paired with the paper's run of the same cell and index.
+    The options, by name: ``"paper"`` (the paper's system), ``"selection=stable"``, and
+    ``"utility=<name>"`` (the paper's selection) for every other utility of
+    ``settings.utilities``. Each user of ``settings.table1_users`` collects its
+    critiques once, with the paper's system, and every option practises from the
+    same cuts with the same seed keys as ``table1`` (its streams ``table1 collect``,
+    ``table1 rl`` and ``table1 practice``, on purpose): so the ``"paper"`` rows are
+    Table 1's runs when the settings are its, and each option's run is paired with
+    the paper's run of the same cell and index. The options change only the practice
+    stages, so every option's ``|T| = 0`` point (pure supervised) is the paper's and
+    its difference is 0.
+
+    Args:
+        settings: the study's settings (``experiment``: Table 1's).
+        seed: the study's seed (Table 1's, for the paper's runs).
+        executor, cache_dir, progress: as in :func:`critique.runner.run_tasks`.
 
     Returns:
         ``{"table", "findings", "comparison", "cells", "runs", "collection"}``: per
         option, the table in the paper's layout (index ``option, map, user, percent``)
-        and ``table1_findings`` on it; per option other than ``"paper"``, map (and
-        ``both maps``) and ``|T|``, the mean over the users' cells of the option's cell
-        minus the paper's (``paired_differences``), with a bootstrap CI over the cells
-        and the cells in which the option is higher (``better``) and lower (``worse``);
-        the cells with bootstrap CIs over the runs; every run's rows
+        and ``table1_findings`` on it (judged on ``table1_users`` only); per option
+        other than ``"paper"``, map (and ``both maps``) and ``|T|``, the mean over the
+        users' cells of the option's cell minus the paper's (``paired_differences``),
+        with a bootstrap CI over those cells (``ci_low``, ``ci_high``, ``ci_method``;
+        ``n`` cells), and the cells in which the option is higher (``better``) and
+        lower (``worse``); the cells with bootstrap CIs over the runs; every run's rows
         (``practice_task``'s with ``option``, ``map``, ``user``, ``percent``, ``run``);
-        the labels of each cut.
+        the labels of each cut. The four cuts of a user are prefixes of one
+        collection, so the comparison's interval is conditional on the collections:
+        it says how the options differ on these critiques, not over users.
     """
     exp, names = settings.experiment, list(TABLE1_USERS)
     maps = sorted({p.map for p in TABLE1_USERS.values()})
@@ -374,29 +391,3 @@ def table1_options(settings: ConjectureSettings, seed: int = 0, executor=None, c
         on=["option", "map", "episodes"])
     return {"table": table, "findings": findings, "comparison": comparison, "cells": cells,
             "runs": runs, "collection": pd.DataFrame(labels)}
-
-
-def plot_reaction_grid(levels: pd.DataFrame, map: str = "both maps",
-                       ax: plt.Axes | None = None) -> plt.Axes:
-    """The fraction of participants reaching the level against the reaction strength,
-    one line per system, with 95% intervals over the draws.
-
-    Args:
-        levels: ``reaction_study(...)["levels"]``.
-        map: which rows (``map1``, ``map2`` or ``both maps``).
-        ax: where to draw.
-    """
-    ax = ax or plt.subplots(figsize=(6, 3.5))[1]
-    sel = levels[levels["map"] == map]
-    for k, (system, g) in enumerate(sel.groupby("system", sort=False)):
-        g = g.sort_values("strength")
-        x = g["strength"].to_numpy() + (k - 1) * 0.01
-        mean = g["mean"].to_numpy()
-        err = np.vstack([mean - g["ci_low"].to_numpy(), g["ci_high"].to_numpy() - mean])
-        ax.errorbar(x, mean, yerr=err, marker="o", capsize=3, label=system,
-                    color=("tab:orange", "tab:blue", "tab:green")[SYSTEMS.index(system)])
-    level = float(sel["level"].iloc[0]) if len(sel) else float("nan")
-    ax.set(xlabel="reaction strength (0: captive users who do not react)", ylim=(0, 1.05),
-           ylabel=f"fraction reaching {level:+.0f}\n(mean over draws, 95% CI)", title=map)
-    ax.legend(frameon=False, fontsize=8)
-    return ax

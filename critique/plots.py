@@ -16,7 +16,12 @@ import pandas as pd
 
 from critique.atomic import atomic_write
 
-__all__ = ["FIGURES", "SavedPaths", "plot_learning_curves", "plot_levels", "save_figure"]
+__all__ = ["FIGURES", "SYSTEM_COLOURS", "SavedPaths", "plot_learning_curves", "plot_levels",
+           "plot_reaction_grid", "save_figure"]
+
+SYSTEM_COLOURS = {"supervised": "tab:orange", "combined": "tab:blue",
+                  "combined, stable": "tab:green"}
+"""A colour per system of the reaction study (``critique.conjectures.SYSTEMS``)."""
 
 FIGURES = Path(__file__).resolve().parent.parent / "figures"
 
@@ -107,4 +112,30 @@ def plot_levels(participants: pd.DataFrame, levels, ax: plt.Axes | None = None) 
     ax.set_xticks(np.arange(len(levels)) + 0.4 - width / 2, [str(lv) for lv in levels])
     ax.set(xlabel="performance level", ylabel="share of participants", ylim=(0, 1.05))
     ax.legend(fontsize=7)
+    return ax
+
+
+def plot_reaction_grid(levels: pd.DataFrame, map: str = "both maps",
+                       ax: plt.Axes | None = None) -> plt.Axes:
+    """The fraction of participants reaching the level against the reaction strength,
+    one line per system, with 95% intervals over the draws.
+
+    Args:
+        levels: ``critique.conjectures.reaction_study(...)["levels"]``.
+        map: which rows (``map1``, ``map2`` or ``both maps``).
+        ax: where to draw.
+    """
+    ax = ax or plt.subplots(figsize=(6, 3.5))[1]
+    sel = levels[levels["map"] == map]
+    for k, (system, g) in enumerate(sel.groupby("system", sort=False)):
+        g = g.sort_values("strength")
+        x = g["strength"].to_numpy() + (k - 1) * 0.01
+        mean = g["mean"].to_numpy()
+        err = np.vstack([mean - g["ci_low"].to_numpy(), g["ci_high"].to_numpy() - mean])
+        ax.errorbar(x, mean, yerr=err, marker="o", capsize=3, label=system,
+                    color=SYSTEM_COLOURS[system])
+    level = float(sel["level"].iloc[0]) if len(sel) else float("nan")
+    ax.set(xlabel="reaction strength (0: captive users who do not react)", ylim=(0, 1.05),
+           ylabel=f"fraction reaching {level:+.0f}\n(mean over draws, 95% CI)", title=map)
+    ax.legend(frameon=False, fontsize=8)
     return ax

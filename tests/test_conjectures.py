@@ -20,6 +20,8 @@ from critique.conjectures import (
     table1_options,
 )
 from critique.experiments import ExperimentSettings, participant_task, practice_task, table1
+from critique.importance import UTILITIES
+from critique.plots import SYSTEM_COLOURS
 from critique.profiles import PARTICIPANTS
 from critique.robustness import RobustnessSettings, level_comparison
 from critique.runner import task_rng
@@ -45,6 +47,9 @@ TINY = ExperimentSettings(runs=1, stages=2, practice_episodes=2, lambdas=(0.0, 1
     ("table1_users", (), "table1_users must be a non-empty tuple"),
     ("table1_users", ("User 9",), r"table1_users must be .* of \('User 1'"),
     ("table1_users", ("User 1", "User 1"), "table1_users must be .*distinct"),
+    ("utilities", ("paper", "pois", "pois"), "utilities must be .*distinct"),
+    ("experiment", replace(TINY, selection="stable"), "experiment must be the paper's system"),
+    ("experiment", replace(TINY, utility="pois"), "experiment must be the paper's system"),
 ])
 def test_settings_out_of_range_name_the_field(field, value, match):
     with pytest.raises(ValueError, match=match):
@@ -175,6 +180,13 @@ def test_a_missing_system_in_a_group_is_named():
         level_comparison(sessions[sessions["system"] == "supervised"], 50.0)
 
 
+def test_every_system_and_option_has_one_colour():
+    assert set(conjectures.SYSTEMS) == set(SYSTEM_COLOURS)
+    names = {"paper", "selection=stable", *(f"utility={u}" for u in UTILITIES if u != "paper")}
+    assert set(conjectures.OPTION_COLOURS) == names
+    assert len(set(conjectures.OPTION_COLOURS.values())) == len(names)
+
+
 def test_table1_options_pair_every_option_with_table1s_own_runs():
     tiny = replace(TINY, stages=1, collect_max_stages=1)
     settings = ConjectureSettings(experiment=tiny, table1_users=("User 4", "User 1"))
@@ -184,11 +196,20 @@ def test_table1_options_pair_every_option_with_table1s_own_runs():
                                              "utility=pois"]
     # the paper's option is Table 1 itself: the same collections, cuts, keys and values
     order = ["map", "user", "percent", "run", "episodes"]
-    ref = table1(tiny, seed=3, progress=False)["runs"]
-    ref = ref[ref["user"].isin(["RL", "User 4", "User 1"])].sort_values(order, ignore_index=True)
+    full = table1(tiny, seed=3, progress=False)["runs"]
+    ref = full[full["user"].isin(["RL", "User 4", "User 1"])].sort_values(order,
+                                                                          ignore_index=True)
     mine = runs[runs["option"] == "paper"].sort_values(order, ignore_index=True)
     for column in ref.columns:
         pd.testing.assert_series_equal(mine[column], ref[column], check_dtype=False)
+    # one map's users alone: that map's pure-RL runs keep Table 1's keys
+    alone = table1_options(replace(settings, table1_users=("User 1",), utilities=("paper",)),
+                           seed=3, progress=False)["runs"]
+    assert set(alone["map"]) == {"map2"}
+    alone = alone[alone["option"] == "paper"].sort_values(order, ignore_index=True)
+    ref = full[full["user"].isin(["RL", "User 1"]) & (full["map"] == "map2")].sort_values(
+        order, ignore_index=True)
+    pd.testing.assert_series_equal(alone["value"], ref["value"])
     # every option starts from the same cuts: the pure-supervised |T| = 0 point of the
     # critique rows does not depend on how practice selects or weighs
     start = runs[(runs["episodes"] == 0) & (runs["user"] != "RL")]
@@ -204,8 +225,12 @@ def test_table1_options_pair_every_option_with_table1s_own_runs():
               & (cells["episodes"] == 2) & (cells["user"] != "RL")]["mean"].to_numpy()
     b = cells[(cells["option"] == "paper") & (cells["map"] == "map1")
               & (cells["episodes"] == 2) & (cells["user"] != "RL")]["mean"].to_numpy()
-    assert one["mean"].item() == pytest.approx((a - b).mean())
+    assert one["mean"].item() == pytest.approx((a - b).mean()) and one["n"].item() == len(a) == 4
     assert one["better"].item() == int((a > b).sum()) and one["worse"].item() == int((a < b).sum())
+    assert (cmp.loc[cmp["episodes"] > 0, "mean"] != 0).any()  # the options do differ
+    both = cmp[(cmp["map"] == "both maps") & (cmp["option"] == "utility=truncated")
+               & (cmp["episodes"] == 2)]
+    assert both["n"].item() == 8
     assert set(out["findings"]["option"]) == set(runs["option"])
     assert out["table"].index.names == ["option", "map", "user", "percent"]
     assert set(out["collection"]["user"]) == {"User 4", "User 1"}
