@@ -7,14 +7,19 @@ Learning via Practice and Critique Advice" (AAAI 2010). The public API:
 * ``UserModel``: the user model ``(eps+, eps-, delta)`` of Section 4.
 * ``CritiqueSet``, ``TrajectorySet``: the data sets ``C`` and ``T``.
 * ``critique.objectives``: ``expected_all_loss``, ``naive_loss``,
-  ``trajectory_utility``, ``combined_objective``; their two passes over the
-  features are compiled loops in ``critique.kernels`` (numba).
+  ``trajectory_utility``, ``combined_objective``; their passes over the features are
+  compiled loops in ``critique.kernels`` (numba). ``critique.importance``: the
+  estimators of ``U`` (``TeachSettings(utility=...)``).
 * ``critique.optimize``: ``fit`` (L-BFGS-B), ``fit_critiques`` (one critique loss) and
   ``fit_ccp`` (the convex-concave check).
 * ``critique.battle``: the 5-vs-5 battle simulator, its features and Gymnasium env.
-* ``critique.critics`` and ``critique.profiles``: simulated end-users.
-* ``critique.teach``: Algorithm 1, one stage at a time (``TeachingSession``).
-* ``critique.experiments``, ``critique.runner``: Tables 1 and 2 on any executor.
+* ``critique.critics`` and ``critique.profiles``: simulated end-users;
+  ``critique.reacting``: users who react to the policy.
+* ``critique.teach``: Algorithm 1, one stage at a time (``TeachingSession``);
+  ``critique.widget``: a person critiques in JupyterLab.
+* ``critique.experiments``, ``critique.runner``: Tables 1 and 2 on any executor;
+  ``critique.robustness`` (over fresh draws) and ``critique.conjectures`` (the paper's
+  own explanations as experiments).
 * ``critique.studies``, ``critique.stats``, ``critique.tables``, ``critique.plots``,
   ``critique.paper``: what the notebooks use.
 

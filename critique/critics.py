@@ -8,7 +8,8 @@ an ``(N, 10)`` bool array inside the action mask:
   hit of the weakest, among those next to the unit if any, and not much farther
   than the nearest of them), so ``O(s)`` often holds several actions; they are not
   equally good (uniform within them scores about +12 to +18 on ``map1`` where focus
-  fire scores +55), so no profile uses it any more.
+  fire scores +55), so no profile uses it. It is ``SimulatedUser``'s default
+  (cheap: no policy to load), for tests, demos and the synthetic studies.
 * ``ExpertOracle``: the users' oracle. The legal targets whose logit under the
   searched expert (``critique.expert``, one log-linear ``theta`` for both maps) is
   within ``tolerance`` of the best; a policy picking uniformly inside it scores
@@ -17,6 +18,8 @@ an ``(N, 10)`` bool array inside the action mask:
   state the unit attacks ``a``, everybody then follows a reference policy
   (focus fire) to the end of the battle, with fresh damage draws;
   ``O(s) = {a : Q(s, a) >= max_b Q(s, b) - tolerance}``.
+
+Any object with the method of :class:`Oracle` can serve as one.
 
 ``SimulatedUser`` turns ``O(s)`` into labels the way the paper says people do
 (Section 4 and 6.2): it scrolls through the recorded battle, looks at some
@@ -48,6 +51,7 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -59,8 +63,21 @@ from critique.battle.state import SIDE, BattleState
 from critique.data import CritiqueSet
 
 __all__ = ["EXPERT_THETA_PATH", "EXPERT_TOLERANCE", "ExpertOracle", "FocusFireOracle",
-           "LabelProbabilities", "RolloutOracle", "SimulatedUser", "decision_states",
+           "LabelProbabilities", "Oracle", "RolloutOracle", "SimulatedUser", "decision_states",
            "expert_theta"]
+
+
+
+@runtime_checkable
+class Oracle(Protocol):
+    """What ``SimulatedUser`` needs of an oracle."""
+
+    def good_actions(self, states: BattleState, units: np.ndarray,
+                     rng: np.random.Generator | None = None) -> np.ndarray:
+        """``(n, 10)`` bool ``O(s)`` for unit ``units[i]`` in battle ``i`` of ``states``
+        (inside the action mask; ``rng`` for oracles that sample, e.g. rollouts)."""
+        ...
+
 
 EXPERT_THETA_PATH = Path(__file__).with_name("expert_theta.json")
 """The expert's parameters, written by ``python -m critique.expert``."""
@@ -247,7 +264,8 @@ class SimulatedUser:
     """A simulated end-user: an oracle plus the labelling model of the module docstring.
 
     Attributes:
-        oracle: gives ``O(s)`` (``ExpertOracle``, ``FocusFireOracle`` or ``RolloutOracle``).
+        oracle: gives ``O(s)``: an :class:`Oracle` (``ExpertOracle``, the profiles' one;
+            ``FocusFireOracle``, the default; ``RolloutOracle``; or your own).
         look_rate: probability of looking at a decision the agent got right.
         mistake_bias: factor on ``look_rate`` for decisions the agent got wrong.
         p_bad: probability of marking a wrong agent action bad, having looked.
@@ -258,7 +276,7 @@ class SimulatedUser:
         budget: most labels in a session (``None``: no limit).
     """
 
-    oracle: ExpertOracle | FocusFireOracle | RolloutOracle = FocusFireOracle()
+    oracle: Oracle = FocusFireOracle()
     look_rate: float = 0.1
     mistake_bias: float = 3.0
     p_bad: float = 0.8
@@ -269,6 +287,10 @@ class SimulatedUser:
     budget: int | None = None
 
     def __post_init__(self) -> None:
+        if not isinstance(self.oracle, Oracle):
+            raise TypeError(f"SimulatedUser.oracle must have a good_actions(states, units, "
+                            f"rng) method (critique.critics.Oracle); got "
+                            f"{type(self.oracle).__name__}")
         for name in ("look_rate", "p_bad", "p_good", "p_single", "eps_plus_true",
                      "eps_minus_true"):
             value = getattr(self, name)

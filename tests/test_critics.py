@@ -118,6 +118,8 @@ def test_bad_knobs_and_missing_rng(recordings):
         SimulatedUser(look_rate=1.5)
     with pytest.raises(ValueError, match="budget"):
         SimulatedUser(budget=-1)
+    with pytest.raises(TypeError, match=r"SimulatedUser\.oracle must have a good_actions"):
+        SimulatedUser(oracle="expert")
     with pytest.raises(ValueError, match="explicit rng"):
         SimulatedUser().critique(recordings[0], rng=None)
 
