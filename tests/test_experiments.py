@@ -282,6 +282,7 @@ def test_protocol_md_quotes_the_codes_constants():
     for name, value in quoted.items():
         assert f"`{name} = {value}`" in text, name
     assert len(LAMBDA_GRID) == 11 and "11 x 20 = 220" in text and t.n_eval == 20
-    prefixes = [int(line.split(" | ")[0][2:]) for line in text.splitlines()
-                if line.startswith("| ") and line.split(" | ")[0][2:].isdigit()]
-    assert prefixes == sorted(SEED_STREAMS.values())  # one row per prefix in use
+    rows = [line.split(" | ") for line in text.splitlines()
+            if line.startswith("| ") and line.split(" | ")[0][2:].isdigit()]
+    assert [int(r[0][2:]) for r in rows] == sorted(SEED_STREAMS.values())  # a row per prefix
+    assert {r[1].strip("`"): int(r[0][2:]) for r in rows} == SEED_STREAMS  # and its name
