@@ -1,19 +1,31 @@
 # Two commands on a fresh machine: `make reproduce` and `make test`.
-# Both create .venv from requirements.lock when it is missing.
+# Both create .venv from requirements.lock when it is missing (`make install` does only that).
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
+# the Python of a new .venv: requires-python in pyproject.toml (any other stops make at once)
+PYTHON_VERSION := 3.11
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 KERNEL := critique
 
-.PHONY: test test-slow reproduce conjectures robustness bench bench-full lab lock lint clean-venv
+.PHONY: install test test-slow reproduce conjectures robustness bench bench-full lab lock lint \
+        clean-venv
 
 $(STAMP): requirements.lock pyproject.toml
-	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	@test -x $(BIN)/python || { \
+	  found=$$($(PYTHON) -c 'import sys; print("%d.%d" % sys.version_info[:2])' 2>/dev/null); \
+	  test "$$found" = $(PYTHON_VERSION) || { \
+	    echo "make: .venv needs Python $(PYTHON_VERSION) (requires-python in pyproject.toml);" \
+	         "PYTHON='$(PYTHON)' is $${found:+Python }$${found:-not a Python interpreter}: run" \
+	         "make PYTHON=/path/to/python$(PYTHON_VERSION)" >&2; exit 1; }; \
+	  $(PYTHON) -m venv $(VENV); }
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-compile -r requirements.lock
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
 	$(BIN)/python -m ipykernel install --sys-prefix --name $(KERNEL) --display-name "Python (critique)" >/dev/null
 	@touch $(STAMP)
+
+# create .venv from requirements.lock (and the Jupyter kernel) and nothing else
+install: $(STAMP)
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
@@ -29,11 +41,12 @@ test-slow: $(STAMP)
 reproduce: $(STAMP)
 	$(BIN)/python -m critique.reproduce
 
-# the paper's conjectures (notebook 07): reacting users, stable practice, estimators (over an hour)
+# the paper's conjectures (notebook 07): reacting users, stable practice, estimators;
+# about 2.5 hours on 2 cores
 conjectures: $(STAMP)
 	$(BIN)/python -m critique.reproduce --only 07_paper_conjectures
 
-# the robustness study (notebook 08): Tables 1 and 2 over fresh draws, over an hour on 2 cores
+# the robustness study (notebook 08): Tables 1 and 2 over fresh draws (about 2 hours on 2 cores)
 robustness: $(STAMP)
 	$(BIN)/python -m critique.reproduce --only 08_robustness
 
