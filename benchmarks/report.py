@@ -30,7 +30,7 @@ __all__ = ["BATTLE_TARGETS", "render", "tables", "write_readme"]
 BATTLE_TARGETS = {"steps_per_s_batch_1": 25_000, "steps_per_s_batch_1024": 500_000,
                   "simulate_steps_per_s_batch_256": 3 * 57_160, "env_step_ms": 0.1,
                   "import_s": 0.5}
-"""The battle simulator's targets (at least / at most), from the compiled-engine issue
+"""The battle simulator's targets (at least / at most) for the compiled engine
 (``simulate`` at batch 256: three times the numpy engine's 57,160 battle-steps/s)."""
 
 

@@ -3,7 +3,7 @@
 Executes every ``notebooks/NN_topic.ipynb`` in place with nbclient, in full mode
 (``QUICK = False``), so the committed notebooks carry the outputs of a full run;
 the notebooks in :data:`SEPARATE` (the paper's conjectures and the robustness
-study, each over an hour on 2 cores) only with ``--only`` (``make conjectures``,
+study, about 2.5 and 2 hours on 2 cores) only with ``--only`` (``make conjectures``,
 ``make robustness``);
 the notebooks write ``figures/`` and ``data/results/``. Then ``docs/results.md``
 (and the reference-score block of ``docs/battle.md``) is rendered from the new
@@ -31,7 +31,8 @@ from critique.atomic import atomic_write
 ROOT = Path(__file__).resolve().parent.parent
 KERNEL = "critique"
 CELL_TIMEOUT = 6 * 3600
-"""Seconds one cell may run (the robustness study's Table 1 cell takes about an hour)."""
+"""Seconds one cell may run (the longest, notebook 07's reaction study, takes about 1.5 hours
+on 2 cores)."""
 SEPARATE = ("07_paper_conjectures", "08_robustness")
 """Notebooks too long for ``make reproduce``: run by ``--only`` (``make conjectures``,
 ``make robustness``)."""
