@@ -358,6 +358,7 @@ def _drop_stale_cache(cache_dir: str | os.PathLike | None, name: str,
     try:
         for f in stale:
             f.unlink(missing_ok=True)
+        stamp.parent.mkdir(parents=True, exist_ok=True)  # before numba's first cache file
         write_text(stamp, digest)
     except OSError:
         return False

@@ -182,6 +182,9 @@ def test_the_logits_cache_goes_when_a_compiled_callee_s_file_changes(tmp_path):
     assert _kernels._drop_stale_cache(cache, name, (callee,))
     assert not any(f.exists() for f in files) and other.exists()
     assert not _kernels._drop_stale_cache(None, name, (callee,))  # caching off
+    fresh = tmp_path / "fresh" / "__pycache__"  # a fresh clone: no cache folder yet
+    assert not _kernels._drop_stale_cache(fresh, name, (callee,))
+    assert (fresh / f"{name}.sources").exists()
 
 
 def test_the_installed_logits_cache_carries_the_stamp_of_its_callees():
