@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 
 import numpy as np
 
@@ -85,3 +86,12 @@ def edit_saved_state(version, edit) -> None:
     manifest["files"]["session.json"] = {"bytes": len(text),
                                          "sha256": hashlib.sha256(text).hexdigest()}
     (version / "manifest.json").write_text(json.dumps(manifest))
+
+
+ABSOLUTE = re.compile(r"(?:^|[^A-Za-z0-9_.])(/(?:work|tmp|home|root|Users)/[A-Za-z0-9_.-]+)",
+                      re.MULTILINE)
+
+
+def absolute_paths(text: str) -> list[str]:
+    """The absolute paths (under /work, /tmp, /home, /root or /Users) that ``text`` shows."""
+    return [m.group(1) for m in ABSOLUTE.finditer(text)]

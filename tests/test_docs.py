@@ -9,19 +9,17 @@ import subprocess
 import sys
 from pathlib import Path
 
-import nbformat
 import pytest
 
 from critique import report
 from critique.plots import SavedPaths
-from critique.reproduce import execute_notebook, out_dir_for
+from critique.reproduce import out_dir_for
+from tests.helpers import absolute_paths
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "benchmarks"))
 import report as bench_report  # noqa: E402  (benchmarks/report.py)
 
-ABSOLUTE = re.compile(r"(?:^|[^A-Za-z0-9_.])(/(?:work|tmp|home|root|Users)/[A-Za-z0-9_.-]+)",
-                      re.MULTILINE)
 OUTSIDE = re.compile("|".join([r"\.\./" + "shared", "/work/" + "shared", "DESIGN" + r"\.md"]))
 
 
@@ -29,10 +27,6 @@ def tracked(*suffixes: str) -> list[Path]:
     files = subprocess.run(["git", "ls-files"], cwd=ROOT, check=True, capture_output=True,
                            text=True).stdout.split()
     return [ROOT / f for f in files if f.endswith(suffixes) and (ROOT / f).is_file()]
-
-
-def absolute_paths(text: str) -> list[str]:
-    return [m.group(1) for m in ABSOLUTE.finditer(text)]
 
 
 def python_blocks(markdown: str, section: str) -> list[str]:
@@ -177,24 +171,6 @@ def test_saved_paths_show_relative_to_the_out_dir(tmp_path):
     assert SavedPaths(paths[1:]).relative_to("..") == ["figures/a.svg"]
     with pytest.raises(ValueError, match=r"root: .* is not inside"):
         paths.relative_to(tmp_path / "elsewhere")
-
-
-@pytest.mark.slow
-def test_a_quick_run_with_the_injected_out_dir_holds_no_absolute_path(tmp_path):
-    """Notebook 01 in QUICK mode, run as `make reproduce` runs it, in a copy of the layout."""
-    notebook = tmp_path / "notebooks" / "01_battle_domain.ipynb"
-    notebook.parent.mkdir()
-    shutil.copy(ROOT / "notebooks" / notebook.name, notebook)
-    execute_notebook(notebook, notebook, {"QUICK": True, "SEED": 0,
-                                          "OUT_DIR": out_dir_for(notebook, tmp_path)},
-                     timeout=600)
-    text = notebook.read_text()
-    assert absolute_paths(text) == []
-    assert (tmp_path / "figures" / "reference_scores.png").is_file()
-    assert (tmp_path / "data" / "results" / "reference_scores.csv").is_file()
-    outputs = [o for c in nbformat.reads(text, as_version=4).cells for o in c.get("outputs", [])]
-    shown = [str(o.get("data", {}).get("text/plain", "")) for o in outputs]
-    assert "['figures/reference_scores.png', 'figures/reference_scores.svg']" in shown
 
 
 def test_make_reproduce_injects_a_relative_out_dir_and_renders_the_results(tmp_path, monkeypatch,

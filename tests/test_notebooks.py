@@ -6,6 +6,7 @@ The QUICK executions take minutes, so the tests that use them are in the slow ti
 (``make test-slow``); the checks of the committed notebooks are fast."""
 
 import multiprocessing
+import shutil
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -13,7 +14,8 @@ import nbformat
 import pandas as pd
 import pytest
 
-from critique.reproduce import execute_notebook
+from critique.reproduce import execute_notebook, out_dir_for
+from tests.helpers import absolute_paths
 
 ROOT = Path(__file__).resolve().parent.parent
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
@@ -21,20 +23,26 @@ NOTEBOOKS = sorted((ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
 
 @pytest.fixture(scope="module")
 def quick_runs(tmp_path_factory):
-    """Execute every notebook once in QUICK mode, two at a time (each in its own kernel,
-    so on two cores a notebook's serial parts overlap with another's); their outputs
-    land in one folder, under names no two notebooks share."""
+    """Execute every notebook once in QUICK mode, as `make reproduce` runs it but in a
+    copy of the layout: the notebook in ``out/notebooks``, run there, with the relative
+    ``OUT_DIR`` it injects (``".."``). Two at a time, each in its own kernel (on two
+    cores one notebook's serial parts overlap with another's); their outputs land in
+    ``out``, under names no two notebooks share."""
     out = tmp_path_factory.mktemp("quick")
-    params = {"QUICK": True, "SEED": 0, "OUT_DIR": str(out)}
+    (out / "notebooks").mkdir()
     pool = ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn"))
     try:
-        runs = {path.stem: pool.submit(execute_notebook, path, out / path.name, params, 600)
-                for path in NOTEBOOKS}
+        runs = {}
+        for path in NOTEBOOKS:
+            copy = shutil.copy(path, out / "notebooks" / path.name)
+            params = {"QUICK": True, "SEED": 0, "OUT_DIR": out_dir_for(copy, out)}
+            runs[path.stem] = pool.submit(execute_notebook, copy, copy, params, 600)
         for future in runs.values():
             future.result()
     finally:  # a failed notebook cancels the ones not started
         pool.shutdown(cancel_futures=True)
-    return out, {stem: nbformat.read(out / f"{stem}.ipynb", as_version=4) for stem in runs}
+    return out, {stem: nbformat.read(out / "notebooks" / f"{stem}.ipynb", as_version=4)
+                 for stem in runs}
 
 
 def test_there_are_nine_notebooks():
@@ -50,6 +58,24 @@ def test_quick_run_has_no_stderr(quick_runs, path):
         for output in cell.get("outputs", []):
             assert output.get("name") != "stderr", f"cell {i} wrote to stderr: {output['text']}"
             assert output.get("output_type") != "error", f"cell {i} failed"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
+def test_quick_run_with_the_injected_out_dir_holds_no_absolute_path(quick_runs, path):
+    out, _ = quick_runs
+    text = (out / "notebooks" / path.name).read_text()
+    assert absolute_paths(text) == []
+
+
+@pytest.mark.slow
+def test_quick_run_shows_saved_paths_relative_to_the_out_dir(quick_runs):
+    out, executed = quick_runs
+    assert (out / "figures" / "reference_scores.png").is_file()
+    assert (out / "data" / "results" / "reference_scores.csv").is_file()
+    outputs = [o for c in executed["01_battle_domain"].cells for o in c.get("outputs", [])]
+    shown = [str(o.get("data", {}).get("text/plain", "")) for o in outputs]
+    assert "['figures/reference_scores.png', 'figures/reference_scores.svg']" in shown
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
