@@ -1,9 +1,10 @@
 """The command line: determinism across executors, resumption, bad arguments and
 folders, all-or-nothing table sets, and interrupts that end the workers.
 
-The ``slow`` tests run ``python -m critique table1 --quick`` on two workers (about a
-minute), and ``table2 --quick`` (seconds) on two workers, on a dask cluster, and
-killed part way on two workers then resumed on one.
+The ``slow`` tests run ``python -m critique table1 --quick`` on notebook 04's QUICK task
+cache (it must compute nothing and write the notebook's tables), and ``table2 --quick``
+(seconds) on two workers, on a dask cluster, and killed part way on two workers then
+resumed on one.
 """
 
 import errno
@@ -39,17 +40,19 @@ def _tables(out: Path) -> dict[str, bytes]:
     return {name: (out / f"table1_quick_{name}.csv").read_bytes() for name in CSV}
 
 
-@pytest.fixture(scope="module")
-def reference(tmp_path_factory):
-    out = tmp_path_factory.mktemp("workers2")
-    r = _cli("table1", "--quick", "--workers", "2", "--out", str(out))
-    assert r.returncode == 0, r.stderr
-    return _tables(out)
-
-
 @pytest.mark.slow
-def test_quick_table_has_the_paper_layout(reference):
-    lines = reference["table"].decode().splitlines()
+def test_quick_table1_equals_notebook_04s_from_its_cache(quick_runs, tmp_path):
+    """``table1 --quick`` on notebook 04's QUICK task cache computes nothing and writes
+    the notebook's tables byte for byte, in the paper's layout."""
+    out, _ = quick_runs
+    cache = out / "data" / "results" / ".cache"
+    before = sorted(p.name for p in cache.iterdir())
+    r = _cli("table1", "--quick", "--workers", "1", "--out", str(tmp_path), "--cache", str(cache))
+    assert r.returncode == 0, r.stderr
+    assert sorted(p.name for p in cache.iterdir()) == before  # every task was read
+    mine = _tables(tmp_path)
+    assert mine == _tables(out / "data" / "results")
+    lines = mine["table"].decode().splitlines()
     assert lines[0].split(",") == ["map", "user", "percent"] + [str(e) for e in range(0, 101, 10)]
     rows = [tuple(line.split(",")[:3]) for line in lines[1:]]
     expect = []

@@ -1,48 +1,21 @@
-"""Every notebook executes in QUICK mode (parameters injected as papermill does, outputs
-to a temporary folder) without an error or anything on stderr; the committed notebooks
+"""Every notebook executes in QUICK mode (parameters injected as papermill does, in a
+copy of the layout: the ``quick_runs`` fixture of ``conftest.py``) without an error,
+anything on stderr or an absolute path; the committed notebooks
 carry a complete run; and the values the notebooks computed are checked.
 
 The QUICK executions take minutes, so the tests that use them are in the slow tier
 (``make test-slow``); the checks of the committed notebooks are fast."""
 
-import multiprocessing
-import shutil
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import nbformat
 import pandas as pd
 import pytest
 
-from critique.reproduce import execute_notebook, out_dir_for
 from tests.helpers import absolute_paths
 
 ROOT = Path(__file__).resolve().parent.parent
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
-
-
-@pytest.fixture(scope="module")
-def quick_runs(tmp_path_factory):
-    """Execute every notebook once in QUICK mode, as `make reproduce` runs it but in a
-    copy of the layout: the notebook in ``out/notebooks``, run there, with the relative
-    ``OUT_DIR`` it injects (``".."``). Two at a time, each in its own kernel (on two
-    cores one notebook's serial parts overlap with another's); their outputs land in
-    ``out``, under names no two notebooks share."""
-    out = tmp_path_factory.mktemp("quick")
-    (out / "notebooks").mkdir()
-    pool = ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn"))
-    try:
-        runs = {}
-        for path in NOTEBOOKS:
-            copy = shutil.copy(path, out / "notebooks" / path.name)
-            params = {"QUICK": True, "SEED": 0, "OUT_DIR": out_dir_for(copy, out)}
-            runs[path.stem] = pool.submit(execute_notebook, copy, copy, params, 600)
-        for future in runs.values():
-            future.result()
-    finally:  # a failed notebook cancels the ones not started
-        pool.shutdown(cancel_futures=True)
-    return out, {stem: nbformat.read(out / "notebooks" / f"{stem}.ipynb", as_version=4)
-                 for stem in runs}
 
 
 def test_there_are_nine_notebooks():
