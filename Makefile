@@ -42,7 +42,7 @@ reproduce: $(STAMP)
 	$(BIN)/python -m critique.reproduce
 
 # the paper's conjectures (notebook 07): reacting users, stable practice, estimators;
-# about 2 hours on 2 cores
+# about 4 hours on 2 cores
 conjectures: $(STAMP)
 	$(BIN)/python -m critique.reproduce --only 07_paper_conjectures
 

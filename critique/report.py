@@ -278,6 +278,28 @@ def _conjectures_estimators(d: Path) -> str:
                            "the paper, 500 episodes"), rows)
 
 
+def _conjectures_table1(d: Path) -> str:
+    cmp = _read(d, "conjectures_table1_comparison")
+    options = list(dict.fromkeys(_read(d, "conjectures_table1_findings")["option"]))
+    cmp = cmp[cmp["episodes"] == cmp["episodes"].max()].assign(
+        o=lambda f: f["option"].map(options.index),
+        m=lambda f: f["map"].map(["map1", "map2", "both maps"].index)).sort_values(["o", "m"])
+    rows = [(r.option, r.map, _cell(r.mean, r.ci_low, r.ci_high, 1, True),
+             f"{r.better} / {r.worse} of {r.n}") for r in cmp.itertuples()]
+    last = int(cmp["episodes"].max()) if len(cmp) else ""
+    return markdown_table(("option", "map", f"cell minus the paper's at |T| = {last} (mean "
+                           "over the cells, 95% CI)", "cells higher / lower"), rows)
+
+
+def _conjectures_table1_findings(d: Path) -> str:
+    f = _read(d, "conjectures_table1_findings")
+    options = list(dict.fromkeys(f["option"]))
+    held = f.pivot(index="finding", columns="option", values="holds")
+    rows = [(finding, *("holds" if held.loc[finding, o] else "fails" for o in options))
+            for finding in dict.fromkeys(f["finding"])]
+    return markdown_table(("finding", *options), rows)
+
+
 _TABLES: dict[str, Callable[[Path], str]] = {
     "table1": _table1, "table1_findings": _table1_findings, "table1_rl_500": _table1_rl_500,
     "table1_work": _table1_work, "table2": _table2("table2_table"),
@@ -291,6 +313,8 @@ _TABLES: dict[str, Callable[[Path], str]] = {
     "conjectures_reactions": _conjectures_reactions,
     "conjectures_stability": _conjectures_stability,
     "conjectures_estimators": _conjectures_estimators,
+    "conjectures_table1": _conjectures_table1,
+    "conjectures_table1_findings": _conjectures_table1_findings,
 }
 
 
