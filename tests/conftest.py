@@ -3,16 +3,13 @@
 import multiprocessing
 import shutil
 from concurrent.futures import ProcessPoolExecutor
-from pathlib import Path
 
 import nbformat
 import numpy as np
 import pytest
 
 from critique.reproduce import execute_notebook, out_dir_for
-
-NOTEBOOKS = sorted((Path(__file__).resolve().parent.parent / "notebooks").glob(
-    "[0-9][0-9]_*.ipynb"))
+from tests.helpers import NOTEBOOKS
 
 
 @pytest.fixture

@@ -7,6 +7,7 @@ from __future__ import annotations
 import hashlib
 import json
 import re
+from pathlib import Path
 
 import numpy as np
 
@@ -87,6 +88,10 @@ def edit_saved_state(version, edit) -> None:
                                          "sha256": hashlib.sha256(text).hexdigest()}
     (version / "manifest.json").write_text(json.dumps(manifest))
 
+
+NOTEBOOKS = sorted((Path(__file__).resolve().parent.parent / "notebooks").glob(
+    "[0-9][0-9]_*.ipynb"))
+"""The repository's notebooks, ``notebooks/NN_topic.ipynb``, in order."""
 
 ABSOLUTE = re.compile(r"(?:^|[^A-Za-z0-9_.])(/(?:work|tmp|home|root|Users)/[A-Za-z0-9_.-]+)",
                       re.MULTILINE)

@@ -6,16 +6,11 @@ carry a complete run; and the values the notebooks computed are checked.
 The QUICK executions take minutes, so the tests that use them are in the slow tier
 (``make test-slow``); the checks of the committed notebooks are fast."""
 
-from pathlib import Path
-
 import nbformat
 import pandas as pd
 import pytest
 
-from tests.helpers import absolute_paths
-
-ROOT = Path(__file__).resolve().parent.parent
-NOTEBOOKS = sorted((ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
+from tests.helpers import NOTEBOOKS, absolute_paths
 
 
 def test_there_are_nine_notebooks():
