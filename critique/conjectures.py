@@ -24,9 +24,10 @@ This module turns both explanations into four studies (notebook 07):
    ``|T|`` and the effective sample size of each stage's weights, ``rl_runs`` runs
    of 100 episodes, the first ``rl_long_runs`` of them (by default all) continued to
    500.
-4. :func:`table1_options`: Table 1 (``critique.experiments.table1``) once with each
-   option of the practice stages (the paper's system, the stable selection, every
-   other utility), from the same collected critiques: the cells, the paper's five
+4. :func:`table1_options` (``critique.options``, re-exported here): Table 1
+   (``critique.experiments.table1``) once with each option of the practice stages
+   (the paper's system, the stable selection, every other utility), from the same
+   collected critiques: the cells, the paper's five
    findings, and every option's cells minus the paper's.
 
 Common random numbers. A task's seed key does not name the strength, the selection
@@ -53,21 +54,14 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from critique.experiments import (
-    PERCENTS,
-    ExperimentSettings,
-    collect_task,
-    cut_tasks,
-    participant_task,
-    practice_task,
-)
-from critique.findings import paper_layout, table1_findings
+from critique.experiments import ExperimentSettings, participant_task, practice_task
 from critique.importance import UTILITIES, check_utility
-from critique.plots import plot_reaction_grid
+from critique.options import table1_options
+from critique.plots import OPTION_COLOURS, plot_reaction_grid
 from critique.profiles import PARTICIPANTS, TABLE1_USERS
 from critique.robustness import check_counts, level_comparison
 from critique.runner import Task, run_tasks, stream
-from critique.stats import group_means, paired_differences, proportion_ci
+from critique.stats import group_means, proportion_ci
 from critique.studies import stability_study
 from critique.teach import SELECTIONS
 
@@ -90,9 +84,6 @@ ESTIMATORS_KEY = stream("conjectures estimators")
 """First element of every estimator-study task's seed key."""
 SYSTEMS = ("supervised", "combined", "combined, stable")
 """The systems of the reaction study (the third only at ``stable_strengths``)."""
-OPTION_COLOURS = {"paper": "tab:blue", "selection=stable": "tab:green",
-                  "utility=truncated": "tab:purple", "utility=pois": "tab:orange"}
-"""A colour per option of :func:`table1_options`, the same in every figure."""
 
 
 def _check_strengths(name: str, values: Any, allow_empty: bool) -> None:
@@ -199,12 +190,16 @@ def reaction_study(settings: ConjectureSettings, seed: int = 0, executor=None, c
         executor, cache_dir, progress: as in :func:`critique.runner.run_tasks`.
 
     Returns:
-        ``{"levels", "comparison", "per_draw", "sessions", "reactions"}``: the three
-        frames of ``critique.robustness.level_comparison`` split by ``strength``
+        ``{"levels", "comparison", "per_draw", "sessions", "reactions", "effect"}``: the
+        three frames of ``critique.robustness.level_comparison`` split by ``strength``
         (every system against the supervised one); every session's row
         (``participant_task``'s with ``strength``, ``draw`` and ``system`` naming one
-        of ``SYSTEMS``); and every critique stage's reaction (``ReactingUser.log``,
-        with the session's ``strength``, ``draw``, ``user`` and ``system``).
+        of ``SYSTEMS``); every critique stage's reaction (``ReactingUser.log``, with
+        the session's ``strength``, ``draw``, ``user`` and ``system``); and what the
+        reactions did, per strength and system: the means over the sessions of the
+        fitted labels, the critique stages, the contradicting stages, the final
+        frustration and the best value, and the share of the given labels that were
+        errors (``error_share``, over all the stages' labels).
     """
     s, names = settings, list(PARTICIPANTS)
     stable = replace(s.experiment, selection="stable")
@@ -238,7 +233,20 @@ def reaction_study(settings: ConjectureSettings, seed: int = 0, executor=None, c
             out[name] = pd.concat([out[name], stable_rows], ignore_index=True).sort_values(
                 [c for c in ("strength", "draw", "map", "system") if c in out[name]],
                 kind="stable", ignore_index=True)
-    return {**out, "sessions": sessions, "reactions": pd.DataFrame(reactions)}
+    log = pd.DataFrame(reactions)
+    return {**out, "sessions": sessions, "reactions": log, "effect": _effect(sessions, log)}
+
+
+def _effect(sessions: pd.DataFrame, log: pd.DataFrame) -> pd.DataFrame:
+    """``reaction_study``'s ``"effect"`` frame (see its Returns)."""
+    by = ["strength", "system"]
+    effect = sessions.groupby(by, sort=False).agg(
+        labels=("labels", "mean"), critique_stages=("critique_battles", "mean"),
+        contradicted=("contradicted", "mean"), frustration=("frustration", "mean"),
+        best_value=("best_value", "mean"))
+    errors = log.groupby(by, sort=False)[["errors", "labels"]].sum()
+    effect["error_share"] = errors["errors"] / errors["labels"]
+    return effect.reset_index()
 
 
 def stability_share(settings: ConjectureSettings, seed: int = 0, executor=None, cache_dir=None,
@@ -262,7 +270,11 @@ def stability_share(settings: ConjectureSettings, seed: int = 0, executor=None, 
         ``selection`` column); per selection and user the stages after the first whose
         policy has a higher critique loss than the one it replaced (``contradicting``,
         by more than ``1e-9``), the stages compared, their share with a Wilson 95%
-        interval, and the mean critique loss after a stage.
+        interval, the mean critique loss after a stage; and over all the stages, those in
+        which no candidate qualified and the current policy was kept (``kept_current``:
+        the stable selection's lambda is ``nan``), the mean validated value of the
+        policies chosen (``value``) and the mean over the sessions of the best value
+        after the last stage (``final_best_value``).
     """
     exp = settings.experiment
     users = {name: p.user for name, p in TABLE1_USERS.items() if p.map == "map1"}
@@ -273,15 +285,19 @@ def stability_share(settings: ConjectureSettings, seed: int = 0, executor=None, 
                                 seed, executor, cache_dir, progress, utilities=UTILITIES)
         histories.append(study["history"].assign(selection=selection))
     history = pd.concat(histories, ignore_index=True)
-    h = history.dropna(subset=["critique_loss_before"])
     rows = []
-    for (selection, user), g in h.groupby(["selection", "user"], sort=False):
+    for (selection, user), every in history.groupby(["selection", "user"], sort=False):
+        g = every.dropna(subset=["critique_loss_before"])
         worse = int((g["critique_loss_after"] > g["critique_loss_before"] + 1e-9).sum())
         ci = proportion_ci(worse, len(g))
+        last = every.groupby("run", sort=False)["best_value"].last()
         rows.append({"selection": selection, "user": user, "contradicting": worse,
                      "stages": len(g), "share": worse / len(g), "ci_low": ci.low,
                      "ci_high": ci.high, "ci_method": ci.method,
-                     "critique_loss_after": float(g["critique_loss_after"].mean())})
+                     "critique_loss_after": float(g["critique_loss_after"].mean()),
+                     "kept_current": int(every["lambda"].isna().sum()),
+                     "value": float(every["value"].mean()),
+                     "final_best_value": float(last.mean())})
     return {"history": history, "shares": pd.DataFrame(rows)}
 
 
@@ -313,81 +329,3 @@ def estimator_study(settings: ConjectureSettings, seed: int = 0, executor=None, 
         runs.groupby(keys, as_index=False)["ess"].median().rename(columns={"ess": "ess_median"}),
         on=keys)
     return {"runs": runs, "cells": cells}
-
-
-def table1_options(settings: ConjectureSettings, seed: int = 0, executor=None, cache_dir=None,
-                   progress: bool = True) -> dict[str, pd.DataFrame]:
-    """Table 1 (``critique.experiments.table1``) with each option of the practice stages.
-
-    The options, by name: ``"paper"`` (the paper's system), ``"selection=stable"``, and
-    ``"utility=<name>"`` (the paper's selection) for every other utility of
-    ``settings.utilities``. Each user of ``settings.table1_users`` collects its
-    critiques once, with the paper's system, and every option practises from the
-    same cuts with the same seed keys as ``table1`` (its streams ``table1 collect``,
-    ``table1 rl`` and ``table1 practice``, on purpose): so the ``"paper"`` rows are
-    Table 1's runs when the settings are its, and each option's run is paired with
-    the paper's run of the same cell and index. The options change only the practice
-    stages, so every option's ``|T| = 0`` point (pure supervised) is the paper's and
-    its difference is 0.
-
-    Args:
-        settings: the study's settings (``experiment``: Table 1's).
-        seed: the study's seed (Table 1's, for the paper's runs).
-        executor, cache_dir, progress: as in :func:`critique.runner.run_tasks`.
-
-    Returns:
-        ``{"table", "findings", "comparison", "cells", "runs", "collection"}``: per
-        option, the table in the paper's layout (index ``option, map, user, percent``)
-        and ``table1_findings`` on it (judged on ``table1_users`` only); per option
-        other than ``"paper"``, map (and ``both maps``) and ``|T|``, the mean over the
-        users' cells of the option's cell minus the paper's (``paired_differences``),
-        with a bootstrap CI over those cells (``ci_low``, ``ci_high``, ``ci_method``;
-        ``n`` cells), and the cells in which the option is higher (``better``) and
-        lower (``worse``); the cells with bootstrap CIs over the runs; every run's rows
-        (``practice_task``'s with ``option``, ``map``, ``user``, ``percent``, ``run``);
-        the labels of each cut. The four cuts of a user are prefixes of one
-        collection, so the comparison's interval is conditional on the collections:
-        it says how the options differ on these critiques, not over users.
-    """
-    exp, names = settings.experiment, list(TABLE1_USERS)
-    maps = sorted({p.map for p in TABLE1_USERS.values()})
-    users = list(settings.table1_users)
-    collect = [Task(collect_task, (u, exp), (stream("table1 collect"), names.index(u)), seed)
-               for u in users]
-    collected = run_tasks(collect, executor, cache_dir, "table1 options collect", progress)
-    options = [("paper", exp), ("selection=stable", replace(exp, selection="stable"))] + [
-        (f"utility={u}", replace(exp, utility=u)) for u in settings.utilities if u != "paper"]
-    tasks, labels, meta = [], [], []
-    for name, e in options:
-        for m in sorted({TABLE1_USERS[u].map for u in users}):
-            rl = [Task(practice_task, (m, None, e.stages, e),
-                       (stream("table1 rl"), maps.index(m), r), seed) for r in range(e.runs)]
-            tasks += rl
-            meta += [(name, "RL", 0, r) for r in range(e.runs)]
-        for u, c in zip(users, collected, strict=True):
-            cut, cuts = cut_tasks(u, c["critiques"], e, (stream("table1 practice"),
-                                                         names.index(u)), seed)
-            tasks += cut
-            meta += [(name, u, PERCENTS[t.key[2]], t.key[3]) for t in cut]
-            labels += cuts if name == "paper" else []
-    done = run_tasks(tasks, executor, cache_dir, "table1 options practice", progress)
-    runs = pd.concat([pd.DataFrame({"option": o, "map": t.args[0], "user": u, "percent": pct,
-                                    "run": r}, index=f.index).join(f)
-                      for t, f, (o, u, pct, r) in zip(tasks, done, meta, strict=True)],
-                     ignore_index=True)
-    keys = ["map", "user", "percent", "episodes"]
-    cells = group_means(runs, ["option", *keys], "value", seed)
-    order = [o for o, _ in options]
-    table = pd.concat({o: paper_layout(cells[cells["option"] == o], "mean") for o in order},
-                      names=["option"])
-    findings = pd.concat([table1_findings(table.xs(o)).assign(option=o) for o in order],
-                         ignore_index=True)[["option", "finding", "holds", "evidence"]]
-    crit = cells[cells["user"] != "RL"]
-    diffs = paired_differences(crit, keys, "option", "mean", "paper")
-    diffs = pd.concat([diffs, diffs.assign(map="both maps")], ignore_index=True)
-    comparison = group_means(diffs, ["option", "map", "episodes"], "mean", seed).merge(
-        diffs.assign(better=diffs["mean"] > 0, worse=diffs["mean"] < 0).groupby(
-            ["option", "map", "episodes"], as_index=False)[["better", "worse"]].sum(),
-        on=["option", "map", "episodes"])
-    return {"table": table, "findings": findings, "comparison": comparison, "cells": cells,
-            "runs": runs, "collection": pd.DataFrame(labels)}

@@ -16,12 +16,18 @@ import pandas as pd
 
 from critique.atomic import atomic_write
 
-__all__ = ["FIGURES", "SYSTEM_COLOURS", "SavedPaths", "plot_learning_curves", "plot_levels",
-           "plot_reaction_grid", "save_figure"]
+__all__ = ["FIGURES", "OPTION_COLOURS", "SYSTEM_COLOURS", "UTILITY_COLOURS", "SavedPaths",
+           "plot_estimators", "plot_learning_curves", "plot_levels", "plot_option_differences",
+           "plot_reaction_effect", "plot_reaction_grid", "save_figure"]
 
 SYSTEM_COLOURS = {"supervised": "tab:orange", "combined": "tab:blue",
                   "combined, stable": "tab:green"}
 """A colour per system of the reaction study (``critique.conjectures.SYSTEMS``)."""
+UTILITY_COLOURS = {"paper": "tab:blue", "truncated": "tab:green", "pois": "tab:orange"}
+"""A colour per practice utility (``critique.importance.UTILITIES``)."""
+OPTION_COLOURS = {"paper": "tab:blue", "selection=stable": "tab:green",
+                  "utility=truncated": "tab:purple", "utility=pois": "tab:orange"}
+"""A colour per option of ``critique.options.table1_options``, the same in every figure."""
 
 FIGURES = Path(__file__).resolve().parent.parent / "figures"
 
@@ -139,3 +145,86 @@ def plot_reaction_grid(levels: pd.DataFrame, map: str = "both maps",
            ylabel=f"fraction reaching {level:+.0f}\n(mean over draws, 95% CI)", title=map)
     ax.legend(frameon=False, fontsize=8)
     return ax
+
+
+def plot_reaction_effect(reactions: pd.DataFrame, effect: pd.DataFrame, strength: float,
+                         axes) -> None:
+    """What the reactions did: the mean frustration after each critique stage at
+    ``strength`` (left), and the fitted labels per session against the strength (right),
+    one line per system.
+
+    Args:
+        reactions, effect: ``reaction_study(...)["reactions"]`` and ``["effect"]``.
+        strength: the strength of the left panel.
+        axes: two axes.
+    """
+    log = reactions[reactions["strength"] == strength]
+    for system, g in log.groupby("system", sort=False):
+        m = g.groupby("stage")["frustration"].mean()
+        axes[0].plot(m.index, m.to_numpy(), marker=".", label=system,
+                     color=SYSTEM_COLOURS[system])
+    axes[0].set(xlabel="critique stage", ylabel="mean frustration", title=f"strength {strength:g}")
+    for system, g in effect.groupby("system", sort=False):
+        axes[1].plot(g["strength"], g["labels"], marker="o", label=system,
+                     color=SYSTEM_COLOURS[system])
+    axes[1].set(xlabel="reaction strength", ylabel="labels fitted per session (mean)")
+    for ax in axes:
+        ax.legend(frameon=False, fontsize=8)
+
+
+def plot_estimators(cells: pd.DataFrame, runs: pd.DataFrame, history: pd.DataFrame,
+                    reference: dict[str, float], axes) -> None:
+    """Pure RL with each practice utility: the value against ``|T|`` on each map beside
+    ``reference`` (the paper's value after 500 episodes; first two axes), and the median
+    effective sample size of the weights, in pure RL and in the combined sessions of
+    ``history`` (third axis), a line per utility of ``runs``, in its order.
+
+    Args:
+        cells, runs: ``estimator_study(...)["cells"]`` and ``["runs"]``.
+        history: ``stability_share(...)["history"]``, with an ``ess[<utility>]`` column
+            per utility of ``cells``; only its ``"best"`` selection is drawn.
+        reference: the paper's value per map.
+        axes: three axes.
+    """
+    utilities = list(dict.fromkeys(runs["utility"]))
+    for ax, map in zip(axes[:2], ("map1", "map2"), strict=True):
+        for utility, g in cells[cells["map"] == map].groupby("utility", sort=False):
+            ax.plot(g["episodes"], g["mean"], marker=".", label=utility,
+                    color=UTILITY_COLOURS[utility])
+        ax.axhline(reference[map], color="grey", ls=":", lw=1, label="paper, 500 episodes")
+        ax.set(xlabel="practice episodes |T|", ylabel="value of the best policy", title=map)
+        ax.legend(frameon=False, fontsize=8)
+    for utility, g in runs.dropna(subset=["ess"]).groupby("utility", sort=False):
+        m = g.groupby("episodes")["ess"].median()
+        axes[2].plot(m.index, m.to_numpy(), marker=".", label=f"pure RL, {utility}",
+                     color=UTILITY_COLOURS[utility])
+    combined = history[history["selection"] == "best"]
+    for utility in utilities:
+        m = combined.groupby("episodes")[f"ess[{utility}]"].median()
+        axes[2].plot(m.index, m.to_numpy(), ls="--", label=f"combined (notebook 06), {utility}",
+                     color=UTILITY_COLOURS[utility])
+    axes[2].set(xlabel="practice episodes |T|", ylabel="effective sample size (median)",
+                yscale="log", title="how many trajectories carry the weight")
+    axes[2].legend(frameon=False, fontsize=7)
+
+
+def plot_option_differences(comparison: pd.DataFrame, axes) -> None:
+    """Each option's Table 1 cells minus the paper's against ``|T|``: the mean over the
+    cells with its 95% interval, one line per option; one axis per map of
+    ``comparison`` (``both maps`` first).
+
+    Args:
+        comparison: ``table1_options(...)["comparison"]``.
+        axes: one axis per map.
+    """
+    maps = ["both maps", *sorted(set(comparison["map"]) - {"both maps"})]
+    for ax, map in zip(axes, maps, strict=True):
+        for option, g in comparison[comparison["map"] == map].groupby("option", sort=False):
+            ax.plot(g["episodes"], g["mean"], marker=".", label=option,
+                    color=OPTION_COLOURS[option])
+            ax.fill_between(g["episodes"], g["ci_low"], g["ci_high"], alpha=0.15,
+                            color=OPTION_COLOURS[option])
+        ax.axhline(0, color="grey", lw=1, ls=":")
+        ax.set(xlabel="practice episodes |T|", title=map,
+               ylabel="cell minus the paper's system\n(mean over the cells, 95% CI)")
+        ax.legend(frameon=False, fontsize=8)

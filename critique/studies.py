@@ -178,8 +178,9 @@ def stability_task(user: SimulatedUser, stages: int, settings: TeachSettings,
         rng: the session's random generator.
 
     Returns:
-        ``{"history": TeachingSession.frame() (plus the ESS columns), "candidates":
-        TeachingSession.candidates_frame()}``.
+        ``{"history": TeachingSession.frame() (plus the ESS columns) without its
+        ``wall_time_s`` (a clock: the study's tables are the same on every run),
+        "candidates": TeachingSession.candidates_frame()}``.
     """
     for u in utilities:
         check_utility(u, "utilities")
@@ -189,7 +190,7 @@ def stability_task(user: SimulatedUser, stages: int, settings: TeachSettings,
         session.run_stage()
         for u in utilities:
             ess[u].append(effective_sample_size(session.theta, session.trajectories, utility=u))
-    history = session.frame()
+    history = session.frame().drop(columns="wall_time_s")
     for u in utilities:
         history[f"ess[{u}]"] = ess[u]
     return {"history": history, "candidates": session.candidates_frame()}

@@ -112,6 +112,18 @@ def test_reaction_study_pairs_every_strength_and_system_on_one_key(monkeypatch):
         assert r.minus_baseline == pytest.approx(diff)
     assert set(comp[comp["strength"] == 0.0]["system"]) == {"combined"}
     assert set(comp[comp["strength"] == 1.0]["system"]) == {"combined", "combined, stable"}
+    # what the reactions did: means over the sessions, errors over all the labels given
+    effect = out["effect"].set_index(["strength", "system"])
+    assert len(effect) == 5
+    for (strength, system), g in sessions.groupby(["strength", "system"]):
+        e = effect.loc[(strength, system)]
+        assert e["labels"] == pytest.approx(g["labels"].mean())
+        assert e["contradicted"] == pytest.approx(g["contradicted"].mean())
+        assert e["frustration"] == pytest.approx(g["frustration"].mean())
+        assert e["best_value"] == pytest.approx(g["best_value"].mean())
+        log = out["reactions"][(out["reactions"]["strength"] == strength)
+                               & (out["reactions"]["system"] == system)]
+        assert e["error_share"] == pytest.approx(log["errors"].sum() / log["labels"].sum())
 
 
 def test_at_strength_0_a_reacting_participant_is_the_captive_one():
@@ -136,6 +148,12 @@ def test_the_stable_selection_never_takes_a_policy_beyond_its_tolerance():
     for (selection, user), g in h.groupby(["selection", "user"]):
         worse = int((g["critique_loss_after"] > g["critique_loss_before"] + 1e-9).sum())
         assert shares.loc[(selection, user), "contradicting"] == worse
+    for (selection, user), g in out["history"].groupby(["selection", "user"]):
+        row = shares.loc[(selection, user)]
+        assert row["kept_current"] == g["lambda"].isna().sum()
+        assert row["value"] == pytest.approx(g["value"].mean())
+        final = g.sort_values("stage").groupby("run")["best_value"].last().mean()
+        assert row["final_best_value"] == pytest.approx(final)
     assert {"ess[paper]", "ess[truncated]", "ess[pois]"} <= set(out["history"].columns)
     assert (out["history"]["ess[paper]"] >= 1 - 1e-9).all()
 

@@ -23,3 +23,46 @@ def test_save_figure_rejects_bad_names(tmp_path, name):
     with pytest.raises(ValueError, match="plain file stem"):
         save_figure(plt.figure(), name, tmp_path)
     plt.close("all")
+
+
+def test_the_conjecture_plots_draw_one_line_per_series_in_its_colour():
+    import matplotlib.colors as mcolors
+    import pandas as pd
+
+    from critique.plots import (
+        OPTION_COLOURS,
+        UTILITY_COLOURS,
+        plot_estimators,
+        plot_option_differences,
+    )
+
+    def colours(ax):
+        return [mcolors.to_hex(line.get_color()) for line in ax.get_lines()]
+
+    comparison = pd.DataFrame([
+        {"option": o, "map": m, "episodes": e, "mean": 1.0, "ci_low": 0.0, "ci_high": 2.0}
+        for o in ("selection=stable", "utility=pois") for m in ("both maps", "map1")
+        for e in (10, 20)])
+    _, axes = plt.subplots(1, 2)
+    plot_option_differences(comparison, axes)
+    for ax in axes:  # two options and the zero line
+        assert colours(ax)[:2] == [mcolors.to_hex(OPTION_COLOURS[o])
+                                   for o in ("selection=stable", "utility=pois")]
+        assert len(ax.get_lines()) == 3
+    assert [ax.get_title() for ax in axes] == ["both maps", "map1"]
+    cells = pd.DataFrame([{"utility": u, "map": m, "episodes": e, "mean": 0.0}
+                          for u in ("paper", "truncated") for m in ("map1", "map2")
+                          for e in (10, 20)])
+    runs = pd.DataFrame([{"utility": u, "episodes": e, "ess": 1.0 + e}
+                         for u in ("paper", "truncated") for e in (10, 20)])
+    history = pd.DataFrame({"selection": ["best", "best", "stable"], "episodes": [10, 20, 10],
+                            "ess[paper]": [1.0, 2.0, 9.0], "ess[truncated]": [3.0, 4.0, 9.0]})
+    _, axes = plt.subplots(1, 3)
+    plot_estimators(cells, runs, history, {"map1": -7.4, "map2": 12.1}, axes)
+    assert axes[0].get_lines()[-1].get_ydata()[0] == -7.4  # the paper's value
+    assert len(axes[2].get_lines()) == 4  # pure RL and combined, per utility
+    combined = axes[2].get_lines()[2]
+    assert list(combined.get_ydata()) == [1.0, 2.0]  # the "best" selection only
+    assert colours(axes[2]) == [mcolors.to_hex(UTILITY_COLOURS[u])
+                                for u in ("paper", "truncated")] * 2
+    plt.close("all")

@@ -69,3 +69,7 @@ def test_stability_study_keeps_the_candidates_in_long_form():
     for lam, column in zip((0.0, 0.25, 1.0), ("U[0.0]", "U[0.25]", "U[1.0]"), strict=True):
         assert history[column].tolist() == cands[cands["lambda"] == lam]["value"].tolist()
     assert list(history.columns[-2:]) == ["user", "run"]
+    # no clock in the table: the same seed gives the same table, column for column
+    again = stability_study({"u": _users()[0.0]}, 2, settings, seeds=1, seed=0)["history"]
+    assert "wall_time_s" not in history.columns
+    pd.testing.assert_frame_equal(history, again, check_exact=True)
