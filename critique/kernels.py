@@ -15,9 +15,9 @@ decision's ten feature rows are in the cache. The utility's gradient
 ``sum_j c_j S_j`` then needs no second pass whatever the coefficients ``c_j``
 (before, a second pass read the features again for every trajectory whose
 coefficient was not negligible: 60% of them in Table 1's fits, although the
-effective sample size was about 1). For Table 1's largest sets (100 trajectories,
-18,000 decisions, 40 MB of features) the pass costs about what a plain read of the
-features does plus a third.
+effective sample size was about 1). The pass is bound by reading the features
+(Table 1's largest sets hold 100 trajectories, 18,000 decisions and 40 MB of
+features); ``make bench`` measures it against a plain read.
 
 Threads: the trajectories are shared among numba's threads (``numba.prange``); each
 trajectory's sums are formed by one thread, in decision order, and nothing is

@@ -31,8 +31,8 @@ from critique.atomic import atomic_write
 ROOT = Path(__file__).resolve().parent.parent
 KERNEL = "critique"
 CELL_TIMEOUT = 6 * 3600
-"""Seconds one cell may run (the longest, notebook 07's reaction study, takes about 1.5 hours
-on 2 cores)."""
+"""Seconds one cell may run (the longest, notebook 07's Table 1 with every practice option,
+takes about 2 hours on 2 cores)."""
 SEPARATE = ("07_paper_conjectures", "08_robustness")
 """Notebooks too long for ``make reproduce``: run by ``--only`` (``make conjectures``,
 ``make robustness``)."""

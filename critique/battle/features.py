@@ -44,8 +44,9 @@ state enters only through interactions (rows 12, 23, 24). The action mask is
 ``(B, 5, 10)``: u and k alive, k != u, battle not over. A dead friendly unit has
 no decision (its mask row is all False). Features of masked entries are 0.
 
-The features are computed battle by battle in one compiled loop (numba), about
-four times faster than whole-array numpy; ``tests/battle/features_reference.py``
+The features are computed battle by battle in one compiled loop (numba), not with
+whole-array numpy, whose hundred small array operations per call cost more than
+the arithmetic at every batch size; ``tests/battle/features_reference.py``
 keeps the numpy formulation and the tests check that both agree bit for bit. The
 loop is compiled (or loaded from numba's cache) on the first call, not on import
 (``critique.jit``).
