@@ -50,11 +50,22 @@ conjectures: $(STAMP)
 robustness: $(STAMP)
 	$(BIN)/python -m critique.reproduce --only 08_robustness
 
-bench: $(STAMP)
+# the benchmark's peer, JaxMARL's SMAX, in its own venv (JAX is no dependency of critique);
+# if it cannot be installed, make bench runs without it and says so
+PEER       := .venv-peer
+PEER_STAMP := $(PEER)/.installed
+
+$(PEER_STAMP): benchmarks/peer-requirements.lock
+	@test -x $(PEER)/bin/python || $(PYTHON) -m venv $(PEER)
+	@if $(PEER)/bin/python -m pip install --quiet --disable-pip-version-check -r \
+	      benchmarks/peer-requirements.lock; then touch $(PEER_STAMP); else \
+	  echo "make: the peer (SMAX, $(PEER)) could not be installed; make bench runs without it" >&2; fi
+
+bench: $(STAMP) $(PEER_STAMP)
 	MPLBACKEND=Agg $(BIN)/python benchmarks/run.py
 
 # make bench plus the full Table 1 (about 15 minutes on 2 cores)
-bench-full: $(STAMP)
+bench-full: $(STAMP) $(PEER_STAMP)
 	BENCH_FULL=1 MPLBACKEND=Agg $(BIN)/python benchmarks/run.py
 
 lab: $(STAMP)

@@ -118,6 +118,28 @@ def _battle(b: dict[str, Any]) -> str:
     return markdown_table(("measurement", "measured", "target"), rows)
 
 
+SMAX_PLANNED = {"batch_1": "14,000-25,000", "batch_1024": "17,000-19,000"}
+"""SMAX's env-steps/s on this machine, one core, when the compiled engine was planned
+(the fallback when ``bench_peer`` did not run)."""
+
+
+def _peer(p: dict[str, Any] | None, b: dict[str, Any]) -> str:
+    if not p or p.get("peer") == "not run":
+        why = f" ({p['reason']})" if p else ""
+        rows = [(f"battle-steps/s, batch {n}", f"{b[f'steps_per_s_batch_{n}']:,.0f}",
+                 SMAX_PLANNED[f"batch_{n}"] + " (earlier run)", "") for n in (1, 1024)]
+        return (f"SMAX did not run{why}.\n\n"
+                + markdown_table(("measurement", "ours", "SMAX", "ours / SMAX"), rows))
+    rows = [(f"steps/s, batch {n} (SMAX: one compiled scan)",
+             f"{p[f'ours_steps_per_s_batch_{n}']:,.0f}", f"{p[f'smax_steps_per_s_batch_{n}']:,.0f}",
+             f"{p[f'ratio_batch_{n}']:.2f}") for n in (1, 1024)]
+    rows.append(("one step of one battle from Python (ours: `BattleEnv.step`)",
+                 f"{p['ours_env_step_ms']:.3f} ms", f"{p['smax_env_step_ms']:.3f} ms",
+                 f"{p['ratio_env_step']:.2f} (SMAX's time / ours)"))
+    return (f"{p['peer']}, JAX {p['jax']}, medians of {p['rounds']} alternating rounds:\n\n"
+            + markdown_table(("measurement", "ours", "SMAX", "ours / SMAX"), rows))
+
+
 def _experiments(e: dict[str, Any]) -> str:
     t = e.get("targets", {})
     names = {"table1_quick": ("`python -m critique table1 --quick --workers 2`",
@@ -201,6 +223,7 @@ def tables(results: dict[str, Any], float32: dict[str, Any] | None = None,
     return {"machine": machine, "core_workload": _workload(core), "core": _core(core),
             "core_estimators": _estimators(core),
             "battle": _battle(results["bench_battle"]),
+            "peer": _peer(results.get("bench_peer"), results["bench_battle"]),
             "experiments": _experiments(results["bench_experiments"]),
             "widget": _widget(results.get("bench_widget")),
             "float32": _float32(float32), "agreement": _agreement(agreement)}

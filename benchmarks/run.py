@@ -24,7 +24,7 @@ from critique.atomic import write_text  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
-SUITES = ("bench_core", "bench_battle", "bench_experiments", "bench_widget")
+SUITES = ("bench_core", "bench_battle", "bench_peer", "bench_experiments", "bench_widget")
 
 
 def main() -> None:

@@ -57,7 +57,8 @@ def inject_parameters(nb, parameters: dict) -> None:
 
 def execute_notebook(path: Path, out: Path, parameters: dict, timeout: int = CELL_TIMEOUT
                      ) -> float:
-    """Execute ``path`` with ``parameters`` and write the executed notebook to ``out`` atomically.
+    """Execute ``path`` with ``parameters`` (the kernel in ``kernel_env()``) and write the
+    executed notebook to ``out`` atomically.
 
     Returns:
         The wall time in seconds.
@@ -69,10 +70,18 @@ def execute_notebook(path: Path, out: Path, parameters: dict, timeout: int = CEL
     inject_parameters(nb, parameters)
     start = time.perf_counter()
     NotebookClient(nb, timeout=timeout, kernel_name=KERNEL,
-                   resources={"metadata": {"path": str(path.parent)}}).execute()
+                   resources={"metadata": {"path": str(path.parent)}}).execute(env=kernel_env())
     with atomic_write(out, "w") as fh:
         nbformat.write(nb, fh)
     return time.perf_counter() - start
+
+
+def kernel_env(environ: dict[str, str] | None = None) -> dict[str, str]:
+    """The environment of a notebook's kernel: ``environ`` (default ``os.environ``) without
+    ``MPLBACKEND``, so that matplotlib's inline backend shows every figure in the executed
+    notebook even when the caller runs with ``MPLBACKEND=Agg`` (as ``make test`` does)."""
+    return {k: v for k, v in (os.environ if environ is None else environ).items()
+            if k != "MPLBACKEND"}
 
 
 def out_dir_for(notebook: Path, root: Path = ROOT) -> str:

@@ -164,6 +164,15 @@ def test_reproduce_injects_out_dir_relative_to_the_notebook(tmp_path):
     assert out_dir_for(tmp_path / "a" / "b" / "n.ipynb", tmp_path) == "../.."
 
 
+def test_the_notebook_kernel_runs_without_the_callers_mpl_backend(monkeypatch):
+    from critique.reproduce import kernel_env
+
+    monkeypatch.setenv("MPLBACKEND", "Agg")
+    env = kernel_env()
+    assert "MPLBACKEND" not in env and env["PATH"]
+    assert kernel_env({"MPLBACKEND": "Agg", "X": "1"}) == {"X": "1"}
+
+
 def test_saved_paths_show_relative_to_the_out_dir(tmp_path):
     paths = SavedPaths([tmp_path / "figures" / "a.png", Path("../figures/a.svg")])
     assert paths[:1] == [tmp_path / "figures" / "a.png"]

@@ -37,6 +37,17 @@ def test_quick_run_with_the_injected_out_dir_holds_no_absolute_path(quick_runs, 
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("path", [p for p in NOTEBOOKS if "save_figure(" in p.read_text()],
+                         ids=lambda p: p.stem)
+def test_quick_run_shows_its_figures_inline(quick_runs, path):
+    # the tests run with MPLBACKEND=Agg; the kernel runs without it (reproduce.kernel_env)
+    _, executed = quick_runs
+    shown = [o for c in executed[path.stem].cells for o in c.get("outputs", [])
+             if "image/png" in o.get("data", {})]
+    assert shown, f"{path.name}: no figure is shown in the executed notebook"
+
+
+@pytest.mark.slow
 def test_quick_run_shows_saved_paths_relative_to_the_out_dir(quick_runs):
     out, executed = quick_runs
     assert (out / "figures" / "reference_scores.png").is_file()
