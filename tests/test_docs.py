@@ -85,6 +85,18 @@ def test_benchmarks_readme_is_what_results_json_renders():
     assert (here / "README.md").read_text() == expected, "run benchmarks/report.py"
 
 
+def test_benchmarks_readme_says_when_the_peer_did_not_run():
+    results = json.loads((ROOT / "benchmarks" / "results.json").read_text())
+    ran = bench_report.tables(results)["peer"]
+    assert "SMAX did not run" not in ran and "| ours / SMAX |" in ran
+    results["bench_peer"] = {"peer": "not run", "reason": ".venv-peer is not installed"}
+    text = bench_report.tables(results)["peer"]
+    assert "SMAX did not run (.venv-peer is not installed)" in text
+    assert "(earlier run)" in text
+    del results["bench_peer"]  # a results.json from before the peer existed
+    assert "SMAX did not run." in bench_report.tables(results)["peer"]
+
+
 def test_the_27_features_and_reference_scores_live_only_in_battle_md():
     for path in tracked(".md"):
         text = path.read_text()
