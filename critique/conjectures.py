@@ -285,20 +285,25 @@ def stability_share(settings: ConjectureSettings, seed: int = 0, executor=None, 
                                 seed, executor, cache_dir, progress, utilities=UTILITIES)
         histories.append(study["history"].assign(selection=selection))
     history = pd.concat(histories, ignore_index=True)
+    return {"history": history, "shares": _shares(history)}
+
+
+def _shares(history: pd.DataFrame) -> pd.DataFrame:
+    """``stability_share``'s ``"shares"`` frame from its history (see its Returns)."""
     rows = []
     for (selection, user), every in history.groupby(["selection", "user"], sort=False):
         g = every.dropna(subset=["critique_loss_before"])
         worse = int((g["critique_loss_after"] > g["critique_loss_before"] + 1e-9).sum())
         ci = proportion_ci(worse, len(g))
-        last = every.groupby("run", sort=False)["best_value"].last()
+        final = every.sort_values("stage", kind="stable").groupby("run")["best_value"].last()
         rows.append({"selection": selection, "user": user, "contradicting": worse,
                      "stages": len(g), "share": worse / len(g), "ci_low": ci.low,
                      "ci_high": ci.high, "ci_method": ci.method,
                      "critique_loss_after": float(g["critique_loss_after"].mean()),
                      "kept_current": int(every["lambda"].isna().sum()),
                      "value": float(every["value"].mean()),
-                     "final_best_value": float(last.mean())})
-    return {"history": history, "shares": pd.DataFrame(rows)}
+                     "final_best_value": float(final.mean())})
+    return pd.DataFrame(rows)
 
 
 def estimator_study(settings: ConjectureSettings, seed: int = 0, executor=None, cache_dir=None,

@@ -157,8 +157,14 @@ def plot_reaction_effect(reactions: pd.DataFrame, effect: pd.DataFrame, strength
         reactions, effect: ``reaction_study(...)["reactions"]`` and ``["effect"]``.
         strength: the strength of the left panel.
         axes: two axes.
+
+    Raises:
+        ValueError: if no critique stage ran at ``strength``.
     """
     log = reactions[reactions["strength"] == strength]
+    if log.empty:
+        raise ValueError(f"strength: no critique stage ran at {strength!r}; the strengths are "
+                         f"{sorted(set(reactions['strength']))}")
     for system, g in log.groupby("system", sort=False):
         m = g.groupby("stage")["frustration"].mean()
         axes[0].plot(m.index, m.to_numpy(), marker=".", label=system,
@@ -182,7 +188,7 @@ def plot_estimators(cells: pd.DataFrame, runs: pd.DataFrame, history: pd.DataFra
     Args:
         cells, runs: ``estimator_study(...)["cells"]`` and ``["runs"]``.
         history: ``stability_share(...)["history"]``, with an ``ess[<utility>]`` column
-            per utility of ``cells``; only its ``"best"`` selection is drawn.
+            per utility of ``runs``; only its ``"best"`` selection is drawn.
         reference: the paper's value per map.
         axes: three axes.
     """

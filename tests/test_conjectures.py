@@ -21,7 +21,7 @@ from critique.conjectures import (
 )
 from critique.experiments import ExperimentSettings, participant_task, practice_task, table1
 from critique.importance import UTILITIES
-from critique.plots import SYSTEM_COLOURS
+from critique.plots import OPTION_COLOURS, SYSTEM_COLOURS, UTILITY_COLOURS
 from critique.profiles import PARTICIPANTS
 from critique.robustness import RobustnessSettings, level_comparison
 from critique.runner import task_rng
@@ -148,14 +148,22 @@ def test_the_stable_selection_never_takes_a_policy_beyond_its_tolerance():
     for (selection, user), g in h.groupby(["selection", "user"]):
         worse = int((g["critique_loss_after"] > g["critique_loss_before"] + 1e-9).sum())
         assert shares.loc[(selection, user), "contradicting"] == worse
-    for (selection, user), g in out["history"].groupby(["selection", "user"]):
-        row = shares.loc[(selection, user)]
-        assert row["kept_current"] == g["lambda"].isna().sum()
-        assert row["value"] == pytest.approx(g["value"].mean())
-        final = g.sort_values("stage").groupby("run")["best_value"].last().mean()
-        assert row["final_best_value"] == pytest.approx(final)
     assert {"ess[paper]", "ess[truncated]", "ess[pois]"} <= set(out["history"].columns)
     assert (out["history"]["ess[paper]"] >= 1 - 1e-9).all()
+
+
+def test_the_stability_shares_count_kept_policies_and_average_the_sessions():
+    nan = float("nan")
+    history = pd.DataFrame({  # user A: two sessions of two stages, the second kept its policy
+        "selection": "stable", "user": "A", "run": [0, 0, 1, 1], "stage": [1, 2, 1, 2],
+        "lambda": [0.5, nan, 0.0, 1.0], "value": [10.0, nan, 30.0, 50.0],
+        "best_value": [10.0, 10.0, 30.0, 50.0], "critique_loss_before": [nan, 0.2, nan, 0.3],
+        "critique_loss_after": [0.2, 0.2, 0.3, 0.5]})
+    row = conjectures._shares(history).iloc[0]
+    assert (row["contradicting"], row["stages"], row["kept_current"]) == (1, 2, 1)
+    assert row["value"] == 30.0  # the chosen policies' values; a kept stage chose none
+    assert row["final_best_value"] == 30.0  # (10 + 50) / 2: each session's last best value
+    assert row["critique_loss_after"] == pytest.approx(0.35)
 
 
 def test_a_continued_pure_rl_run_starts_as_the_short_run():
@@ -201,8 +209,10 @@ def test_a_missing_system_in_a_group_is_named():
 def test_every_system_and_option_has_one_colour():
     assert set(conjectures.SYSTEMS) == set(SYSTEM_COLOURS)
     names = {"paper", "selection=stable", *(f"utility={u}" for u in UTILITIES if u != "paper")}
-    assert set(conjectures.OPTION_COLOURS) == names
-    assert len(set(conjectures.OPTION_COLOURS.values())) == len(names)
+    assert set(OPTION_COLOURS) == names
+    assert len(set(OPTION_COLOURS.values())) == len(names)
+    assert set(UTILITY_COLOURS) == set(UTILITIES)
+    assert len(set(UTILITY_COLOURS.values())) == len(UTILITIES)
 
 
 def test_table1_options_pair_every_option_with_table1s_own_runs():

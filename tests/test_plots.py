@@ -66,3 +66,27 @@ def test_the_conjecture_plots_draw_one_line_per_series_in_its_colour():
     assert colours(axes[2]) == [mcolors.to_hex(UTILITY_COLOURS[u])
                                 for u in ("paper", "truncated")] * 2
     plt.close("all")
+
+
+def test_the_reaction_effect_plot_draws_each_system_and_names_a_missing_strength():
+    import matplotlib.colors as mcolors
+    import pandas as pd
+
+    from critique.plots import SYSTEM_COLOURS, plot_reaction_effect
+
+    reactions = pd.DataFrame({"strength": [1.0] * 4,
+                              "system": ["supervised"] * 2 + ["combined"] * 2,
+                              "stage": [1, 2, 1, 2], "frustration": [0.0, 0.5, 0.0, 0.25]})
+    effect = pd.DataFrame({"strength": [0.0, 1.0, 0.0, 1.0],
+                           "system": ["supervised", "supervised", "combined", "combined"],
+                           "labels": [30.0, 20.0, 25.0, 15.0]})
+    _, axes = plt.subplots(1, 2)
+    plot_reaction_effect(reactions, effect, 1.0, axes)
+    left, right = axes[0].get_lines(), axes[1].get_lines()
+    assert [list(line.get_ydata()) for line in left] == [[0.0, 0.5], [0.0, 0.25]]
+    assert [list(line.get_ydata()) for line in right] == [[30.0, 20.0], [25.0, 15.0]]
+    assert [mcolors.to_hex(line.get_color()) for line in right] == [
+        mcolors.to_hex(SYSTEM_COLOURS[s]) for s in ("supervised", "combined")]
+    with pytest.raises(ValueError, match=r"strength: no critique stage ran at 0.5"):
+        plot_reaction_effect(reactions, effect, 0.5, axes)
+    plt.close("all")
