@@ -56,8 +56,8 @@ PEER       := .venv-peer
 PEER_STAMP := $(PEER)/.installed
 
 $(PEER_STAMP): benchmarks/peer-requirements.lock
-	@test -x $(PEER)/bin/python || $(PYTHON) -m venv $(PEER)
-	@if $(PEER)/bin/python -m pip install --quiet --disable-pip-version-check -r \
+	@if { test -x $(PEER)/bin/python || $(PYTHON) -m venv $(PEER); } && \
+	    $(PEER)/bin/python -m pip install --quiet --disable-pip-version-check -r \
 	      benchmarks/peer-requirements.lock; then touch $(PEER_STAMP); else \
 	  echo "make: the peer (SMAX, $(PEER)) could not be installed; make bench runs without it" >&2; fi
 

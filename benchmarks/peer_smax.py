@@ -19,27 +19,29 @@ scenario ``5m``: 5 marines controlled by uniform random actions, as in JaxMARL's
   result fetched to the host (how a Gymnasium user steps one battle); the figure is
   the median wall time of one step.
 
-XLA runs on one thread (its flags are set before JAX is imported), as ``make bench``
-runs ours on one core.
+The process is pinned to one CPU (``os.sched_setaffinity``, before JAX is imported,
+with XLA's Eigen thread pool off), as ``make bench`` runs ours on one core; each figure
+comes with ``cpu_per_wall``, the process's CPU time over the wall time of what was timed
+(at most about 1 on one CPU).
 """
 
 from __future__ import annotations
 
 import os
 
-os.environ["XLA_FLAGS"] = ("--xla_cpu_multi_thread_eigen=false "
-                           "intra_op_parallelism_threads=1")
+os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+os.environ["XLA_FLAGS"] = "--xla_cpu_multi_thread_eigen=false"
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 
-import json
-import sys
-import time
+import json  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
 
-import jax
-import jax.numpy as jnp
-import numpy as np
-from jaxmarl import make
-from jaxmarl.environments.smax import Scenario
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+from jaxmarl import make  # noqa: E402
+from jaxmarl.environments.smax import Scenario  # noqa: E402
 
 STEPS = 128
 REPEATS = 5
@@ -58,8 +60,9 @@ def _actions(env, key, batch):
     return {agent: a[i] for i, agent in enumerate(env.agents)}
 
 
-def scan_steps_per_second(batch: int) -> float:
-    """Env-steps/s of ``batch`` battles in one compiled scan of ``STEPS`` steps."""
+def scan_steps_per_second(batch: int) -> tuple[float, float]:
+    """Env-steps/s of ``batch`` battles in one compiled scan of ``STEPS`` steps, and the
+    CPU time over the wall time of the timed calls."""
     env = _env()
 
     def rollout(key):
@@ -76,17 +79,19 @@ def scan_steps_per_second(batch: int) -> float:
         return jax.lax.scan(body, (state, key), None, STEPS)[1].sum()
 
     run = jax.jit(rollout).lower(jax.random.PRNGKey(0)).compile()
-    rates = []
+    rates, wall, cpu = [], 0.0, time.process_time()
     for r in range(REPEATS):
         key = jax.random.PRNGKey(r + 1)
         t0 = time.perf_counter()
         jax.block_until_ready(run(key))
         rates.append(batch * STEPS / (time.perf_counter() - t0))
-    return float(np.median(rates))
+        wall += time.perf_counter() - t0
+    return float(np.median(rates)), (time.process_time() - cpu) / wall
 
 
-def step_seconds(steps: int = 2000) -> float:
-    """Median wall time of one compiled ``env.step`` of one battle, called from Python."""
+def step_seconds(steps: int = 2000) -> tuple[float, float]:
+    """Median wall time of one compiled ``env.step`` of one battle, called from Python, and
+    the CPU time over the wall time of the steps timed."""
     env = _env()
     step = jax.jit(env.step)
     reset = jax.jit(env.reset)
@@ -94,30 +99,34 @@ def step_seconds(steps: int = 2000) -> float:
     _, state = reset(key)
     n = env.action_space(env.agents[0]).n
     rng = np.random.default_rng(0)
-    times = []
+    times, cpu = [], 0.0
     for t in range(steps + 50):  # the first 50 compile and warm up
         key, k = jax.random.split(key)
         actions = {agent: jnp.int32(rng.integers(n)) for agent in env.agents}
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         obs, state, _, done, _ = step(k, state, actions)
         jax.block_until_ready(obs)
         over = bool(done["__all__"])
         if t >= 50:
+            cpu += time.process_time() - c0
             times.append(time.perf_counter() - t0)
         if over:
             _, state = reset(k)
-    return float(np.median(times))
+    return float(np.median(times)), cpu / sum(times)
 
 
 def main(argv: list[str]) -> None:
     mode = argv[0]
     if mode == "scan":
-        out = {"steps_per_s": scan_steps_per_second(int(argv[1]))}
+        rate, load = scan_steps_per_second(int(argv[1]))
+        out = {"steps_per_s": rate, "cpu_per_wall": load}
     elif mode == "step":
-        out = {"step_ms": 1e3 * step_seconds()}
+        seconds, load = step_seconds()
+        out = {"step_ms": 1e3 * seconds, "cpu_per_wall": load}
     else:
         raise SystemExit(f"peer_smax.py: unknown mode {mode!r} (scan B | step)")
-    out.update(jax=jax.__version__, device=str(jax.devices()[0]))
+    out.update(jax=jax.__version__, device=str(jax.devices()[0]),
+               cpus=len(os.sched_getaffinity(0)))
     print(json.dumps(out))
 
 

@@ -130,13 +130,24 @@ def _peer(p: dict[str, Any] | None, b: dict[str, Any]) -> str:
                  SMAX_PLANNED[f"batch_{n}"] + " (earlier run)", "") for n in (1, 1024)]
         return (f"SMAX did not run{why}.\n\n"
                 + markdown_table(("measurement", "ours", "SMAX", "ours / SMAX"), rows))
+    rounds = p["rounds_detail"]
+
+    def cell(key: str, fmt: str) -> str:
+        lo, hi = min(rounds[key]), max(rounds[key])
+        return f"{p[key]:{fmt}} ({lo:{fmt}}-{hi:{fmt}})"
+
     rows = [(f"steps/s, batch {n} (SMAX: one compiled scan)",
-             f"{p[f'ours_steps_per_s_batch_{n}']:,.0f}", f"{p[f'smax_steps_per_s_batch_{n}']:,.0f}",
+             cell(f"ours_steps_per_s_batch_{n}", ",.0f"),
+             cell(f"smax_steps_per_s_batch_{n}", ",.0f"),
              f"{p[f'ratio_batch_{n}']:.2f}") for n in (1, 1024)]
     rows.append(("one step of one battle from Python (ours: `BattleEnv.step`)",
-                 f"{p['ours_env_step_ms']:.3f} ms", f"{p['smax_env_step_ms']:.3f} ms",
+                 cell("ours_env_step_ms", ".3f") + " ms", cell("smax_env_step_ms", ".3f") + " ms",
                  f"{p['ratio_env_step']:.2f} (SMAX's time / ours)"))
-    return (f"{p['peer']}, JAX {p['jax']}, medians of {p['rounds']} alternating rounds:\n\n"
+    load = max(rounds["smax_cpu_per_wall"])
+    return (f"{p['peer']}, JAX {p['jax']}; the median of {p['rounds']} alternating rounds "
+            f"(their range in brackets) and the median of the rounds' ratios. SMAX's process, "
+            f"pinned to one CPU, used at most {load:.2f} CPU-seconds per wall-second of what was "
+            f"timed.\n\n"
             + markdown_table(("measurement", "ours", "SMAX", "ours / SMAX"), rows))
 
 
