@@ -77,9 +77,16 @@ def execute_notebook(path: Path, out: Path, parameters: dict, timeout: int = CEL
 
 
 def kernel_env(environ: dict[str, str] | None = None) -> dict[str, str]:
-    """The environment of a notebook's kernel: ``environ`` (default ``os.environ``) without
-    ``MPLBACKEND``, so that matplotlib's inline backend shows every figure in the executed
-    notebook even when the caller runs with ``MPLBACKEND=Agg`` (as ``make test`` does)."""
+    """The environment of a notebook's kernel.
+
+    Args:
+        environ: the caller's environment (default ``os.environ``).
+
+    Returns:
+        A copy of ``environ`` without ``MPLBACKEND``, so that matplotlib's inline backend
+        shows every figure in the executed notebook even when the caller runs with
+        ``MPLBACKEND=Agg`` (as ``make test`` does).
+    """
     return {k: v for k, v in (os.environ if environ is None else environ).items()
             if k != "MPLBACKEND"}
 

@@ -87,8 +87,15 @@ def test_benchmarks_readme_is_what_results_json_renders():
 
 def test_benchmarks_readme_says_when_the_peer_did_not_run():
     results = json.loads((ROOT / "benchmarks" / "results.json").read_text())
+    rounds = {f"{side}_{k}": [1.0, 2.0, 4.0] for side in ("ours", "smax")
+              for k in ("steps_per_s_batch_1", "steps_per_s_batch_1024", "env_step_ms")}
+    results["bench_peer"] = {"peer": "SMAX", "jax": "0", "rounds": 3,
+                             "rounds_detail": {**rounds, "smax_cpu_per_wall": [1.0] * 3},
+                             **{k: 2.0 for k in rounds}, "ratio_batch_1": 1.0,
+                             "ratio_batch_1024": 1.0, "ratio_env_step": 1.0}
     ran = bench_report.tables(results)["peer"]
     assert "SMAX did not run" not in ran and "| ours / SMAX |" in ran
+    assert "| 2 (1-4) | 2 (1-4) | 1.00 |" in ran  # the median, the rounds' range, the ratio
     results["bench_peer"] = {"peer": "not run", "reason": ".venv-peer is not installed"}
     text = bench_report.tables(results)["peer"]
     assert "SMAX did not run (.venv-peer is not installed)" in text
