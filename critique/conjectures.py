@@ -267,10 +267,12 @@ def stability_share(settings: ConjectureSettings, seed: int = 0, executor=None, 
 
     Returns:
         ``{"history", "shares"}``: every stage (``stability_study``'s history with a
-        ``selection`` column); per selection and user the stages after the first whose
-        policy has a higher critique loss than the one it replaced (``contradicting``,
-        by more than ``1e-9``), the stages compared, their share with a Wilson 95%
-        interval, the mean critique loss after a stage; and over all the stages, those in
+        ``selection`` column); per selection and user the stages whose policy has a
+        higher critique loss than the one it replaced (``contradicting``, by more than
+        ``1e-9``; a stage is compared when the session had critiques before its
+        selection, in the combined system every stage), the stages compared, their share
+        with a Wilson 95% interval, the mean critique loss after a stage; and over all the
+        stages, those in
         which no candidate qualified and the current policy was kept (``kept_current``:
         the stable selection's lambda is ``nan``), the mean validated value of the
         policies chosen (``value``) and the mean over the sessions of the best value
