@@ -272,11 +272,10 @@ def stability_share(settings: ConjectureSettings, seed: int = 0, executor=None, 
         ``1e-9``; a stage is compared when the session had critiques before its
         selection, in the combined system every stage), the stages compared, their share
         with a Wilson 95% interval, the mean critique loss after a stage; and over all the
-        stages, those in
-        which no candidate qualified and the current policy was kept (``kept_current``:
-        the stable selection's lambda is ``nan``), the mean validated value of the
-        policies chosen (``value``) and the mean over the sessions of the best value
-        after the last stage (``final_best_value``).
+        stages, those in which no candidate qualified and the current policy was kept
+        (``kept_current``: the stable selection's lambda is ``nan``), the mean validated
+        value of the policies chosen (``value``) and the mean over the sessions of the
+        best value after the last stage (``final_best_value``).
     """
     exp = settings.experiment
     users = {name: p.user for name, p in TABLE1_USERS.items() if p.map == "map1"}
