@@ -23,10 +23,16 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-QUICK_HELP = ("shrink the run: " + "1 run per cell, 3 lambdas (0, 0.5, 1), 4 validation and 20 "
-              "test battles per policy, fits of at most 10 iterations, pure RL to 100 episodes "
-              "only, Table 2 sessions of 10/20 minutes; the table keeps its layout "
-              "(a table in under a minute)")
+_QUICK = ("shrink the run (ExperimentSettings.quick()): 3 lambdas (0, 0.5, 1), 4 validation "
+          "and 20 test battles per policy, fits of at most 10 iterations, ")
+QUICK_HELP = {
+    "table1": _QUICK + "1 run per cell, pure RL to 100 episodes only; the table keeps its "
+              "layout (1-2 minutes on 2 workers)",
+    "table2": _QUICK + "sessions of 10 and 20 minutes; the table keeps its layout",
+}
+TEACH_HELP = ("one teaching session (Algorithm 1) of a simulated user, printed stage by stage: "
+              "labels in C, practice episodes |T|, the chosen lambda, its validated value and "
+              "the best so far (mean battle score), the stage's wall time")
 
 
 def _int_at_least(low: int, what: str):
@@ -54,7 +60,7 @@ def _parser() -> argparse.ArgumentParser:
     for name, what in (("table1", "Table 1: simulated users' critiques plus practice"),
                        ("table2", "Table 2: the simulated user study")):
         p = sub.add_parser(name, help=what, description=what)
-        p.add_argument("--quick", action="store_true", help=QUICK_HELP)
+        p.add_argument("--quick", action="store_true", help=QUICK_HELP[name])
         p.add_argument("--workers", type=_positive, default=None,
                        help="local worker processes (default: all cores; 1 = this process)")
         p.add_argument("--scheduler", default=None, metavar="ADDRESS",
@@ -67,14 +73,20 @@ def _parser() -> argparse.ArgumentParser:
         if name == "table2":
             p.add_argument("--not-captive", action="store_true",
                            help="the user does not wait through practice stages")
-    p = sub.add_parser("teach", help="one teaching session, printed stage by stage")
+    p = sub.add_parser("teach", help="one teaching session, printed stage by stage",
+                       description=TEACH_HELP)
     p.add_argument("--user", default=None,
                    help="a profile: 'User 1'..'User 4', 'P01'..'P10' (not needed for --system rl)")
-    p.add_argument("--system", choices=("combined", "supervised", "rl"), default="combined")
+    p.add_argument("--system", choices=("combined", "supervised", "rl"), default="combined",
+                   help="combined (critique and practice, lambda by validation), supervised "
+                        "(lambda = 0) or rl (lambda = 1, no user); default combined")
     p.add_argument("--map", choices=("map1", "map2"), default=None,
                    help="the map (default: the profile's map; map1 without a profile)")
     p.add_argument("--stages", type=_positive, default=10, help="stages to run (default 10)")
     p.add_argument("--seed", type=_seed, default=0, help="session seed (default 0)")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="after every stage, write DIR/teach_history.csv (one row per stage) "
+                        "and DIR/teach_theta.json (theta, best_theta, best_value)")
     return parser
 
 
@@ -201,6 +213,8 @@ def _teach(args: argparse.Namespace) -> int:
 
     if args.user is None and args.system != "rl":
         raise ValueError(f"--system {args.system} needs a --user to give critiques")
+    if args.out is not None:
+        _writable_folder(args.out, "--out")
     profile = None if args.user is None else get_profile(args.user)
     critic = profile.user if profile is not None and args.system != "rl" else None
     map = args.map or (profile.map if profile is not None else "map1")
@@ -211,7 +225,28 @@ def _teach(args: argparse.Namespace) -> int:
         print(f"stage {row['stage']:2d}  labels {row['labels']:4d}  |T| {row['episodes']:4d}  "
               f"lambda {row['lambda']:.1f}  value {row['value']:7.1f}  "
               f"best {row['best_value']:7.1f}  ({row['wall_time_s']:.1f} s)", flush=True)
+        if args.out is not None:
+            _save_teaching(session, args)
     return 0
+
+
+def _save_teaching(session: Any, args: argparse.Namespace) -> None:
+    """``teach --out``: the history (CSV with provenance) and the policies (JSON), atomically."""
+    import json
+
+    from critique.atomic import write_text
+    from critique.battle import FEATURE_NAMES
+    from critique.tables import provenance, write_table
+
+    prov = provenance(session.settings, args.seed, command=" ".join(sys.argv[1:]),
+                      user=args.user)
+    write_table(session.frame(), args.out / "teach_history.csv", prov, index=False)
+    best = session.best_theta
+    policies = {"feature_names": list(FEATURE_NAMES), "theta": session.theta.tolist(),
+                "best_theta": None if best is None else best.tolist(),
+                "best_value": float(session.best_value), **prov}
+    write_text(args.out / "teach_theta.json",
+               json.dumps(policies, indent=2, default=str) + "\n")
 
 
 class _Terminated(BaseException):

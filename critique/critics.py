@@ -63,8 +63,8 @@ from critique.battle.state import SIDE, BattleState
 from critique.data import CritiqueSet
 
 __all__ = ["EXPERT_THETA_PATH", "EXPERT_TOLERANCE", "ExpertOracle", "FocusFireOracle",
-           "LabelProbabilities", "Oracle", "RolloutOracle", "SimulatedUser", "decision_states",
-           "expert_theta"]
+           "LabelProbabilities", "Oracle", "RolloutOracle", "SimulatedUser", "check_one_battle",
+           "decision_states", "expert_theta"]
 
 
 
@@ -105,6 +105,13 @@ def expert_theta(path: str | Path = EXPERT_THETA_PATH) -> tuple[float, ...]:
     if len(theta) != N_FEATURES:
         raise ValueError(f"{path}: theta has {len(theta)} values, not {N_FEATURES}")
     return tuple(float(v) for v in theta)
+
+
+def check_one_battle(recording: SimulationResult) -> None:
+    """Raise ``ValueError`` unless ``recording`` is one battle (what a critic watches)."""
+    if len(recording.scores) != 1:
+        raise ValueError(f"recording holds {len(recording.scores)} battles; a critic watches "
+                         f"one (simulate(..., episodes=1, record=True))")
 
 
 def decision_states(recording: SimulationResult, episode: int = 0
@@ -287,10 +294,11 @@ class SimulatedUser:
     budget: int | None = None
 
     def __post_init__(self) -> None:
-        if not isinstance(self.oracle, Oracle):
+        if isinstance(self.oracle, type) or not isinstance(self.oracle, Oracle):
+            got = (f"the class {self.oracle.__name__} (pass an instance)"
+                   if isinstance(self.oracle, type) else type(self.oracle).__name__)
             raise TypeError(f"SimulatedUser.oracle must have a good_actions(states, units, "
-                            f"rng) method (critique.critics.Oracle); got "
-                            f"{type(self.oracle).__name__}")
+                            f"rng) method (critique.critics.Oracle); got {got}")
         for name in ("look_rate", "p_bad", "p_good", "p_single", "eps_plus_true",
                      "eps_minus_true"):
             value = getattr(self, name)
@@ -335,6 +343,7 @@ class SimulatedUser:
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(features, mask, actions, good, rows)`` of the recorded decisions, with the
         oracle's ``O(s)`` inside the mask."""
+        check_one_battle(recording)
         states, units, rows = decision_states(recording)
         T = recording.trajectories
         assert T is not None, "decision_states checked it"

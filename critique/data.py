@@ -195,6 +195,11 @@ class CritiqueSet(_Saveable):
     def __len__(self) -> int:
         return self.features.shape[0]
 
+    def __repr__(self) -> str:
+        _, A, d = self.features.shape
+        return (f"CritiqueSet({len(self)} states, {int(self.plus.sum())} good and "
+                f"{int(self.minus.sum())} bad labels, A={A}, d={d})")
+
     @property
     def n_labels(self) -> int:
         """Total number of good and bad labels."""
@@ -300,6 +305,11 @@ class TrajectorySet(_Saveable):
 
     def __len__(self) -> int:
         return self.returns.shape[0]
+
+    def __repr__(self) -> str:
+        _, A, d = self.features.shape
+        return (f"TrajectorySet({len(self)} trajectories, {self.n_decisions} decisions, "
+                f"A={A}, d={d})")
 
     @property
     def n_decisions(self) -> int:

@@ -51,6 +51,11 @@ def read_arrays(path: str | os.PathLike, kind: str) -> dict[str, np.ndarray]:
     """
     path = Path(path)
     with _open_regular(path) as fh:
+        head = fh.read(6)
+        if not head.startswith(b"PK\x03\x04"):  # np.load would take anything else for a pickle
+            what = "a .npy array" if head == b"\x93NUMPY" else "not a zip file"
+            raise ValueError(f"{path}: not a readable {kind} file ({what}, not an .npz archive)")
+        fh.seek(0)
         try:
             npz = np.load(fh, allow_pickle=False)
             if not isinstance(npz, np.lib.npyio.NpzFile):

@@ -348,10 +348,23 @@ def tolerance_sweep(tolerances: list[float] | np.ndarray, maps: tuple[str, ...] 
     return pd.DataFrame(rows)
 
 
-def main() -> None:
-    """Rerun the search with :data:`DEFAULT_SEARCH` and save the expert."""
+def main(argv: list[str] | None = None) -> None:
+    """``python -m critique.expert [--out PATH]``: rerun the search with
+    :data:`DEFAULT_SEARCH` and save the expert (by default over the package's own
+    ``critique/expert_theta.json``, which every simulated user loads)."""
+    import argparse
+
+    parser = argparse.ArgumentParser(
+        prog="python -m critique.expert",
+        description="Rerun the seeded cross-entropy search for the simulated users' expert "
+                    "(critique.expert.DEFAULT_SEARCH, a few CPU minutes) and write its theta; it "
+                    "gives the committed theta again, to 1e-12 (a slow test checks it).")
+    parser.add_argument("--out", type=Path, default=EXPERT_THETA_PATH, metavar="PATH",
+                        help=f"where to write it (default: {EXPERT_THETA_PATH}, the file "
+                             f"ExpertOracle loads: every simulated user's O(s) comes from it)")
+    args = parser.parse_args(argv)
     theta, _ = search(DEFAULT_SEARCH, log=True)
-    print(save_expert(theta, DEFAULT_SEARCH))
+    print(save_expert(theta, DEFAULT_SEARCH, args.out))
 
 
 if __name__ == "__main__":

@@ -10,7 +10,9 @@ drives people and simulated users alike.
 The rules of a mark (``HumanCritic.mark``): marking a target with the mark it
 already has removes the mark; marking good a target marked bad moves the label
 (never both); an illegal target (the unit itself, a dead unit) cannot be marked
-and the error says why. Every change can be undone (``undo``), last first; the
+and the error says why; nor can the last legal target of a decision not yet marked
+bad (every target bad says nothing about which is better, and the paper's user
+model gives it an infinite loss). Every change can be undone (``undo``), last first; the
 changes still undoable are ``undo_log``, the marks that replay them, so a session
 folder saves them and ``show(recording, labels, undo_log)`` restores the undo too.
 
@@ -93,12 +95,17 @@ class HumanCritic:
         for label in labels:
             self._legal(label.step, label.unit, label.target)
         if undo_log is not None:
-            for mark in undo_log:
-                self.mark(mark.step, mark.unit, mark.target, mark.good)
+            for mark in undo_log:  # a mark on the way may have had every target bad
+                self._mark(mark.step, mark.unit, mark.target, mark.good)
             if self.labels != sorted(labels):
                 self._marks, self._changes = {}, []
                 raise ValueError("undo_log: replaying it does not give the labels")
         self._marks = {(lb.step, lb.unit, lb.target): bool(lb.good) for lb in labels}
+        for step, unit in {(lb.step, lb.unit) for lb in labels}:
+            if self._every_target_bad(step, unit):
+                self._marks, self._changes = {}, []
+                raise ValueError(f"labels: every legal target of unit {unit} at step {step} "
+                                 f"is marked bad")
 
     @property
     def steps(self) -> int:
@@ -150,8 +157,24 @@ class HumanCritic:
 
         Raises:
             ValueError: on an illegal target (the message says why), a unit that does
-                not decide at ``step``, or a step out of range.
+                not decide at ``step``, a step out of range, or a bad mark on the last
+                legal target not marked bad (module docstring).
         """
+        self._legal(step, unit, target)
+        if (not good and self._marks.get((int(step), int(unit), int(target))) is not False
+                and self._every_target_bad(step, unit, but=int(target))):
+            raise ValueError(f"cannot mark target {target} of unit {unit} at step {step} bad: "
+                             f"every other legal target is marked bad, and a decision with "
+                             f"every target bad says nothing about which is better; mark one "
+                             f"good or leave one unmarked")
+        return self._mark(step, unit, target, good)
+
+    def _every_target_bad(self, step: int, unit: int, but: int = -1) -> bool:
+        """Every legal target of the decision (``but`` one) is marked bad."""
+        return all(self._marks.get((int(step), int(unit), int(k))) is False
+                   for k in np.flatnonzero(self.legal(step, unit)) if k != but)
+
+    def _mark(self, step: int, unit: int, target: int, good: bool) -> str:
         self._legal(step, unit, target)
         key = (int(step), int(unit), int(target))
         before = self._marks.get(key)

@@ -44,7 +44,8 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 import pandas as pd
 
-from critique.battle import N_FEATURES, SimulationResult, evaluate_policies, simulate
+from critique.battle import N_FEATURES, SimulationResult, evaluate_policies, get_map, simulate
+from critique.checks import positive_int
 from critique.data import CritiqueSet, TrajectorySet
 from critique.importance import check_utility
 from critique.objectives import expected_all_loss
@@ -131,17 +132,24 @@ class TeachSettings:
     stable_tolerance: float = 0.01
     """``"stable"``: how far (mean expected-ALL loss per critiqued state, nats) a candidate's
     critique loss may rise above the current policy's. 0.01 is a few percent of a typical
-    per-state loss (between 0 and ``log 2`` for the paper's ``delta = 0.5``)."""
+    per-state loss (about ``log 2`` or below for the paper's ``delta = 0.5``; above it where
+    the policy favours the actions marked bad over those marked good)."""
 
     def __post_init__(self) -> None:
         if self.system not in SYSTEMS:
             raise ValueError(f"system must be one of {SYSTEMS}; got {self.system!r}")
+        if not (isinstance(self.map, str) and self.map == "random"):
+            try:
+                get_map(self.map)
+            except (ValueError, TypeError, OSError) as e:
+                raise ValueError(f"TeachSettings.map: {e}") from e
         check_utility(self.utility, "utility")
         if not 0.0 <= self.explore_prob <= 1.0:
             raise ValueError(f"explore_prob must be in [0, 1]; got {self.explore_prob}")
         low, high = self.explore_divisor
-        if not 0 < low <= high:
-            raise ValueError(f"explore_divisor must be 0 < low <= high; got {self.explore_divisor}")
+        if not 1 <= low <= high:  # footnote 1: the constant increases the temperature
+            raise ValueError(f"explore_divisor must be 1 <= low <= high (a hotter policy); got "
+                             f"{self.explore_divisor}")
         if not self.lambdas or any(not 0.0 <= lam <= 1.0 for lam in self.lambdas):
             raise ValueError(f"lambdas must be a non-empty tuple in [0, 1]; got {self.lambdas}")
         if len({round(float(lam), 10) for lam in self.lambdas}) != len(self.lambdas):
@@ -203,6 +211,13 @@ class TeachingSession:
             raise ValueError("TeachingSession needs an explicit rng=np.random.Generator")
         if self.critic is None and self.settings.system != "rl" and not len(self.critiques):
             raise ValueError(f"the {self.settings.system!r} system needs a critic or critiques")
+        if self.critic is not None and (isinstance(self.critic, type)
+                                        or not isinstance(self.critic, Critic)):
+            got = (f"the class {self.critic.__name__} (pass an instance)"
+                   if isinstance(self.critic, type) else type(self.critic).__name__)
+            hint = " (for a Profile, pass its .user)" if hasattr(self.critic, "user") else ""
+            raise TypeError(f"critic must have a critique(recording, *, rng, labels_so_far) "
+                            f"method; got {got}{hint}")
         self.theta = np.array(self.theta, dtype=np.float64)
         if self.history and not any(self.battles().values()):  # a session resumed from its
             last = self.history[-1]  # history (critique.sessions) goes on counting from it
@@ -338,7 +353,12 @@ class TeachingSession:
         return self.select()
 
     def run(self, stages: int) -> pd.DataFrame:
-        """``stages`` loops of Algorithm 1; returns ``frame()``."""
+        """``stages`` loops of Algorithm 1; returns ``frame()``.
+
+        Raises:
+            TypeError: if ``stages`` is not an integer; ValueError: if it is below 1.
+        """
+        positive_int("stages", stages)
         for _ in range(stages):
             self.run_stage()
         return self.frame()

@@ -128,6 +128,25 @@ def test_bad_arguments_fail_clearly(args, message):
     assert r.returncode != 0 and message in r.stderr, r.stderr
 
 
+def test_teach_out_writes_the_history_and_the_policies(tmp_path, capsys):
+    import json
+
+    assert cli.main(["teach", "--system", "rl", "--stages", "2", "--out", str(tmp_path)]) == 0
+    history = pd.read_csv(tmp_path / "teach_history.csv")
+    saved = json.loads((tmp_path / "teach_theta.json").read_text())
+    assert list(history["stage"]) == [1, 2] and len(saved["theta"]) == 27
+    assert saved["best_value"] == pytest.approx(history["best_value"].iloc[-1], rel=1e-5)
+    assert saved["settings"]["system"] == "rl" and saved["seed"] == 0
+    assert (tmp_path / "teach_history.provenance.json").is_file()
+    assert capsys.readouterr().out.count("stage") == 2
+
+
+def test_teach_out_that_is_a_file_fails_before_the_session(tmp_path):
+    (tmp_path / "f").write_text("x")
+    line = _error_line(_cli("teach", "--system", "rl", "--out", str(tmp_path / "f")))
+    assert f"--out {tmp_path / 'f'}: not a folder" in line
+
+
 # ---- folders, schedulers and table sets -------------------------------------------------
 
 def _error_line(r):

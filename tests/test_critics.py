@@ -6,6 +6,7 @@ import pytest
 
 from critique.battle import simulate
 from critique.critics import (
+    ExpertOracle,
     FocusFireOracle,
     LabelProbabilities,
     RolloutOracle,
@@ -122,6 +123,17 @@ def test_bad_knobs_and_missing_rng(recordings):
         SimulatedUser(oracle="expert")
     with pytest.raises(ValueError, match="explicit rng"):
         SimulatedUser().critique(recordings[0], rng=None)
+    with pytest.raises(TypeError, match="got the class ExpertOracle"):
+        SimulatedUser(oracle=ExpertOracle)
+
+
+def test_a_recording_of_several_battles_is_refused():
+    three = simulate(np.zeros(27), "map1", 3, np.random.default_rng(0), record=True)
+    for critic in (SimulatedUser(), ReactingUser(SimulatedUser())):
+        with pytest.raises(ValueError, match="recording holds 3 battles; a critic watches one"):
+            critic.critique(three, rng=np.random.default_rng(0))
+    with pytest.raises(ValueError, match="recording holds 3 battles"):
+        SimulatedUser().label_probabilities(three)
 
 
 def _package_critics():

@@ -118,13 +118,24 @@ def test_truncated_or_corrupted_file(rng, tmp_path):
     with pytest.raises(ValueError, match=r"trunc\.npz: not a readable CritiqueSet"):
         CritiqueSet.load(tmp_path / "trunc.npz")
     (tmp_path / "junk.npz").write_bytes(b"not an archive at all")
-    with pytest.raises(ValueError, match=r"junk\.npz"):
+    with pytest.raises(ValueError, match=r"junk\.npz: not a readable CritiqueSet file \(not a "
+                                         r"zip file, not an \.npz archive\)"):
         CritiqueSet.load(tmp_path / "junk.npz")
     with pytest.raises(ValueError, match="holds a 'CritiqueSet', not a TrajectorySet"):
         TrajectorySet.load(path)
     np.save(tmp_path / "plain.npy", np.zeros(3))  # a single array, not an archive
-    with pytest.raises(ValueError, match=r"plain\.npy: not a readable CritiqueSet .*ndarray"):
+    with pytest.raises(ValueError, match=r"plain\.npy: not a readable CritiqueSet file \(a \.npy "
+                                         r"array, not an \.npz archive\)"):
         CritiqueSet.load(tmp_path / "plain.npy")
+
+
+def test_the_sets_print_as_their_sizes(rng):
+    C = random_critiques(rng)
+    assert repr(C) == (f"CritiqueSet({len(C)} states, {int(C.plus.sum())} good and "
+                       f"{int(C.minus.sum())} bad labels, A={C.mask.shape[1]}, "
+                       f"d={C.features.shape[2]})")
+    assert repr(TrajectorySet.empty(10, 27)) == ("TrajectorySet(0 trajectories, 0 decisions, "
+                                                 "A=10, d=27)")
 
 
 def test_other_schema_version_and_invalid_content(rng, tmp_path):

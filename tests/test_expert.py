@@ -158,6 +158,15 @@ def test_search_is_seeded_and_writes_what_it_finds(tmp_path):
         SearchSettings(tolerance=-1.0)
 
 
+def test_the_command_line_explains_itself_without_searching(capsys):
+    from critique.expert import main
+
+    with pytest.raises(SystemExit) as stop:
+        main(["--help"])
+    assert stop.value.code == 0
+    assert "--out PATH" in capsys.readouterr().out
+
+
 @pytest.mark.slow
 def test_the_full_search_reproduces_the_saved_expert():
     theta, _ = search(DEFAULT_SEARCH)

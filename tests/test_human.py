@@ -132,3 +132,30 @@ def test_the_undo_log_replays_the_labels_and_restores_the_undo(critic, recording
     assert plain.labels == labels and not plain.undo()
     with pytest.raises(ValueError, match="undo_log: replaying it does not give the labels"):
         HumanCritic().show(recording, labels, log[:2])
+
+
+def test_the_last_legal_target_not_marked_bad_cannot_be_marked_bad(critic):
+    legal = [int(k) for k in np.flatnonzero(critic.legal(0, 0))]
+    for k in legal[:-1]:
+        critic.mark(0, 0, k, False)
+    with pytest.raises(ValueError, match=f"cannot mark target {legal[-1]} of unit 0 at step 0 "
+                                         "bad: every other legal target is marked bad"):
+        critic.mark(0, 0, legal[-1], False)
+    assert critic.mark(0, 0, legal[-1], True) == "added"  # good is fine
+    with pytest.raises(ValueError, match="every other legal target is marked bad"):
+        critic.mark(0, 0, legal[-1], False)  # and moving it to bad is not
+    assert critic.mark(0, 0, legal[0], False) == "removed"
+    assert critic.mark(0, 0, legal[-1], False) == "moved"  # one target is unmarked now
+
+
+def test_saved_labels_with_every_target_bad_are_refused(recording):
+    legal = [int(k) for k in np.flatnonzero(_shown(recording).legal(0, 0))]
+    labels = [Label(0, 0, k, False) for k in legal]
+    with pytest.raises(ValueError, match="every legal target of unit 0 at step 0 is marked bad"):
+        HumanCritic().show(recording, labels)
+
+
+def _shown(recording):
+    c = HumanCritic()
+    c.show(recording)
+    return c

@@ -85,6 +85,29 @@ def test_settings_and_session_errors():
         TeachingSession(TeachSettings(), None, rng=np.random.default_rng(0))
     with pytest.raises(ValueError, match="explicit rng"):
         TeachingSession(TeachSettings(system="rl"), None, rng=0)
+    with pytest.raises(ValueError, match=r"TeachSettings\.map: unknown map 'map3'"):
+        TeachSettings(map="map3")
+    assert TeachSettings(map="random").map == "random"
+    with pytest.raises(ValueError, match=r"explore_divisor must be 1 <= low <= high"):
+        TeachSettings(explore_divisor=(0.5, 1.0))
+
+
+def test_a_critic_that_is_not_one_is_a_type_error():
+    from critique.critics import SimulatedUser
+    from critique.profiles import get_profile
+
+    rng = np.random.default_rng(0)
+    with pytest.raises(TypeError, match=r"got Profile \(for a Profile, pass its .user\)"):
+        TeachingSession(TeachSettings(), get_profile("User 3"), rng=rng)
+    with pytest.raises(TypeError, match="got the class SimulatedUser"):
+        TeachingSession(TeachSettings(), SimulatedUser, rng=rng)
+    with pytest.raises(TypeError, match="critic must have a critique"):
+        TeachingSession(TeachSettings(), "User 3", rng=rng)
+    session = TeachingSession(TeachSettings(system="rl"), None, rng=rng)
+    with pytest.raises(ValueError, match="stages must be an integer >= 1; got 0"):
+        session.run(0)
+    with pytest.raises(TypeError, match="stages must be an integer; got float"):
+        session.run(2.0)
 
 
 def test_evaluate_policies_plays_every_policy_on_the_same_battles():

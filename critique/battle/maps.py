@@ -204,5 +204,6 @@ def get_map(spec: str | BattleMap | Mapping[str, Any] | Path) -> BattleMap:
     if isinstance(spec, str) and spec in _NAMED:
         return _NAMED[spec]
     if isinstance(spec, str) and not spec.endswith(".json"):
-        raise ValueError(f"unknown map {spec!r}; expected one of {sorted(_NAMED)} or a .json path")
+        raise ValueError(f"unknown map {spec!r}; expected one of {sorted(_NAMED)}, a .json "
+                         f"path, a dict or a BattleMap (simulate and run also take 'random')")
     return load_map(spec)

@@ -35,6 +35,7 @@ from critique.battle.policies import (
     log_linear,
 )
 from critique.battle.state import CYCLE_LIMIT, DECISION_CYCLES, KILL_BONUS, SIDE, BattleState
+from critique.checks import positive_int
 from critique.data import TrajectorySet
 from critique.jit import lazy_njit
 
@@ -80,6 +81,8 @@ class SimulationResult:
         """A copy (batch of 1) of battle ``episode`` before decision step ``t``."""
         if self.states is None or self.state_offsets is None:
             raise ValueError("states were not recorded (run with record=True)")
+        if not 0 <= episode < len(self.lengths):
+            raise ValueError(f"episode={episode} is out of range ({len(self.lengths)} battles)")
         if not 0 <= t < self.lengths[episode]:
             raise ValueError(f"t={t} is out of range for episode {episode} "
                              f"({self.lengths[episode]} steps)")
@@ -100,8 +103,7 @@ def episode_rngs(rng: np.random.Generator | None, episodes: int
     """The per-battle generators of ``episodes`` battles (module docstring)."""
     if not isinstance(rng, np.random.Generator):
         raise ValueError("an explicit rng=np.random.Generator is required")
-    if episodes < 1:
-        raise ValueError(f"episodes must be >= 1; got {episodes}")
+    positive_int("episodes", episodes)
     root = np.random.SeedSequence(int(rng.integers(0, 2**63)))
     return [np.random.default_rng(s) for s in root.spawn(episodes)]
 
@@ -201,6 +203,7 @@ def evaluate_policies(thetas: np.ndarray, map: MapSpec, battles: int, seed: int)
     same placements and damage streams), drawn from ``seed``; all ``K x battles``
     battles run as one batch.
     """
+    positive_int("battles", battles)
     thetas = np.atleast_2d(np.asarray(thetas, dtype=np.float64))
     children = np.random.SeedSequence(seed).spawn(battles)
     rngs = [np.random.default_rng(c) for _ in range(len(thetas)) for c in children]

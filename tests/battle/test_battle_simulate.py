@@ -155,3 +155,16 @@ def test_a_policy_that_changes_the_state_it_is_given_is_an_error_when_recording(
     cb.run(meddling, "map1", 2, np.random.default_rng(0), record=False)
     with pytest.raises(RuntimeError, match="did not replay as they were played"):
         cb.run(meddling, "map1", 2, np.random.default_rng(0), record=True)
+
+
+def test_bad_counts_and_episodes_name_the_argument():
+    with pytest.raises(TypeError, match="episodes must be an integer; got float"):
+        cb.simulate(np.zeros(27), "map1", 2.0, np.random.default_rng(0))
+    with pytest.raises(ValueError, match="battles must be an integer >= 1; got -4"):
+        cb.evaluate_policies(np.zeros((2, 27)), "map1", -4, 0)
+    r = cb.simulate(np.zeros(27), "map1", 2, np.random.default_rng(0))
+    for episode in (2, -1):
+        with pytest.raises(ValueError, match=f"episode={episode} is out of range \\(2 battles\\)"):
+            r.state(episode, 0)
+    with pytest.raises(ValueError, match=r"a \.json path, a dict or a BattleMap"):
+        cb.simulate(np.zeros(27), "map3", 1, np.random.default_rng(0))
