@@ -46,7 +46,7 @@ reproduce: $(STAMP)
 conjectures: $(STAMP)
 	$(BIN)/python -m critique.reproduce --only 07_paper_conjectures
 
-# the robustness study (notebook 08): Tables 1 and 2 over fresh draws (about 2 hours on 2 cores)
+# the robustness study (notebook 08): Tables 1 and 2 over fresh draws (about 100 minutes on 2 cores)
 robustness: $(STAMP)
 	$(BIN)/python -m critique.reproduce --only 08_robustness
 
