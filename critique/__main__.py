@@ -209,43 +209,44 @@ def _teach(args: argparse.Namespace) -> int:
     import numpy as np
 
     from critique.profiles import get_profile
+    from critique.tables import provenance
     from critique.teach import TeachingSession, TeachSettings
 
     if args.user is None and args.system != "rl":
         raise ValueError(f"--system {args.system} needs a --user to give critiques")
+    profile = None if args.user is None else get_profile(args.user)
     if args.out is not None:
         _writable_folder(args.out, "--out")
-    profile = None if args.user is None else get_profile(args.user)
     critic = profile.user if profile is not None and args.system != "rl" else None
     map = args.map or (profile.map if profile is not None else "map1")
     session = TeachingSession(TeachSettings(system=args.system, map=map), critic,
                               rng=np.random.default_rng(args.seed))
+    prov = provenance(session.settings, args.seed, command=" ".join(sys.argv[1:]),
+                      user=args.user)
     for _ in range(args.stages):
         row = session.run_stage()
         print(f"stage {row['stage']:2d}  labels {row['labels']:4d}  |T| {row['episodes']:4d}  "
               f"lambda {row['lambda']:.1f}  value {row['value']:7.1f}  "
               f"best {row['best_value']:7.1f}  ({row['wall_time_s']:.1f} s)", flush=True)
         if args.out is not None:
-            _save_teaching(session, args)
+            _save_teaching(session, args.out, prov)
     return 0
 
 
-def _save_teaching(session: Any, args: argparse.Namespace) -> None:
+def _save_teaching(session: Any, out: Path, prov: dict[str, Any]) -> None:
     """``teach --out``: the history (CSV with provenance) and the policies (JSON), atomically."""
     import json
 
     from critique.atomic import write_text
     from critique.battle import FEATURE_NAMES
-    from critique.tables import provenance, write_table
+    from critique.tables import write_table
 
-    prov = provenance(session.settings, args.seed, command=" ".join(sys.argv[1:]),
-                      user=args.user)
-    write_table(session.frame(), args.out / "teach_history.csv", prov, index=False)
+    write_table(session.frame(), out / "teach_history.csv", prov, index=False)
     best = session.best_theta
     policies = {"feature_names": list(FEATURE_NAMES), "theta": session.theta.tolist(),
                 "best_theta": None if best is None else best.tolist(),
                 "best_value": float(session.best_value), **prov}
-    write_text(args.out / "teach_theta.json",
+    write_text(out / "teach_theta.json",
                json.dumps(policies, indent=2, default=str) + "\n")
 
 

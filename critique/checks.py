@@ -12,7 +12,7 @@ import math
 import numbers
 from typing import Any, TypeVar, cast
 
-__all__ = ["instance", "nonnegative", "positive_int", "real"]
+__all__ = ["instance", "kind", "nonnegative", "positive_int", "real"]
 
 T = TypeVar("T")
 
@@ -47,3 +47,11 @@ def instance(name: str, value: Any, cls: type[T], *, optional: bool = False) -> 
         raise TypeError(f"{name} must be a {cls.__name__}{' or None' if optional else ''}; "
                         f"got {type(value).__name__}")
     return cast(T, value)
+
+
+def kind(value: Any) -> str:
+    """What ``value`` is, for an error message: its type's name, or for a class "the
+    class X (pass an instance)"."""
+    if isinstance(value, type):
+        return f"the class {value.__name__} (pass an instance)"
+    return type(value).__name__

@@ -60,11 +60,12 @@ from critique.battle.ai import isqrt
 from critique.battle.features import N_FEATURES, features
 from critique.battle.policies import focus_fire_actions
 from critique.battle.state import SIDE, BattleState
-from critique.data import CritiqueSet
+from critique.checks import kind
+from critique.data import CritiqueSet, TrajectorySet
 
 __all__ = ["EXPERT_THETA_PATH", "EXPERT_TOLERANCE", "ExpertOracle", "FocusFireOracle",
-           "LabelProbabilities", "Oracle", "RolloutOracle", "SimulatedUser", "check_one_battle",
-           "decision_states", "expert_theta"]
+           "LabelProbabilities", "Oracle", "RolloutOracle", "SimulatedUser", "decision_states",
+           "expert_theta", "recorded_battle"]
 
 
 
@@ -107,11 +108,24 @@ def expert_theta(path: str | Path = EXPERT_THETA_PATH) -> tuple[float, ...]:
     return tuple(float(v) for v in theta)
 
 
-def check_one_battle(recording: SimulationResult) -> None:
-    """Raise ``ValueError`` unless ``recording`` is one battle (what a critic watches)."""
-    if len(recording.scores) != 1:
-        raise ValueError(f"recording holds {len(recording.scores)} battles; a critic watches "
-                         f"one (simulate(..., episodes=1, record=True))")
+def recorded_battle(recording: SimulationResult
+                    ) -> tuple[TrajectorySet, np.ndarray, np.ndarray]:
+    """``(trajectories, decision_step, decision_unit)`` of one recorded battle, what a
+    critic watches.
+
+    Raises:
+        TypeError: if ``recording`` is not a ``SimulationResult``.
+        ValueError: if it was not recorded, or holds more than one battle.
+    """
+    if not isinstance(recording, SimulationResult):
+        raise TypeError(f"recording must be a SimulationResult; got {type(recording).__name__}")
+    T, step, unit = recording.trajectories, recording.decision_step, recording.decision_unit
+    if T is None or step is None or unit is None or recording.states is None:
+        raise ValueError("recording: the battle was not recorded (simulate with record=True)")
+    if len(T) != 1:
+        raise ValueError(f"recording holds {len(T)} battles; a critic watches one "
+                         f"(simulate(..., episodes=1, record=True))")
+    return T, step, unit
 
 
 def decision_states(recording: SimulationResult, episode: int = 0
@@ -295,10 +309,8 @@ class SimulatedUser:
 
     def __post_init__(self) -> None:
         if isinstance(self.oracle, type) or not isinstance(self.oracle, Oracle):
-            got = (f"the class {self.oracle.__name__} (pass an instance)"
-                   if isinstance(self.oracle, type) else type(self.oracle).__name__)
             raise TypeError(f"SimulatedUser.oracle must have a good_actions(states, units, "
-                            f"rng) method (critique.critics.Oracle); got {got}")
+                            f"rng) method (critique.critics.Oracle); got {kind(self.oracle)}")
         for name in ("look_rate", "p_bad", "p_good", "p_single", "eps_plus_true",
                      "eps_minus_true"):
             value = getattr(self, name)
@@ -343,7 +355,7 @@ class SimulatedUser:
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(features, mask, actions, good, rows)`` of the recorded decisions, with the
         oracle's ``O(s)`` inside the mask."""
-        check_one_battle(recording)
+        recorded_battle(recording)
         states, units, rows = decision_states(recording)
         T = recording.trajectories
         assert T is not None, "decision_states checked it"

@@ -52,14 +52,12 @@ def read_arrays(path: str | os.PathLike, kind: str) -> dict[str, np.ndarray]:
     path = Path(path)
     with _open_regular(path) as fh:
         head = fh.read(6)
-        if not head.startswith(b"PK\x03\x04"):  # np.load would take anything else for a pickle
+        if not head.startswith(b"PK\x03\x04"):  # np.load's error would speak of pickles
             what = "a .npy array" if head == b"\x93NUMPY" else "not a zip file"
             raise ValueError(f"{path}: not a readable {kind} file ({what}, not an .npz archive)")
         fh.seek(0)
         try:
-            npz = np.load(fh, allow_pickle=False)
-            if not isinstance(npz, np.lib.npyio.NpzFile):
-                raise ValueError(f"a {type(npz).__name__}, not an .npz archive")
+            npz = np.load(fh, allow_pickle=False)  # a zip file: an NpzFile
             with npz:
                 meta = json.loads(str(npz["__schema__"]))
                 arrays = {name: npz[name] for name in npz.files if name != "__schema__"}

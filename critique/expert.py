@@ -351,7 +351,8 @@ def tolerance_sweep(tolerances: list[float] | np.ndarray, maps: tuple[str, ...] 
 def main(argv: list[str] | None = None) -> None:
     """``python -m critique.expert [--out PATH]``: rerun the search with
     :data:`DEFAULT_SEARCH` and save the expert (by default over the package's own
-    ``critique/expert_theta.json``, which every simulated user loads)."""
+    ``critique/expert_theta.json``, which ``ExpertOracle``, the profiles' oracle, loads).
+    ``PATH`` is checked before the search: its folder must exist and it must not be one."""
     import argparse
 
     parser = argparse.ArgumentParser(
@@ -361,8 +362,11 @@ def main(argv: list[str] | None = None) -> None:
                     "gives the committed theta again, to 1e-12 (a slow test checks it).")
     parser.add_argument("--out", type=Path, default=EXPERT_THETA_PATH, metavar="PATH",
                         help=f"where to write it (default: {EXPERT_THETA_PATH}, the file "
-                             f"ExpertOracle loads: every simulated user's O(s) comes from it)")
+                             f"ExpertOracle loads: the profiles' users take O(s) from it)")
     args = parser.parse_args(argv)
+    if args.out.is_dir() or not args.out.parent.is_dir():
+        parser.error(f"--out {args.out}: " + ("is a folder" if args.out.is_dir() else
+                                             f"its folder {args.out.parent} does not exist"))
     theta, _ = search(DEFAULT_SEARCH, log=True)
     print(save_expert(theta, DEFAULT_SEARCH, args.out))
 

@@ -12,7 +12,9 @@ already has removes the mark; marking good a target marked bad moves the label
 (never both); an illegal target (the unit itself, a dead unit) cannot be marked
 and the error says why; nor can the last legal target of a decision not yet marked
 bad (every target bad says nothing about which is better, and the paper's user
-model gives it an infinite loss). Every change can be undone (``undo``), last first; the
+model gives it an infinite loss; the rule holds whatever the session's user model).
+A session folder saved before this rule may hold such a state in its undo log: undo
+then stops short of it. Every change can be undone (``undo``), last first; the
 changes still undoable are ``undo_log``, the marks that replay them, so a session
 folder saves them and ``show(recording, labels, undo_log)`` restores the undo too.
 
@@ -30,6 +32,7 @@ import numpy as np
 
 from critique.battle import SimulationResult
 from critique.battle.state import SIDE
+from critique.critics import recorded_battle
 from critique.data import CritiqueSet, TrajectorySet
 
 __all__ = ["HumanCritic", "Label", "decision_labels"]
@@ -43,19 +46,6 @@ class Label:
     unit: int
     target: int
     good: bool
-
-
-def _check_recording(recording: SimulationResult,
-                     ) -> tuple[TrajectorySet, np.ndarray, np.ndarray]:
-    """``(trajectories, decision_step, decision_unit)`` of a recorded battle."""
-    if not isinstance(recording, SimulationResult):
-        raise TypeError(f"recording must be a SimulationResult; got {type(recording).__name__}")
-    T, step, unit = recording.trajectories, recording.decision_step, recording.decision_unit
-    if T is None or step is None or unit is None or recording.states is None:
-        raise ValueError("recording: the battle was not recorded (simulate with record=True)")
-    if len(T) != 1:
-        raise ValueError(f"recording: must hold one battle; got {len(T)}")
-    return T, step, unit
 
 
 class HumanCritic:
@@ -86,7 +76,7 @@ class HumanCritic:
             ValueError: on a label of an illegal target, or an ``undo_log`` whose
                 replay does not give ``labels``.
         """
-        T, decision_step, decision_unit = _check_recording(recording)
+        T, decision_step, decision_unit = recorded_battle(recording)
         self.recording = recording
         self._rows = {(int(decision_step[r]), int(decision_unit[r])): r
                       for r in range(T.n_decisions)}
@@ -95,11 +85,18 @@ class HumanCritic:
         for label in labels:
             self._legal(label.step, label.unit, label.target)
         if undo_log is not None:
-            for mark in undo_log:  # a mark on the way may have had every target bad
+            bad: set[tuple[int, int]] = set()  # decisions with every target bad (old logs)
+            keep = 0  # undo must not go back to a state with such a decision
+            for i, mark in enumerate(undo_log):
                 self._mark(mark.step, mark.unit, mark.target, mark.good)
+                decision = (mark.step, mark.unit)
+                (bad.add if self._every_target_bad(*decision) else bad.discard)(decision)
+                if bad:
+                    keep = i + 2  # the state after mark i is one: drop its way back to it
             if self.labels != sorted(labels):
                 self._marks, self._changes = {}, []
                 raise ValueError("undo_log: replaying it does not give the labels")
+            self._changes = self._changes[keep:]
         self._marks = {(lb.step, lb.unit, lb.target): bool(lb.good) for lb in labels}
         for step, unit in {(lb.step, lb.unit) for lb in labels}:
             if self._every_target_bad(step, unit):
@@ -269,7 +266,7 @@ def decision_labels(critiques: CritiqueSet, recording: SimulationResult) -> list
     Raises:
         ValueError: if a critiqued state is not a decision of ``recording``.
     """
-    T, decision_step, decision_unit = _check_recording(recording)
+    T, decision_step, decision_unit = recorded_battle(recording)
     labels, start = [], 0
     for i in range(len(critiques)):
         for r in range(start, T.n_decisions):

@@ -89,7 +89,7 @@ import numpy as np
 import pandas as pd
 
 from critique.battle import SimulationResult
-from critique.critics import SimulatedUser, check_one_battle, decision_states
+from critique.critics import SimulatedUser, decision_states, recorded_battle
 from critique.data import CritiqueSet
 
 __all__ = ["DEFAULTS", "ReactingUser", "reacting"]
@@ -181,7 +181,7 @@ class ReactingUser:
         """
         if not isinstance(rng, np.random.Generator):
             raise ValueError("ReactingUser.critique needs an explicit rng=np.random.Generator")
-        check_one_battle(recording)
+        recorded_battle(recording)
         states, units, rows = decision_states(recording)
         T, step = recording.trajectories, recording.decision_step
         assert T is not None and step is not None, "decision_states checked them"

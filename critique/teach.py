@@ -45,7 +45,7 @@ import numpy as np
 import pandas as pd
 
 from critique.battle import N_FEATURES, SimulationResult, evaluate_policies, get_map, simulate
-from critique.checks import positive_int
+from critique.checks import kind, positive_int
 from critique.data import CritiqueSet, TrajectorySet
 from critique.importance import check_utility
 from critique.objectives import expected_all_loss
@@ -141,8 +141,10 @@ class TeachSettings:
         if not (isinstance(self.map, str) and self.map == "random"):
             try:
                 get_map(self.map)
-            except (ValueError, TypeError, OSError) as e:
+            except (ValueError, OSError) as e:  # OSError: a .json path that cannot be read
                 raise ValueError(f"TeachSettings.map: {e}") from e
+            except TypeError as e:
+                raise TypeError(f"TeachSettings.map: {e}") from e
         check_utility(self.utility, "utility")
         if not 0.0 <= self.explore_prob <= 1.0:
             raise ValueError(f"explore_prob must be in [0, 1]; got {self.explore_prob}")
@@ -155,8 +157,7 @@ class TeachSettings:
         if len({round(float(lam), 10) for lam in self.lambdas}) != len(self.lambdas):
             raise ValueError(f"lambdas must be distinct; got {self.lambdas}")
         for name in ("practice_episodes", "n_eval", "fit_max_iter"):
-            if int(getattr(self, name)) < 1:
-                raise ValueError(f"{name} must be >= 1; got {getattr(self, name)}")
+            positive_int(f"TeachSettings.{name}", getattr(self, name))
         if self.selection not in SELECTIONS:
             raise ValueError(f"selection must be one of {SELECTIONS}; got {self.selection!r}")
         if not (isinstance(self.stable_tolerance, (int, float))
@@ -213,11 +214,9 @@ class TeachingSession:
             raise ValueError(f"the {self.settings.system!r} system needs a critic or critiques")
         if self.critic is not None and (isinstance(self.critic, type)
                                         or not isinstance(self.critic, Critic)):
-            got = (f"the class {self.critic.__name__} (pass an instance)"
-                   if isinstance(self.critic, type) else type(self.critic).__name__)
             hint = " (for a Profile, pass its .user)" if hasattr(self.critic, "user") else ""
             raise TypeError(f"critic must have a critique(recording, *, rng, labels_so_far) "
-                            f"method; got {got}{hint}")
+                            f"method; got {kind(self.critic)}{hint}")
         self.theta = np.array(self.theta, dtype=np.float64)
         if self.history and not any(self.battles().values()):  # a session resumed from its
             last = self.history[-1]  # history (critique.sessions) goes on counting from it
@@ -356,7 +355,8 @@ class TeachingSession:
         """``stages`` loops of Algorithm 1; returns ``frame()``.
 
         Raises:
-            TypeError: if ``stages`` is not an integer; ValueError: if it is below 1.
+            TypeError: if ``stages`` is not an integer.
+            ValueError: if ``stages`` is below 1.
         """
         positive_int("stages", stages)
         for _ in range(stages):

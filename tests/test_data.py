@@ -130,10 +130,11 @@ def test_truncated_or_corrupted_file(rng, tmp_path):
 
 
 def test_the_sets_print_as_their_sizes(rng):
-    C = random_critiques(rng)
-    assert repr(C) == (f"CritiqueSet({len(C)} states, {int(C.plus.sum())} good and "
-                       f"{int(C.minus.sum())} bad labels, A={C.mask.shape[1]}, "
-                       f"d={C.features.shape[2]})")
+    z = np.zeros((2, 3), dtype=bool)
+    plus, minus = z.copy(), z.copy()
+    plus[0, 0] = plus[1, 1] = minus[1, 2] = True
+    C = CritiqueSet(np.zeros((2, 3, 4)), ~z, plus, minus)
+    assert repr(C) == "CritiqueSet(2 states, 2 good and 1 bad labels, A=3, d=4)"
     assert repr(TrajectorySet.empty(10, 27)) == ("TrajectorySet(0 trajectories, 0 decisions, "
                                                  "A=10, d=27)")
 

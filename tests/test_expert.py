@@ -4,7 +4,7 @@ import json
 import numpy as np
 import pytest
 
-from critique.battle import simulate
+from critique.battle import N_FEATURES, simulate
 from critique.critics import (
     EXPERT_THETA_PATH,
     EXPERT_TOLERANCE,
@@ -165,6 +165,20 @@ def test_the_command_line_explains_itself_without_searching(capsys):
         main(["--help"])
     assert stop.value.code == 0
     assert "--out PATH" in capsys.readouterr().out
+
+
+def test_the_command_line_checks_its_out_path_before_searching(tmp_path, monkeypatch, capsys):
+    import critique.expert as expert
+
+    found = np.arange(N_FEATURES, dtype=float)
+    monkeypatch.setattr(expert, "search", lambda settings, log: (found, None))
+    for bad, why in ((tmp_path, "is a folder"),
+                     (tmp_path / "no" / "e.json", f"its folder {tmp_path / 'no'} does not exist")):
+        with pytest.raises(SystemExit) as stop:
+            expert.main(["--out", str(bad)])
+        assert stop.value.code == 2 and f"--out {bad}: {why}" in capsys.readouterr().err
+    expert.main(["--out", str(tmp_path / "e.json")])
+    np.testing.assert_array_equal(expert_theta(tmp_path / "e.json"), found)
 
 
 @pytest.mark.slow

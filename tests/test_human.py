@@ -159,3 +159,16 @@ def _shown(recording):
     c = HumanCritic()
     c.show(recording)
     return c
+
+
+def test_undo_of_an_old_log_stops_short_of_a_decision_with_every_target_bad(recording):
+    # a log saved before the rule: every legal target of (0, 0) bad, then one unmarked
+    legal = [int(k) for k in np.flatnonzero(_shown(recording).legal(0, 0))]
+    log = [Label(0, 0, k, False) for k in legal] + [Label(0, 0, legal[-1], False),
+                                                    Label(1, 2, 8, True)]
+    labels = [Label(0, 0, k, False) for k in legal[:-1]] + [Label(1, 2, 8, True)]
+    critic = HumanCritic()
+    critic.show(recording, labels, log)
+    assert critic.labels == sorted(labels)
+    assert critic.undo() and critic.labels == sorted(labels[:-1])
+    assert not critic.undo(), "one more undo would mark every target of (0, 0) bad"

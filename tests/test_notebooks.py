@@ -42,9 +42,8 @@ def test_quick_run_with_the_injected_out_dir_holds_no_absolute_path(quick_runs, 
 def test_quick_run_shows_its_figures_inline(quick_runs, path):
     # the tests run with MPLBACKEND=Agg; the kernel runs without it (reproduce.kernel_env)
     _, executed = quick_runs
-    shown = [o for c in executed[path.stem].cells for o in c.get("outputs", [])
-             if "image/png" in o.get("data", {})]
-    assert shown, f"{path.name}: no figure is shown in the executed notebook"
+    assert any(_images(c) for c in executed[path.stem].cells), (
+        f"{path.name}: no figure is shown in the executed notebook")
 
 
 @pytest.mark.slow
@@ -67,8 +66,13 @@ _PENDING = {"07_paper_conjectures": "committed from a kernel run with MPLBACKEND
     for p in NOTEBOOKS if "save_figure(" in p.read_text()], ids=lambda p: p.stem)
 def test_committed_notebook_shows_the_figures_it_saves(path):
     nb = nbformat.read(path, as_version=4)
-    shown = [o for c in nb.cells for o in c.get("outputs", []) if "image/png" in o.get("data", {})]
-    assert shown, f"{path.name}: saves figures but shows none"
+    unshown = [i for i, c in enumerate(nb.cells)
+               if c.cell_type == "code" and "save_figure(" in c.source and not _images(c)]
+    assert not unshown, f"{path.name}: cells {unshown} save a figure and show none"
+
+
+def _images(cell):
+    return [o for o in cell.get("outputs", []) if "image/png" in o.get("data", {})]
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)

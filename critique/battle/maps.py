@@ -205,5 +205,5 @@ def get_map(spec: str | BattleMap | Mapping[str, Any] | Path) -> BattleMap:
         return _NAMED[spec]
     if isinstance(spec, str) and not spec.endswith(".json"):
         raise ValueError(f"unknown map {spec!r}; expected one of {sorted(_NAMED)}, a .json "
-                         f"path, a dict or a BattleMap (simulate and run also take 'random')")
+                         f"path, a dict or a BattleMap (or 'random' where battles are played)")
     return load_map(spec)

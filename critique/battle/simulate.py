@@ -144,11 +144,11 @@ def run(
         RuntimeError: with ``record``, if a batch does not replay as it was played
             (a policy that changed the state, features or mask it was given).
     """
+    positive_int("episodes", episodes)
+    positive_int("batch_size", batch_size)
     gens = episode_rngs(rng, episodes) if rngs is None else list(rngs)
     if len(gens) != episodes:
         raise ValueError(f"rngs: need {episodes} generators; got {len(gens)}")
-    if batch_size < 1:
-        raise ValueError(f"batch_size must be >= 1; got {batch_size}")
     fixed = None if isinstance(map, str) and map == "random" else get_map(map)
     plays = []
     for lo in range(0, episodes, batch_size):
