@@ -234,14 +234,16 @@ def _teach(args: argparse.Namespace) -> int:
 
 
 def _save_teaching(session: Any, out: Path, prov: dict[str, Any]) -> None:
-    """``teach --out``: the history (CSV with provenance) and the policies (JSON), atomically."""
+    """``teach --out``: the history (CSV with provenance; without the wall times, so that
+    the same seed gives the same files) and the policies (JSON), each atomically."""
     import json
 
     from critique.atomic import write_text
     from critique.battle import FEATURE_NAMES
     from critique.tables import write_table
 
-    write_table(session.frame(), out / "teach_history.csv", prov, index=False)
+    write_table(session.frame().drop(columns="wall_time_s"), out / "teach_history.csv", prov,
+                index=False)
     best = session.best_theta
     policies = {"feature_names": list(FEATURE_NAMES), "theta": session.theta.tolist(),
                 "best_theta": None if best is None else best.tolist(),

@@ -139,6 +139,10 @@ def test_teach_out_writes_the_history_and_the_policies(tmp_path, capsys):
     assert saved["settings"]["system"] == "rl" and saved["seed"] == 0
     assert (tmp_path / "teach_history.provenance.json").is_file()
     assert capsys.readouterr().out.count("stage") == 2
+    again = tmp_path / "again"
+    assert cli.main(["teach", "--system", "rl", "--stages", "2", "--out", str(again)]) == 0
+    for name in ("teach_history.csv", "teach_theta.json"):  # the same seed, the same files
+        assert (again / name).read_bytes() == (tmp_path / name).read_bytes(), name
 
 
 def test_teach_out_that_is_a_file_fails_before_the_session(tmp_path):
