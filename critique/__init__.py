@@ -13,7 +13,8 @@ Learning via Practice and Critique Advice" (AAAI 2010). The public API:
 * ``critique.optimize``: ``fit`` (L-BFGS-B), ``fit_critiques`` (one critique loss) and
   ``fit_ccp`` (the convex-concave check).
 * ``critique.battle``: the 5-vs-5 battle simulator, its features and Gymnasium env.
-* ``critique.critics`` and ``critique.profiles``: simulated end-users;
+* ``critique.oracles``: the users' ``O(s)``; ``critique.critics`` and
+  ``critique.profiles``: simulated end-users;
   ``critique.reacting``: users who react to the policy.
 * ``critique.teach``: Algorithm 1, one stage at a time (``TeachingSession``);
   ``critique.widget``: a person critiques in JupyterLab.

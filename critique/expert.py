@@ -19,7 +19,7 @@ slot), with ``theta`` found by the cross-entropy method (:func:`search`):
 
 ``python -m critique.expert`` reruns the search with :data:`DEFAULT_SEARCH` and
 writes ``critique/expert_theta.json`` (the ``theta`` and the settings that give it),
-which :class:`critique.critics.ExpertOracle` loads.
+which :class:`critique.oracles.ExpertOracle` loads.
 
 :func:`premise_check` and :func:`tolerance_sweep` measure the any-label premise:
 the greedy expert against a policy picking uniformly inside ``O(s)``.
@@ -40,7 +40,7 @@ from critique.battle import run
 from critique.battle.features import FEATURE_NAMES, N_FEATURES
 from critique.battle.policies import Policy
 from critique.battle.state import SIDE, BattleState
-from critique.critics import EXPERT_THETA_PATH, ExpertOracle
+from critique.oracles import EXPERT_THETA_PATH, ExpertOracle
 from critique.stats import summarize
 
 __all__ = ["DEFAULT_SEARCH", "PremiseCheck", "SearchSettings", "greedy", "main",

@@ -47,7 +47,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from critique.critics import ExpertOracle, SimulatedUser
+from critique.critics import SimulatedUser
+from critique.oracles import ExpertOracle
 
 __all__ = ["PARTICIPANTS", "TABLE1_USERS", "Profile", "get_profile"]
 

@@ -1,0 +1,199 @@
+"""Oracles of the simulated users: the set ``O(s)`` of equally good actions.
+
+An *oracle* gives, for every recorded decision (a battle state and a friendly
+unit), the set ``O(s)`` of targets a competent user considers equally good, as
+an ``(N, 10)`` bool array inside the action mask:
+
+* ``FocusFireOracle``: a domain rule with ties (the weakest enemies within one
+  hit of the weakest, among those next to the unit if any, and not much farther
+  than the nearest of them), so ``O(s)`` often holds several actions; they are not
+  equally good (uniform within them scores about +12 to +18 on ``map1`` where focus
+  fire scores +55), so no profile uses it. It is ``SimulatedUser``'s default
+  (cheap: no policy to load), for tests, demos and the synthetic studies.
+* ``ExpertOracle``: the users' oracle. The legal targets whose logit under the
+  searched expert (``critique.expert``, one log-linear ``theta`` for both maps) is
+  within ``tolerance`` of the best; a policy picking uniformly inside it scores
+  within a few points of the expert (``critique.expert.premise_check``).
+* ``RolloutOracle``: Monte-Carlo estimates of ``Q(s, a)``: from a copy of the
+  state the unit attacks ``a``, everybody then follows a reference policy
+  (focus fire) to the end of the battle, with fresh damage draws;
+  ``O(s) = {a : Q(s, a) >= max_b Q(s, b) - tolerance}``.
+
+Any object with the method of :class:`Oracle` can serve as one
+(``critique.critics.SimulatedUser`` turns ``O(s)`` into labels).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from critique.battle import engine, score
+from critique.battle.ai import isqrt
+from critique.battle.features import N_FEATURES, features
+from critique.battle.policies import focus_fire_actions
+from critique.battle.state import SIDE, BattleState
+
+__all__ = ["EXPERT_THETA_PATH", "EXPERT_TOLERANCE", "ExpertOracle", "FocusFireOracle", "Oracle",
+           "RolloutOracle", "expert_theta"]
+
+
+@runtime_checkable
+class Oracle(Protocol):
+    """What ``SimulatedUser`` needs of an oracle."""
+
+    def good_actions(self, states: BattleState, units: np.ndarray,
+                     rng: np.random.Generator | None = None) -> np.ndarray:
+        """``(n, 10)`` bool ``O(s)`` for unit ``units[i]`` in battle ``i`` of ``states``
+        (inside the action mask; ``rng`` for oracles that sample, e.g. rollouts)."""
+        ...
+
+
+EXPERT_THETA_PATH = Path(__file__).with_name("expert_theta.json")
+"""The expert's parameters, written by ``python -m critique.expert``."""
+
+EXPERT_TOLERANCE = 0.02
+"""The users' tolerance (logits of the unit-norm expert), chosen from the tolerance sweep
+of notebook 01 alone (``critique.expert.tolerance_sweep``, 200 battles per map), before
+any Table 1 or Table 2 outcome was produced with it: the largest swept tolerance whose
+uniform-within-``O(s)`` policy stays within 10 points of the greedy expert on both maps
+(0.03 loses 47 points on ``map1``). At it ``O(s)`` rarely holds ties (0.06% of the
+decisions on ``map1``, 1.9% on ``map2``): the premise and frequent ties pull against
+each other in this simulator."""
+
+
+def expert_theta(path: str | Path = EXPERT_THETA_PATH) -> tuple[float, ...]:
+    """The expert's ``theta`` (27 floats) saved by :func:`critique.expert.save_expert`.
+
+    Raises:
+        ValueError: naming the path if the file lacks a 27-float ``theta``.
+    """
+    try:
+        theta = json.loads(Path(path).read_text())["theta"]
+    except (OSError, KeyError, TypeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{path}: no expert theta ({exc})") from None
+    if len(theta) != N_FEATURES:
+        raise ValueError(f"{path}: theta has {len(theta)} values, not {N_FEATURES}")
+    return tuple(float(v) for v in theta)
+
+
+@dataclass(frozen=True)
+class FocusFireOracle:
+    """``O(s)`` by the focus-fire rule, with ties.
+
+    Candidates are the living enemies on a tile next to the unit if there are
+    any, else all living enemies. ``O(s)`` = the candidates whose HP is within
+    ``hp_tolerance`` of the weakest candidate's, and among those the ones at most
+    ``distance_tolerance`` tiles farther from the unit than the nearest of them.
+
+    Attributes:
+        hp_tolerance: HP within which targets count as equally weak (7: one hit).
+        distance_tolerance: extra tiles within which targets count as equally near.
+    """
+
+    hp_tolerance: int = 7
+    distance_tolerance: int = 3
+
+    def good_actions(self, states: BattleState, units: np.ndarray,
+                     rng: np.random.Generator | None = None) -> np.ndarray:
+        """``(n, 10)`` bool ``O(s)`` for unit ``units[i]`` in battle ``i`` of ``states``."""
+        n = states.batch
+        i = np.arange(n)
+        alive = states.alive[:, SIDE:]
+        d = states.pos[:, SIDE:, :] - states.pos[i, units][:, None, :]
+        dist = isqrt((d * d).sum(-1))
+        hp = states.hp[:, SIDE:]
+        adjacent = alive & (dist <= 1)
+        cand = np.where(adjacent.any(1, keepdims=True), adjacent, alive)
+        weakest = np.where(cand, hp, np.iinfo(np.int64).max).min(1, keepdims=True)
+        ok = cand & (hp <= weakest + self.hp_tolerance)
+        nearest = np.where(ok, dist, np.iinfo(np.int64).max).min(1, keepdims=True)
+        good = np.zeros((n, 2 * SIDE), dtype=bool)
+        good[:, SIDE:] = ok & (dist <= nearest + self.distance_tolerance)
+        return good
+
+
+@dataclass(frozen=True)
+class ExpertOracle:
+    """``O(s)`` from the expert's logits: the legal actions whose logit
+    ``f(s, u, k) . theta`` is within ``tolerance`` of the best legal one.
+
+    The expert (``critique.expert``) is one log-linear ``theta`` for both maps, so the
+    oracle needs no map. ``tolerance = 0`` keeps only the expert's exact ties.
+
+    Attributes:
+        tolerance: logits (of the unit-norm ``theta``) within which actions count as
+            equally good; finite and >= 0.
+        theta: ``(27,)`` expert parameters (default: the saved expert).
+    """
+
+    tolerance: float = EXPERT_TOLERANCE
+    theta: tuple[float, ...] = field(default_factory=expert_theta)
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.tolerance, (int, float)) and math.isfinite(self.tolerance)
+                and self.tolerance >= 0):
+            raise ValueError(f"ExpertOracle.tolerance must be a finite number >= 0; got "
+                             f"{self.tolerance!r}")
+        theta = np.asarray(self.theta, dtype=np.float64)
+        if theta.shape != (N_FEATURES,) or not np.isfinite(theta).all():
+            raise ValueError(f"ExpertOracle.theta must be {N_FEATURES} finite numbers; got "
+                             f"shape {theta.shape}")
+        object.__setattr__(self, "theta", tuple(float(v) for v in theta))
+
+    def logits(self, states: BattleState, units: np.ndarray) -> np.ndarray:
+        """``(n, 10)`` expert logits of unit ``units[i]`` in battle ``i``; ``-inf`` where
+        illegal."""
+        X, mask = features(states)
+        i = np.arange(states.batch)
+        z = X[i, units] @ np.asarray(self.theta)
+        return np.where(mask[i, units], z, -np.inf)
+
+    def good_actions(self, states: BattleState, units: np.ndarray,
+                     rng: np.random.Generator | None = None) -> np.ndarray:
+        """``(n, 10)`` bool ``O(s)``: the legal actions within ``tolerance`` of the best
+        (empty where the unit has no legal action)."""
+        z = self.logits(states, np.asarray(units))
+        best = z.max(1, keepdims=True)
+        return np.isfinite(z) & (z >= best - self.tolerance)
+
+
+@dataclass(frozen=True)
+class RolloutOracle:
+    """``O(s)`` from Monte-Carlo estimates of ``Q(s, a)`` under the focus-fire policy.
+
+    Attributes:
+        rollouts: battles simulated per action (fresh damage draws each).
+        tolerance: score points within which actions count as equally good.
+    """
+
+    rollouts: int = 8
+    tolerance: float = 10.0
+
+    def q_values(self, states: BattleState, units: np.ndarray, rng: np.random.Generator
+                 ) -> np.ndarray:
+        """``(n, 10)`` estimated ``Q(s, a)`` (mean final score), ``-inf`` on illegal actions."""
+        n, A, R = states.batch, 2 * SIDE, self.rollouts
+        legal = engine.legal_targets(states)[np.arange(n), units]  # (n, 10)
+        idx = np.repeat(np.arange(n), A * R)
+        sim = states.take(idx).reseed(list(rng.spawn(n * A * R)))
+        first = focus_fire_actions(sim)
+        first[np.arange(len(idx)), np.repeat(units, A * R)] = np.tile(np.repeat(np.arange(A), R), n)
+        engine.step(sim, first)
+        while not sim.done.all():
+            engine.step(sim, focus_fire_actions(sim))
+        q = score(sim)[0].reshape(n, A, R).mean(2)
+        return np.where(legal, q, -np.inf)
+
+    def good_actions(self, states: BattleState, units: np.ndarray,
+                     rng: np.random.Generator | None = None) -> np.ndarray:
+        """``(n, 10)`` bool ``O(s)``: the legal actions within ``tolerance`` of the best."""
+        if not isinstance(rng, np.random.Generator):
+            raise ValueError("RolloutOracle needs an explicit rng=np.random.Generator")
+        q = self.q_values(states, units, rng)
+        return q >= q.max(1, keepdims=True) - self.tolerance
