@@ -54,7 +54,6 @@ __all__ = ["EXPERT_THETA_PATH", "EXPERT_TOLERANCE", "ExpertOracle", "FocusFireOr
            "expert_theta", "recorded_battle"]
 
 
-
 def recorded_battle(recording: SimulationResult
                     ) -> tuple[TrajectorySet, np.ndarray, np.ndarray]:
     """``(trajectories, decision_step, decision_unit)`` of one recorded battle, what a
