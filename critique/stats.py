@@ -32,6 +32,7 @@ with that in mind.
 
 from __future__ import annotations
 
+import math
 import warnings
 from typing import Any, NamedTuple
 
@@ -209,5 +210,6 @@ def summarize(scores: np.ndarray) -> tuple[float, float, float]:
     uncertainty of the standard deviation."""
     scores = np.asarray(scores, dtype=np.float64)
     mean = float(scores.mean())
-    half = 1.96 * float(scores.std(ddof=1)) / np.sqrt(len(scores)) if len(scores) > 1 else np.nan
+    half = (1.96 * float(scores.std(ddof=1)) / math.sqrt(len(scores)) if len(scores) > 1
+            else math.nan)
     return mean, mean - half, mean + half

@@ -134,3 +134,4 @@ def test_summarize_is_the_mean_and_normal_interval():
     half = 1.96 * np.std([1.0, 2.0, 3.0, 6.0], ddof=1) / 2
     assert mean == 3.0 and (low, high) == (3.0 - half, 3.0 + half)
     assert summarize([4.0])[0] == 4.0 and np.isnan(summarize([4.0])[1:]).all()
+    assert all(type(v) is float for v in (mean, low, high, *summarize([4.0])))
