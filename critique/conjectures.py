@@ -55,6 +55,7 @@ import numpy as np
 import pandas as pd
 
 from critique.experiments import ExperimentSettings, participant_task, practice_task
+from critique.findings import contradicting
 from critique.importance import UTILITIES, check_utility
 from critique.options import table1_options
 from critique.plots import OPTION_COLOURS, plot_reaction_grid
@@ -261,8 +262,9 @@ def stability_share(settings: ConjectureSettings, seed: int = 0, executor=None, 
     weights the trajectories as ``"paper"`` does and only penalises the estimate, so
     its column equals ``"paper"``'s).
 
-    A stage counts as contradicting by notebook 06's rule, a rise of the critique loss
-    by more than ``1e-9``; the stable selection accepts rises up to its
+    A stage counts as contradicting by notebook 06's rule
+    (``critique.findings.contradicting``), a rise of the critique loss by more than
+    ``1e-9``; the stable selection accepts rises up to its
     ``stable_tolerance``, so its stages can count too (the history holds both losses).
 
     Returns:
@@ -294,7 +296,7 @@ def _shares(history: pd.DataFrame) -> pd.DataFrame:
     rows = []
     for (selection, user), every in history.groupby(["selection", "user"], sort=False):
         g = every.dropna(subset=["critique_loss_before"])
-        worse = int((g["critique_loss_after"] > g["critique_loss_before"] + 1e-9).sum())
+        worse = int(contradicting(g).sum())
         ci = proportion_ci(worse, len(g))
         final = every.sort_values("stage", kind="stable").groupby("run")["best_value"].last()
         rows.append({"selection": selection, "user": user, "contradicting": worse,

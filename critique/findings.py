@@ -5,6 +5,10 @@ as a check on a table in the paper's layout (:func:`paper_layout`), so that
 notebook 04 (one collection per user) and the robustness study (one table per fresh
 collection, ``critique.robustness``) judge them alike. ``critique.experiments``
 re-exports both.
+
+Section 6.2 explains the user study by practice stages whose policies "appeared to
+ignore the user's previous critiques"; :func:`contradicting` is that rule on a
+session's history, shared by notebook 06, ``critique.conjectures`` and the report.
 """
 
 from __future__ import annotations
@@ -12,7 +16,21 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-__all__ = ["paper_layout", "table1_findings"]
+__all__ = ["CONTRADICTION_TOLERANCE", "contradicting", "paper_layout", "table1_findings"]
+
+CONTRADICTION_TOLERANCE = 1e-9
+"""A stage contradicts the critiques when its critique loss rises by more than this
+(rounding of the fits aside)."""
+
+
+def contradicting(history: pd.DataFrame) -> pd.Series:
+    """Per stage of a session history (``TeachingSession.frame``): True where the new
+    policy contradicts the critiques more than the one it replaced, its critique loss
+    (``critique_loss_after``) above ``critique_loss_before`` by more than
+    :data:`CONTRADICTION_TOLERANCE`. Stages without critiques before their selection
+    (``critique_loss_before`` nan) are not compared and are left out."""
+    h = history.dropna(subset=["critique_loss_before"])
+    return h["critique_loss_after"] > h["critique_loss_before"] + CONTRADICTION_TOLERANCE
 
 
 def paper_layout(cells: pd.DataFrame, value: str) -> pd.DataFrame:

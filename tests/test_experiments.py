@@ -286,3 +286,13 @@ def test_protocol_md_quotes_the_codes_constants():
             if line.startswith("| ") and line.split(" | ")[0][2:].isdigit()]
     assert [int(r[0][2:]) for r in rows] == sorted(SEED_STREAMS.values())  # a row per prefix
     assert {r[1].strip("`"): int(r[0][2:]) for r in rows} == SEED_STREAMS  # and its name
+
+
+def test_a_stage_contradicts_the_critiques_when_its_loss_rises_beyond_rounding():
+    from critique.findings import CONTRADICTION_TOLERANCE, contradicting
+
+    h = pd.DataFrame({"critique_loss_before": [np.nan, 0.5, 0.5, 0.5, 0.5],
+                      "critique_loss_after": [0.7, 0.6, 0.4, 0.5 + CONTRADICTION_TOLERANCE / 2,
+                                              0.5 + 2 * CONTRADICTION_TOLERANCE]})
+    assert contradicting(h).tolist() == [True, False, False, True]
+    assert list(contradicting(h).index) == [1, 2, 3, 4]  # the stage without critiques is out
