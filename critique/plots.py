@@ -17,8 +17,9 @@ import pandas as pd
 from critique.atomic import atomic_write
 
 __all__ = ["FIGURES", "OPTION_COLOURS", "SYSTEM_COLOURS", "UTILITY_COLOURS", "SavedPaths",
-           "plot_estimators", "plot_learning_curves", "plot_levels", "plot_option_differences",
-           "plot_reaction_effect", "plot_reaction_grid", "save_figure"]
+           "plot_estimators", "plot_lambda_choice", "plot_learning_curves", "plot_levels",
+           "plot_option_differences", "plot_reaction_effect", "plot_reaction_grid",
+           "plot_stability", "save_figure"]
 
 SYSTEM_COLOURS = {"supervised": "tab:orange", "combined": "tab:blue",
                   "combined, stable": "tab:green"}
@@ -103,6 +104,40 @@ def plot_learning_curves(cells: pd.DataFrame, map: str, ax: plt.Axes | None = No
     ax.set(xlabel="practice episodes |T|", ylabel="value of the best policy so far",
            title=f"{map}" + (" (dashed: the paper)" if paper is not None else ""))
     ax.legend(fontsize=7, ncol=2)
+    return ax
+
+
+def plot_lambda_choice(history: pd.DataFrame, candidates: pd.DataFrame, axes,
+                       every: int = 1) -> None:
+    """Which lambda validation chose (left: the mean over runs at each stage, one line per
+    user) and the validated values ``U_i`` across lambda (right: the mean over users and
+    runs, every ``every``-th stage), from ``critique.studies.stability_study``."""
+    for name, g in history.groupby("user"):
+        m = g.groupby("stage")["lambda"].mean()
+        axes[0].plot(m.index, m.to_numpy(), marker="o", label=name)
+    axes[0].set(xlabel="stage", ylabel="chosen lambda (mean over runs)", ylim=(-0.05, 1.05),
+                title="lambda chosen by validation")
+    axes[0].legend()
+    for stage in sorted(candidates.stage.unique())[::every]:
+        u = candidates[candidates.stage == stage].groupby("lambda", sort=False)["value"].mean()
+        axes[1].plot(u.index, u.to_numpy(), marker=".", label=f"stage {stage}")
+    axes[1].set(xlabel="lambda", ylabel="validated value U_i (mean)", title="U_i across lambda")
+    axes[1].legend(fontsize=8)
+
+
+def plot_stability(history: pd.DataFrame, ax: plt.Axes | None = None) -> plt.Axes:
+    """Each stage's critique loss after against before (the stages with critiques before
+    their selection), coloured by the chosen lambda: above the line the stage moved away
+    from the critiques."""
+    ax = ax or plt.subplots(figsize=(6, 3.5))[1]
+    h = history.dropna(subset=["critique_loss_before"])
+    ax.scatter(h["critique_loss_before"], h["critique_loss_after"], c=h["lambda"],
+               cmap="coolwarm", s=14)
+    losses = h[["critique_loss_before", "critique_loss_after"]]
+    lim = [losses.min().min(), losses.max().max()]
+    ax.plot(lim, lim, color="grey", lw=0.7)
+    ax.set(xlabel="critique loss per state, before the stage", ylabel="after the stage",
+           title="above the line: practice moved away from the critiques (colour: lambda)")
     return ax
 
 

@@ -22,6 +22,7 @@ import pandas as pd
 from critique.battle import evaluate_policies
 from critique.critics import SimulatedUser
 from critique.data import CritiqueSet
+from critique.findings import contradicting
 from critique.importance import check_utility
 from critique.objectives import effective_sample_size
 from critique.optimize import CRITIQUE_LOSSES, fit_critiques
@@ -30,9 +31,9 @@ from critique.runner import Task, run_tasks, stream, task_rng
 from critique.teach import TeachingSession, TeachSettings
 from critique.usermodel import PAPER_USER_MODEL, UserModel
 
-__all__ = ["any_label_problem", "collect_critiques", "loss_comparison", "loss_task",
-           "mass_on_good", "naive_vs_expected_all", "score_user_models",
-           "stability_study", "stability_task", "user_model_task"]
+__all__ = ["any_label_problem", "collect_critiques", "lambda_stability_summary",
+           "loss_comparison", "loss_task", "mass_on_good", "naive_vs_expected_all",
+           "score_user_models", "stability_study", "stability_task", "user_model_task"]
 
 L2 = 1e-2
 
@@ -233,6 +234,49 @@ def stability_study(users: Mapping[str, SimulatedUser], stages: int, settings: T
         candidates.append(out["candidates"].assign(user=name, run=r))
     return {"history": pd.concat(histories, ignore_index=True),
             "candidates": pd.concat(candidates, ignore_index=True)}
+
+
+def lambda_stability_summary(history: pd.DataFrame, high: float = 0.55, noisy: float = 0.8,
+                             ) -> dict[str, pd.DataFrame]:
+    """What notebook 06 reads off ``stability_study``'s history (``lambda_stability.csv``).
+
+    Args:
+        history: the study's ``"history"``, with its ``U[lambda]`` columns.
+        high: a chosen lambda above it counts as practice-heavy.
+        noisy: the candidates with lambda up to it are compared within a stage.
+
+    Returns:
+        ``"chosen"``: per user, the lowest and highest mean chosen lambda of a stage
+        (mean over runs); ``"values"``: the mean validated value ``U_i`` of each lambda
+        over every stage; ``"spread"``: over the stages, the median, lowest and highest
+        spread (best minus worst) of ``U_i`` among the candidates with lambda <=
+        ``noisy``; ``"contradicting"``: per user and over all, the stages compared, those
+        contradicting the critiques (``critique.findings.contradicting``) and their
+        share, with the mean chosen lambda of those stages and of the others, and the
+        share of contradicting stages among those that chose lambda > ``high`` and <=
+        ``high``.
+    """
+    chosen = (history.groupby(["user", "stage"])["lambda"].mean().groupby("user")
+              .agg(lowest="min", highest="max"))
+    columns = [c for c in history.columns if c.startswith("U[")]
+    values = history[columns].mean().to_frame("mean U_i").T
+    close = history[[c for c in columns if float(c[2:-1]) <= noisy]]
+    spread = (close.max(axis=1) - close.min(axis=1)).agg(["median", "min", "max"])
+    h = history.dropna(subset=["critique_loss_before"])
+    worse = contradicting(h)
+    rows = []
+    for user, g in [*h.groupby("user"), ("all", h)]:
+        w = worse[g.index]
+        heavy = g["lambda"] > high
+        rows.append({"user": user, "stages": len(g), "contradicting": int(w.sum()),
+                     "share": float(w.mean()),
+                     "lambda if contradicting": float(g.loc[w, "lambda"].mean()),
+                     "lambda otherwise": float(g.loc[~w, "lambda"].mean()),
+                     f"share if lambda > {high:g}": float(w[heavy].mean()),
+                     f"share if lambda <= {high:g}": float(w[~heavy].mean())})
+    return {"chosen": chosen, "values": values,
+            "spread": spread.to_frame(f"spread of U_i, lambda <= {noisy:g}").T,
+            "contradicting": pd.DataFrame(rows).set_index("user")}
 
 
 def _beside(history: pd.DataFrame, candidates: pd.DataFrame) -> pd.DataFrame:

@@ -10,6 +10,7 @@ import re
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 from critique import CritiqueSet, TrajectorySet
 from critique.policy import log_probs, sample
@@ -100,3 +101,13 @@ ABSOLUTE = re.compile(r"(?:^|[^A-Za-z0-9_.])(/(?:work|tmp|home|root|Users)/[A-Za
 def absolute_paths(text: str) -> list[str]:
     """The absolute paths (under /work, /tmp, /home, /root or /Users) that ``text`` shows."""
     return [m.group(1) for m in ABSOLUTE.finditer(text)]
+
+
+def stability_history():
+    """A small history of notebook 06's study: two users, two stages, two lambdas."""
+    return pd.DataFrame({"user": ["A", "A", "B", "B"], "run": 0, "stage": [1, 2, 1, 2],
+                         "lambda": [0.2, 0.8, 0.0, 0.6],
+                         "critique_loss_before": [float("nan"), 0.5, 0.4, 0.3],
+                         "critique_loss_after": [0.5, 0.6, 0.3, 0.3],
+                         "U[0.0]": [1.0, 2.0, 3.0, 4.0], "U[1.0]": [-5.0, -6.0, -7.0, -8.0]})
+

@@ -2,6 +2,7 @@ import matplotlib.pyplot as plt
 import pytest
 
 from critique.plots import save_figure
+from tests.helpers import stability_history
 
 
 def test_save_figure_is_deterministic_and_atomic(tmp_path):
@@ -90,3 +91,21 @@ def test_the_reaction_effect_plot_draws_each_system_and_names_a_missing_strength
     with pytest.raises(ValueError, match=r"strength: no critique stage ran at 0.5"):
         plot_reaction_effect(reactions, effect, 0.5, axes)
     plt.close("all")
+
+
+def test_the_stability_plots_draw_every_user_and_every_compared_stage():
+    import pandas as pd
+
+    from critique.plots import plot_lambda_choice, plot_stability
+
+    history = stability_history()
+    candidates = pd.DataFrame({"stage": [1, 1, 2, 2], "lambda": [0.0, 1.0, 0.0, 1.0],
+                               "value": [1.0, -5.0, 2.0, -6.0]})
+    _, axes = plt.subplots(1, 2)
+    plot_lambda_choice(history, candidates, axes, every=2)
+    assert [list(line.get_ydata()) for line in axes[0].get_lines()] == [[0.2, 0.8], [0.0, 0.6]]
+    assert [list(line.get_ydata()) for line in axes[1].get_lines()] == [[1.0, -5.0]]  # stage 1
+    ax = plot_stability(history)
+    assert len(ax.collections[0].get_offsets()) == 3  # the stage without critiques is out
+    plt.close("all")
+

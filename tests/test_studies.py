@@ -7,8 +7,15 @@ import pytest
 from critique import UserModel
 from critique.critics import FocusFireOracle, SimulatedUser
 from critique.runner import repeated_study
-from critique.studies import any_label_problem, loss_task, stability_study, user_model_task
+from critique.studies import (
+    any_label_problem,
+    lambda_stability_summary,
+    loss_task,
+    stability_study,
+    user_model_task,
+)
 from critique.teach import TeachSettings
+from tests.helpers import stability_history
 
 
 def test_any_label_problem_has_known_good_sets():
@@ -73,3 +80,15 @@ def test_stability_study_keeps_the_candidates_in_long_form():
     again = stability_study({"u": _users()[0.0]}, 2, settings, seeds=1, seed=0)["history"]
     assert "wall_time_s" not in history.columns
     pd.testing.assert_frame_equal(history, again, check_exact=True)
+
+
+def test_the_lambda_stability_summary_reads_the_history():
+    s = lambda_stability_summary(stability_history(), high=0.55, noisy=1.0)
+    assert s["chosen"].loc["A"].tolist() == [0.2, 0.8]
+    assert s["values"].iloc[0].tolist() == [2.5, -6.5]
+    assert s["spread"].iloc[0].tolist() == [9.0, 6.0, 12.0]  # median, lowest, highest
+    c = s["contradicting"]
+    assert c.loc["all", ["stages", "contradicting"]].tolist() == [3, 1]  # A's stage 2
+    assert c.loc["all", "lambda if contradicting"] == 0.8
+    assert c.loc["all", "share if lambda > 0.55"] == 0.5  # A's 0.8 rose, B's 0.6 did not
+    assert c.loc["all", "share if lambda <= 0.55"] == 0.0
