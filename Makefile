@@ -32,11 +32,11 @@ lint: $(STAMP)
 	$(BIN)/mypy
 
 test: $(STAMP) lint
-	MPLBACKEND=Agg $(BIN)/python -m pytest
+	MPLBACKEND=Agg $(BIN)/python -m pytest --durations=15
 
 # the slow tier: full-size runs and the browser test of the critique widget (needs Chromium)
 test-slow: $(STAMP)
-	MPLBACKEND=Agg $(BIN)/python -m pytest -m slow
+	MPLBACKEND=Agg $(BIN)/python -m pytest -m slow --durations=15
 
 reproduce: $(STAMP)
 	$(BIN)/python -m critique.reproduce

@@ -17,6 +17,16 @@ def rng() -> np.random.Generator:
     return np.random.default_rng(20101)
 
 
+QUICK_SECONDS: dict[str, float] = {}  # wall time of each notebook's QUICK run (quick_runs)
+
+
+def pytest_terminal_summary(terminalreporter):
+    """After a run that executed the QUICK notebooks, their wall times (two run at once)."""
+    if QUICK_SECONDS:
+        terminalreporter.write_line("QUICK notebooks, wall seconds (two at a time): " + ", ".join(
+            f"{stem[:2]} {sec:.0f}" for stem, sec in QUICK_SECONDS.items()))
+
+
 @pytest.fixture(scope="session")
 def quick_runs(tmp_path_factory):
     """Execute every notebook once in QUICK mode, as `make reproduce` runs it but in a
@@ -34,8 +44,8 @@ def quick_runs(tmp_path_factory):
             copy = shutil.copy(path, out / "notebooks" / path.name)
             params = {"QUICK": True, "SEED": 0, "OUT_DIR": out_dir_for(copy, out)}
             runs[path.stem] = pool.submit(execute_notebook, copy, copy, params, 600)
-        for future in runs.values():
-            future.result()
+        for stem, future in runs.items():
+            QUICK_SECONDS[stem] = future.result()
     finally:  # a failed notebook cancels the ones not started
         pool.shutdown(cancel_futures=True)
     return out, {stem: nbformat.read(out / "notebooks" / f"{stem}.ipynb", as_version=4)
