@@ -145,10 +145,11 @@ def test_teach_out_writes_the_history_and_the_policies(tmp_path, capsys):
         assert (again / name).read_bytes() == (tmp_path / name).read_bytes(), name
 
 
-def test_teach_out_that_is_a_file_fails_before_the_session(tmp_path):
+def test_teach_out_that_is_a_file_fails_before_the_session(tmp_path, capsys):
     (tmp_path / "f").write_text("x")
-    line = _error_line(_cli("teach", "--system", "rl", "--out", str(tmp_path / "f")))
-    assert f"--out {tmp_path / 'f'}: not a folder" in line
+    assert cli.main(["teach", "--system", "rl", "--out", str(tmp_path / "f")]) == 2
+    err = capsys.readouterr()
+    assert f"--out {tmp_path / 'f'}: not a folder" in err.err and "stage" not in err.out
 
 
 # ---- folders, schedulers and table sets -------------------------------------------------
