@@ -106,113 +106,139 @@ def features(state: BattleState, out: np.ndarray | None = None,
 @lazy_njit(cache=True, nogil=True)
 def _fill(pos, hp, alive, target, mode, done, diag, out, mask):  # pragma: no cover - compiled
     B = hp.shape[0]
+    # rows b * 50 + u * 10 + k; out may hold more battles than the B filled (a scratch chunk)
+    X = out.reshape((out.shape[0] * SIDE * UNITS, N_FEATURES))
+    M = mask.reshape(mask.shape[0] * SIDE * UNITS)
+    x = np.empty(UNITS, dtype=np.int64)  # this battle's units, copied once
+    y = np.empty(UNITS, dtype=np.int64)
+    h = np.empty(UNITS, dtype=np.int64)
+    tg = np.empty(UNITS, dtype=np.int64)
+    al = np.empty(UNITS, dtype=np.bool_)
+    live_t = np.empty(UNITS, dtype=np.bool_)  # alive with a living target
     dist = np.empty((UNITS, UNITS), dtype=np.int64)
-    live_t = np.empty(UNITS, dtype=np.bool_)
     f_att = np.empty(UNITS, dtype=np.int64)  # friends whose live target is k
     e_att = np.empty(UNITS, dtype=np.int64)  # enemies whose live target is k
-    f_near = np.empty(UNITS, dtype=np.int64)  # friends i != k within 2 of k
-    e_near = np.empty(UNITS, dtype=np.int64)  # enemies i != k within 2 of k
-    nearest_f = np.empty(UNITS, dtype=np.int64)  # smallest distance of a friend i != k to k
-    Z = np.empty((UNITS, 12))
+    f_near = np.empty(UNITS, dtype=np.int64)  # living friends i != k within 2 of living k
+    e_near = np.empty(UNITS, dtype=np.int64)  # living enemies i != k within 2 of living k
+    nearest_f = np.empty(UNITS, dtype=np.int64)  # smallest distance of a living friend i != k
+    Z = np.empty((UNITS, 12))  # features 0-11 of each living target
     de = np.empty(SIDE, dtype=np.int64)
     for b in range(B):
-        running = not done[b]
-        if not running:  # an ended battle: no legal target, every feature 0
-            for u in range(SIDE):
-                for k in range(UNITS):
-                    mask[b, u, k] = False
-                    for f in range(N_FEATURES):
-                        out[b, u, k, f] = 0.0
+        row0 = b * (SIDE * UNITS)
+        if done[b]:  # an ended battle: no legal target, every feature 0
+            for r in range(row0, row0 + SIDE * UNITS):
+                M[r] = False
+                for f in range(N_FEATURES):
+                    X[r, f] = 0.0
             continue
         for i in range(UNITS):
+            x[i] = pos[b, i, 0]
+            y[i] = pos[b, i, 1]
+            h[i] = hp[b, i]
+            tg[i] = target[b, i]
+            al[i] = alive[b, i]
+            f_att[i] = 0
+            e_att[i] = 0
+            f_near[i] = 0
+            e_near[i] = 0
+            nearest_f[i] = _BIG
+        for i in range(UNITS):  # who attacks whom
+            t = tg[i]
+            live_t[i] = t >= 0 and al[i] and al[t]
+            if live_t[i]:
+                if i < SIDE:
+                    f_att[t] += 1
+                else:
+                    e_att[t] += 1
+        for i in range(UNITS):  # each pair once: distance, neighbours, nearest friend
             dist[i, i] = 0
-            for k in range(i + 1, UNITS):  # symmetric: (-dx)^2 = dx^2
-                dx = pos[b, i, 0] - pos[b, k, 0]
-                dy = pos[b, i, 1] - pos[b, k, 1]
-                dist[i, k] = dist[k, i] = int(math.sqrt(dx * dx + dy * dy))
-        for i in range(UNITS):
-            t = target[b, i]
-            live_t[i] = t >= 0 and alive[b, i] and alive[b, t]
-        for k in range(UNITS):
-            f_att[k] = 0
-            e_att[k] = 0
-            f_near[k] = 0
-            e_near[k] = 0
-            nearest_f[k] = _BIG
-            for i in range(UNITS):
-                if live_t[i] and target[b, i] == k:
-                    if i < SIDE:
-                        f_att[k] += 1
-                    else:
-                        e_att[k] += 1
-                if i != k and alive[b, i] and alive[b, k] and dist[i, k] <= 2:
+            for k in range(i + 1, UNITS):
+                dx = x[i] - x[k]
+                dy = y[i] - y[k]
+                d = int(math.sqrt(dx * dx + dy * dy))
+                dist[i, k] = d
+                dist[k, i] = d
+                if al[i] and al[k] and d <= 2:
                     if i < SIDE:
                         f_near[k] += 1
                     else:
                         e_near[k] += 1
-                if i < SIDE and i != k and alive[b, i] and dist[i, k] < nearest_f[k]:
-                    nearest_f[k] = dist[i, k]
+                    if k < SIDE:
+                        f_near[i] += 1
+                    else:
+                        e_near[i] += 1
+                if al[i] and i < SIDE and d < nearest_f[k]:
+                    nearest_f[k] = d
+                if al[k] and k < SIDE and d < nearest_f[i]:
+                    nearest_f[i] = d
         weakest_hp = _BIG
         max_f_att = 0
         for k in range(UNITS):
-            if k >= SIDE and alive[b, k] and hp[b, k] < weakest_hp:
-                weakest_hp = hp[b, k]
+            if k >= SIDE and al[k] and h[k] < weakest_hp:
+                weakest_hp = h[k]
             if f_att[k] > max_f_att:
                 max_f_att = f_att[k]
-        # features 0-11: the target alone
-        for k in range(UNITS):
-            on = alive[b, k] and running
+        for k in range(UNITS):  # features 0-11: the target alone
+            if not al[k]:
+                continue
             enemy = k >= SIDE
-            h = hp[b, k]
-            Z[k, 0] = 1.0 if on and enemy else 0.0
-            Z[k, 1] = 1.0 if on and not enemy else 0.0
-            Z[k, 2] = h / MAX_HP if on else 0.0
-            Z[k, 3] = math.ceil(h / 5.5) / 11 if on else 0.0
-            Z[k, 4] = 1.0 if on and h <= 7 else 0.0
-            Z[k, 5] = 1.0 if on and mode[b, k] == SWING else 0.0
-            Z[k, 6] = 1.0 if on and mode[b, k] == IDLE and not live_t[k] else 0.0
-            Z[k, 7] = 1.0 if on and enemy and h == weakest_hp else 0.0
-            Z[k, 8] = e_att[k] / 5 if on else 0.0
-            Z[k, 9] = e_near[k] / 5 if on else 0.0
-            Z[k, 10] = 1.0 if on and f_att[k] == max_f_att and f_att[k] > 0 else 0.0
-            Z[k, 11] = 1.0 if on and enemy and live_t[k] and target[b, k] < SIDE else 0.0
-        # features 12-26: the pair (u, k)
-        for u in range(SIDE):
-            own = hp[b, u] / MAX_HP
+            hk = h[k]
+            Z[k, 0] = 1.0 if enemy else 0.0
+            Z[k, 1] = 0.0 if enemy else 1.0
+            Z[k, 2] = hk / MAX_HP
+            Z[k, 3] = math.ceil(hk / 5.5) / 11
+            Z[k, 4] = 1.0 if hk <= 7 else 0.0
+            Z[k, 5] = 1.0 if mode[b, k] == SWING else 0.0
+            Z[k, 6] = 1.0 if mode[b, k] == IDLE and not live_t[k] else 0.0
+            Z[k, 7] = 1.0 if enemy and hk == weakest_hp else 0.0
+            Z[k, 8] = e_att[k] / 5
+            Z[k, 9] = e_near[k] / 5
+            Z[k, 10] = 1.0 if f_att[k] == max_f_att and f_att[k] > 0 else 0.0
+            Z[k, 11] = 1.0 if enemy and live_t[k] and tg[k] < SIDE else 0.0
+        for u in range(SIDE):  # features 12-26: the pair (u, k)
+            r = row0 + u * UNITS
+            if not al[u]:
+                for k in range(UNITS):
+                    M[r + k] = False
+                    for f in range(N_FEATURES):
+                        X[r + k, f] = 0.0
+                continue
+            own = h[u] / MAX_HP
             nearest_e = _BIG
             weakest4 = _BIG
             for e in range(SIDE):
-                de[e] = dist[u, SIDE + e] if alive[b, SIDE + e] else _BIG
+                de[e] = dist[u, SIDE + e] if al[SIDE + e] else _BIG
                 if de[e] < nearest_e:
                     nearest_e = de[e]
-                if de[e] <= 4 and hp[b, SIDE + e] < weakest4:
-                    weakest4 = hp[b, SIDE + e]
+                if de[e] <= 4 and h[SIDE + e] < weakest4:
+                    weakest4 = h[SIDE + e]
+            mine_t = tg[u] if live_t[u] else -1
             for k in range(UNITS):
-                legal = running and alive[b, u] and alive[b, k] and k != u
-                mask[b, u, k] = legal
-                if not legal:
+                row = r + k
+                if not al[k] or k == u:
+                    M[row] = False
                     for f in range(N_FEATURES):
-                        out[b, u, k, f] = 0.0
+                        X[row, f] = 0.0
                     continue
+                M[row] = True
                 for f in range(12):
-                    out[b, u, k, f] = Z[k, f]
+                    X[row, f] = Z[k, f]
                 enemy = k >= SIDE
                 d = dist[u, k]
-                mine = live_t[u] and target[b, u] == k
-                out[b, u, k, 12] = own if enemy else 0.0
-                out[b, u, k, 13] = min(d / diag, 1.0)
-                out[b, u, k, 14] = 1.0 if d <= 1 else 0.0
-                out[b, u, k, 15] = 1.0 if 2 <= d <= 4 else 0.0
-                out[b, u, k, 16] = 1.0 if 5 <= d <= 8 else 0.0
-                out[b, u, k, 17] = 1.0 if d > 8 else 0.0
-                out[b, u, k, 18] = 1.0 if mine else 0.0
-                out[b, u, k, 19] = 1.0 if live_t[k] and target[b, k] == u else 0.0
-                out[b, u, k, 20] = 1.0 if enemy and de[k - SIDE] == nearest_e else 0.0
-                out[b, u, k, 21] = (f_att[k] - (1 if mine else 0)) / 4
-                u_near = 1 if alive[b, u] and alive[b, k] and d <= 2 else 0
-                out[b, u, k, 22] = (f_near[k] - u_near) / 4
-                out[b, u, k, 23] = 1.0 if d <= nearest_f[k] else 0.0
-                out[b, u, k, 24] = 1.0 if hp[b, k] < hp[b, u] else 0.0
-                out[b, u, k, 25] = (1.0 if enemy and de[k - SIDE] <= 4 and hp[b, k] == weakest4
-                                    else 0.0)
-                out[b, u, k, 26] = out[b, u, k, 14] * (1 - Z[k, 2])  # Z[k, 2] = hp(k) / 60
+                mine = mine_t == k
+                X[row, 12] = own if enemy else 0.0
+                X[row, 13] = min(d / diag, 1.0)
+                inr = 1.0 if d <= 1 else 0.0
+                X[row, 14] = inr
+                X[row, 15] = 1.0 if 2 <= d <= 4 else 0.0
+                X[row, 16] = 1.0 if 5 <= d <= 8 else 0.0
+                X[row, 17] = 1.0 if d > 8 else 0.0
+                X[row, 18] = 1.0 if mine else 0.0
+                X[row, 19] = 1.0 if live_t[k] and tg[k] == u else 0.0
+                X[row, 20] = 1.0 if enemy and de[k - SIDE] == nearest_e else 0.0
+                X[row, 21] = (f_att[k] - (1 if mine else 0)) / 4
+                X[row, 22] = (f_near[k] - (1 if d <= 2 else 0)) / 4
+                X[row, 23] = 1.0 if d <= nearest_f[k] else 0.0
+                X[row, 24] = 1.0 if h[k] < h[u] else 0.0
+                X[row, 25] = (1.0 if enemy and de[k - SIDE] <= 4 and h[k] == weakest4 else 0.0)
+                X[row, 26] = inr * (1 - Z[k, 2])  # Z[k, 2] = hp(k) / 60
