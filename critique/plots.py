@@ -17,9 +17,10 @@ import pandas as pd
 from critique.atomic import atomic_write
 
 __all__ = ["FIGURES", "OPTION_COLOURS", "SYSTEM_COLOURS", "UTILITY_COLOURS", "SavedPaths",
-           "plot_estimators", "plot_lambda_choice", "plot_learning_curves", "plot_levels",
-           "plot_option_differences", "plot_reaction_effect", "plot_reaction_grid",
-           "plot_stability", "save_figure"]
+           "plot_estimators", "plot_forest", "plot_lambda_choice", "plot_learning_curves",
+           "plot_levels", "plot_mass_curves", "plot_option_differences", "plot_reaction_effect",
+           "plot_reaction_grid", "plot_reference_scores", "plot_score_grid", "plot_set_sizes",
+           "plot_stability", "plot_tolerance_sweep", "save_figure"]
 
 SYSTEM_COLOURS = {"supervised": "tab:orange", "combined": "tab:blue",
                   "combined, stable": "tab:green"}
@@ -269,3 +270,172 @@ def plot_option_differences(comparison: pd.DataFrame, axes) -> None:
         ax.set(xlabel="practice episodes |T|", title=map,
                ylabel="cell minus the paper's system\n(mean over the cells, 95% CI)")
         ax.legend(frameon=False, fontsize=8)
+
+
+def plot_reference_scores(reference: pd.DataFrame, paper_random: dict[str, float] | None = None,
+                          ax: plt.Axes | None = None) -> plt.Axes:
+    """The reference policies' mean scores as bars with their 95% intervals, a bar per
+    map, and the paper's random policy per map as a dotted line.
+
+    Args:
+        reference: ``critique.studies.reference_table(...)`` (columns map, policy, mean,
+            ci_low, ci_high).
+        paper_random: the paper's score of the random policy per map (``|T| = 0`` of its
+            pure RL rows, ``critique.paper.table1()``).
+        ax: where to draw.
+    """
+    ax = ax or plt.subplots(figsize=(7, 3.5))[1]
+    policies = list(dict.fromkeys(reference["policy"]))
+    maps = list(dict.fromkeys(reference["map"]))
+    width = 0.8 / len(maps)
+    for j, name in enumerate(maps):
+        sel = reference[reference["map"] == name].set_index("policy").loc[policies]
+        x = np.arange(len(policies)) + width * j
+        ax.bar(x, sel["mean"], width, label=name, color=f"C{j}",
+               yerr=[sel["mean"] - sel["ci_low"], sel["ci_high"] - sel["mean"]], capsize=3)
+        if paper_random is not None and name in paper_random:
+            ax.axhline(paper_random[name], color=f"C{j}", ls=":", lw=1)
+    ax.set_xticks(np.arange(len(policies)) + width * (len(maps) - 1) / 2, policies)
+    ax.axhline(0, color="grey", lw=0.5)
+    ax.set(ylabel="mean score (95% CI)", title="reference policies"
+           + (" (dotted: the paper's random policy)" if paper_random is not None else ""))
+    ax.legend()
+    return ax
+
+
+def plot_set_sizes(checks, tolerance: float, ax: plt.Axes | None = None) -> plt.Axes:
+    """The distribution of ``|O(s)|`` (1 and more) over the decisions of each
+    ``critique.expert.PremiseCheck``, a bar per map, on a log scale."""
+    ax = ax or plt.subplots(figsize=(6, 3))[1]
+    width = 0.8 / max(len(checks), 1)
+    for j, c in enumerate(checks):
+        share = c.sizes[1:] / c.sizes.sum()
+        ax.bar(np.arange(1, len(share) + 1) + width * (j - (len(checks) - 1) / 2), share, width,
+               label=c.map)
+    ax.set(xlabel="|O(s)|", ylabel="share of decisions", yscale="log",
+           title=f"|O(s)| at tolerance {tolerance}")
+    ax.legend()
+    return ax
+
+
+def plot_tolerance_sweep(sweep: pd.DataFrame, tolerance: float, axes,
+                         gap_limit: float = -10.0) -> None:
+    """The oracle's tolerance trade-off, a line per map: the premise gap (uniform within
+    ``O(s)`` minus greedy, 95% CI) with ``gap_limit`` dotted (left), and the share of
+    decisions with ``|O(s)| >= 2`` (right); the chosen ``tolerance`` is a vertical line.
+
+    Args:
+        sweep: ``critique.expert.tolerance_sweep(...)``.
+        tolerance: the tolerance the users use.
+        gap_limit: the premise's limit on the gap.
+        axes: two axes.
+    """
+    for name, part in sweep.groupby("map"):
+        axes[0].errorbar(part["tolerance"], part["gap"], yerr=[part["gap"] - part["gap_low"],
+                         part["gap_high"] - part["gap"]], marker="o", capsize=3, label=name)
+        axes[1].plot(part["tolerance"], part["share_ties"], marker="o", label=name)
+    axes[0].axhline(gap_limit, color="grey", ls=":", lw=1)
+    axes[0].set(xlabel="tolerance (logits)", ylabel="uniform within O(s) - greedy (95% CI)")
+    axes[1].set(xlabel="tolerance (logits)", ylabel="share of decisions with |O(s)| >= 2")
+    for ax in axes:
+        ax.axvline(tolerance, color="k", lw=0.8)
+        ax.legend()
+
+
+def plot_forest(summary: pd.DataFrame, label: str, ax: plt.Axes | None = None,
+                group: str | None = None, order: list | None = None,
+                xlabel: str = "mean (95% CI)") -> plt.Axes:
+    """Means with their intervals as a forest plot: a row per level of ``label`` (in
+    ``order``, default sorted), one series per level of ``group`` (offset a little),
+    and a vertical line at 0.
+
+    Args:
+        summary: a frame with the columns ``label``, ``mean``, ``ci_low``, ``ci_high``
+            (and ``group``), such as ``critique.stats.group_means(...)``.
+        label: the column whose levels are the rows.
+        ax: where to draw.
+        group: a column whose levels are drawn as separate series.
+        order: the rows, top to bottom reversed (the first at y = 0).
+        xlabel: the x axis's label.
+
+    Raises:
+        ValueError: if a column is missing.
+    """
+    missing = [c for c in (label, group, "mean", "ci_low", "ci_high")
+               if c is not None and c not in summary.columns]
+    if missing:
+        raise ValueError(f"summary: no column(s) {missing}")
+    ax = ax or plt.subplots(figsize=(7, 2.8))[1]
+    rows = list(order) if order is not None else sorted(summary[label].unique())
+    series = [(None, summary)] if group is None else list(summary.groupby(group))
+    for k, (key, g) in enumerate(series):
+        g = g.set_index(label).reindex([r for r in rows if r in set(g[label])])
+        y = np.array([rows.index(r) for r in g.index]) + 0.15 * k
+        ax.errorbar(g["mean"], y, xerr=[g["mean"] - g["ci_low"], g["ci_high"] - g["mean"]],
+                    fmt="o", capsize=3, label=None if group is None else f"{group} {key}")
+    ax.set_yticks(np.arange(len(rows)), rows)
+    ax.axvline(0, color="grey", lw=0.5)
+    ax.set(xlabel=xlabel)
+    if group is not None:
+        ax.legend(fontsize=8)
+    return ax
+
+
+def plot_score_grid(summary: pd.DataFrame, panel: str, rows: str, columns: str,
+                    fig: plt.Figure | None = None, value_label: str = "mean") -> plt.Figure:
+    """Heat maps of ``summary["mean"]`` over ``rows`` x ``columns``, one per level of
+    ``panel``, on one colour scale; each cell shows its mean and the half-width of its
+    95% interval.
+
+    Args:
+        summary: ``critique.stats.group_means(...)`` over ``[panel, rows, columns]``.
+        panel, rows, columns: its columns.
+        fig: where to draw (a new figure by default).
+        value_label: the colour bar's label.
+
+    Raises:
+        ValueError: if ``summary`` has no rows.
+    """
+    summary = summary.assign(half_width=(summary["ci_high"] - summary["ci_low"]) / 2)
+    panels = list(summary.groupby(panel))
+    if not panels:
+        raise ValueError("summary: no rows to draw")
+    fig = fig or plt.figure(figsize=(4.3 * len(panels), 3.5))
+    axes = fig.subplots(1, len(panels), squeeze=False)[0]
+    lo, hi = summary["mean"].min(), summary["mean"].max()
+    for ax, (key, g) in zip(axes, panels, strict=True):
+        means = g.pivot(index=rows, columns=columns, values="mean")
+        widths = g.pivot(index=rows, columns=columns, values="half_width").to_numpy()
+        im = ax.imshow(means.to_numpy(), origin="lower", cmap="viridis", vmin=lo, vmax=hi)
+        ax.set_xticks(range(means.shape[1]), list(means.columns))
+        ax.set_yticks(range(means.shape[0]), list(means.index))
+        for (i, j), v in np.ndenumerate(means.to_numpy()):
+            light = im.norm(v) > 0.6  # dark text on the light end of the colour map
+            ax.text(j, i, f"{v:.0f}\n±{widths[i, j]:.0f}", ha="center", va="center",
+                    color="k" if light else "w", fontsize=7)
+        ax.set(xlabel=columns, ylabel=rows, title=f"{panel} {key}")
+    fig.colorbar(axes[-1].get_images()[0], ax=axes.tolist(), label=value_label)
+    return fig
+
+
+def plot_mass_curves(summary: pd.DataFrame, axes) -> None:
+    """The naive-against-expected-ALL study on synthetic problems: the held-out mass
+    on ``O(s)`` (mean with 95% interval, a line per method) against ``p_single`` without
+    noise (left) and against the noise at the largest ``p_single`` (right).
+
+    Args:
+        summary: ``critique.stats.group_means(naive_vs_expected_all(...), ["p_single",
+            "noise", "method"], "mass")``.
+        axes: two axes.
+    """
+    last = summary["p_single"].max()
+    for method, g in summary.groupby("method"):
+        for ax, part, x in ((axes[0], g[g["noise"] == 0.0], "p_single"),
+                            (axes[1], g[g["p_single"] == last], "noise")):
+            ax.errorbar(part[x], part["mean"], [part["mean"] - part["ci_low"],
+                        part["ci_high"] - part["mean"]], label=method, capsize=3, marker="o")
+    axes[0].set(xlabel="p_single (share of users marking one good action)",
+                ylabel="held-out pi(O(s)) (95% CI)", title="no noise: fewer good labels")
+    axes[1].set(xlabel="label noise", ylabel="held-out pi(O(s)) (95% CI)",
+                title=f"p_single = {last}: noise")
+    axes[0].legend(fontsize=8)

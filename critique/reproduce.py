@@ -15,13 +15,17 @@ their own folder as the working directory), so the committed notebooks hold no
 path of the machine that ran them.
 
 Parameters are injected as papermill does: a new cell, tagged
-``injected-parameters``, right after the cell tagged ``parameters``.
+``injected-parameters``, right after the cell tagged ``parameters``. ``--workers`` and
+``--scheduler`` set ``WORKERS`` and ``SCHEDULER`` in the notebooks whose parameters
+cell has them (those that run their studies on ``critique.runner.make_executor``);
+the tables do not depend on either.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 import time
 from pathlib import Path
@@ -53,6 +57,18 @@ def inject_parameters(nb, parameters: dict) -> None:
     cell = nbformat.v4.new_code_cell(source, metadata={"tags": ["injected-parameters"]})
     nb.cells = [c for c in nb.cells if "injected-parameters" not in c.metadata.get("tags", [])]
     nb.cells.insert(tagged[0] + 1, cell)
+
+
+def parameter_names(nb) -> set[str]:
+    """The names the cell tagged ``parameters`` assigns (``NAME = ...`` lines)."""
+    return {m.group(1) for c in nb.cells if "parameters" in c.metadata.get("tags", [])
+            for m in re.finditer(r"^([A-Z_][A-Z0-9_]*)\s*=", c.source, re.MULTILINE)}
+
+
+def _parameter_names_of(path: Path) -> set[str]:
+    import nbformat
+
+    return parameter_names(nbformat.read(path, as_version=4))
 
 
 def execute_notebook(path: Path, out: Path, parameters: dict, timeout: int = CELL_TIMEOUT
@@ -105,7 +121,17 @@ def main(argv: list[str] | None = None) -> int:
                         help="run only these notebooks (names without .ipynb, e.g. "
                              "08_robustness); by default every notebook but "
                              + ", ".join(SEPARATE))
+    parser.add_argument("--workers", type=int, metavar="N",
+                        help="WORKERS, the local worker processes of the notebooks that have "
+                             "it (their default: 2)")
+    parser.add_argument("--scheduler", metavar="ADDRESS",
+                        help="SCHEDULER, a dask scheduler (tcp://host:8786) for the notebooks "
+                             "that have it")
     args = parser.parse_args(argv)
+    if args.workers is not None and args.workers < 1:
+        parser.error(f"--workers must be >= 1; got {args.workers}")
+    optional = {k: v for k, v in (("WORKERS", args.workers), ("SCHEDULER", args.scheduler))
+                if v is not None}
     found = sorted((ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
     if args.only:
         unknown = sorted(set(args.only) - {p.stem for p in found})
@@ -122,8 +148,11 @@ def main(argv: list[str] | None = None) -> int:
     total = 0.0
     for path in notebooks:
         print(f"executing {path.relative_to(ROOT)} ...", flush=True)
+        names = _parameter_names_of(path) if optional else set()
         seconds = execute_notebook(path, path, {"QUICK": args.quick, "SEED": args.seed,
-                                                "OUT_DIR": out_dir_for(path, ROOT)})
+                                                "OUT_DIR": out_dir_for(path, ROOT),
+                                                **{k: v for k, v in optional.items()
+                                                   if k in names}})
         total += seconds
         print(f"  done in {seconds:.1f} s", flush=True)
     print(f"make reproduce: executed {len(notebooks)} notebook(s) in {total:.1f} s")

@@ -41,7 +41,7 @@ import pandas as pd
 import scipy.stats
 
 __all__ = ["Interval", "bootstrap_ci", "bootstrap_interval", "group_means",
-           "paired_differences", "proportion_ci", "summarize"]
+           "paired_differences", "paired_means", "proportion_ci", "summarize"]
 
 N_BOOT = 9999
 """Bootstrap resamples per interval (scipy's default)."""
@@ -200,6 +200,20 @@ def paired_differences(frame: pd.DataFrame, pairs: list[str], column: str, value
         raise ValueError(f"paired_differences: some pair of {pairs} lacks a {column}")
     return (wide.sub(wide[baseline], axis=0).drop(columns=baseline)
             .stack().rename(value).reset_index())
+
+
+def paired_means(frame: pd.DataFrame, pairs: list[str], column: str, value: str,
+                 baseline: Any, by: list[str], seed: int = 0) -> pd.DataFrame:
+    """:func:`group_means` of :func:`paired_differences`: the mean of each level of
+    ``column`` minus ``baseline`` within the rows that share ``pairs``, with its
+    bootstrap 95% CI, per group of ``by`` (which names ``column`` to keep the levels
+    apart).
+
+    Raises:
+        ValueError: as :func:`paired_differences` and :func:`group_means`.
+    """
+    return group_means(paired_differences(frame, pairs, column, value, baseline), by, value,
+                       seed)
 
 
 def summarize(scores: np.ndarray) -> tuple[float, float, float]:

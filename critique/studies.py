@@ -19,7 +19,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import pandas as pd
 
-from critique.battle import evaluate_policies
+from critique.battle import evaluate_policies, reference_scores
 from critique.critics import SimulatedUser
 from critique.data import CritiqueSet
 from critique.findings import contradicting
@@ -28,14 +28,39 @@ from critique.objectives import effective_sample_size
 from critique.optimize import CRITIQUE_LOSSES, fit_critiques
 from critique.policy import probs
 from critique.runner import Task, run_tasks, stream, task_rng
+from critique.stats import summarize
 from critique.teach import TeachingSession, TeachSettings
 from critique.usermodel import PAPER_USER_MODEL, UserModel
 
 __all__ = ["any_label_problem", "collect_critiques", "lambda_stability_summary",
            "loss_comparison", "loss_task", "mass_on_good", "naive_vs_expected_all",
-           "score_user_models", "stability_study", "stability_task", "user_model_task"]
+           "reference_table", "score_user_models", "stability_study", "stability_task",
+           "user_model_task"]
 
 L2 = 1e-2
+
+
+def reference_table(maps: Sequence[str] = ("map1", "map2"), episodes: int = 200, seed: int = 0
+                    ) -> pd.DataFrame:
+    """The reference policies (``critique.battle.reference_scores``) on each map.
+
+    Map ``i`` plays its ``episodes`` battles from ``default_rng([seed, i])``, the same
+    battles for every policy.
+
+    Returns:
+        One row per map and policy: ``mean`` score with its normal 95% interval
+        (``ci_low``, ``ci_high``; ``critique.stats.summarize``), the share of ``wins``
+        and ``timeouts``, the mean ``steps`` (decisions per battle) and ``return``.
+    """
+    rows = []
+    for i, name in enumerate(maps):
+        for policy, res in reference_scores(name, episodes, np.random.default_rng([seed, i])
+                                            ).items():
+            mean, low, high = summarize(res.scores)
+            rows.append({"map": name, "policy": policy, "mean": mean, "ci_low": low,
+                         "ci_high": high, "wins": res.wins.mean(), "timeouts": res.timeouts.mean(),
+                         "steps": res.lengths.mean(), "return": res.returns.mean()})
+    return pd.DataFrame(rows)
 
 
 def any_label_problem(rng: np.random.Generator, states: int, actions: int = 10,

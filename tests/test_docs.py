@@ -245,3 +245,28 @@ def test_make_reproduce_leaves_the_separate_notebooks_to_only(tmp_path, monkeypa
     with pytest.raises(SystemExit):
         reproduce.main(["--only", "09_nothing"])
     assert "no notebook 09_nothing" in capsys.readouterr().err
+
+
+def test_make_reproduce_passes_workers_and_scheduler_to_the_notebooks_that_have_them(
+        tmp_path, monkeypatch, capsys):
+    import nbformat
+
+    import critique.reproduce as reproduce
+
+    (tmp_path / "notebooks").mkdir()
+    for name, source in (("01_a", "QUICK = False\nWORKERS = 2\nSCHEDULER = None"),
+                         ("02_b", "QUICK = False")):
+        cell = nbformat.v4.new_code_cell(source, metadata={"tags": ["parameters"]})
+        nbformat.write(nbformat.v4.new_notebook(cells=[cell]),
+                       tmp_path / "notebooks" / f"{name}.ipynb")
+    calls = {}
+    monkeypatch.setattr(reproduce, "ROOT", tmp_path)
+    monkeypatch.setattr(reproduce, "execute_notebook",
+                        lambda path, out, parameters: calls.update({path.stem: parameters}) or 0.0)
+    assert reproduce.main(["--quick", "--workers", "3", "--scheduler", "tcp://h:8786"]) == 0
+    assert calls["01_a"] == {"QUICK": True, "SEED": 0, "OUT_DIR": "..", "WORKERS": 3,
+                             "SCHEDULER": "tcp://h:8786"}
+    assert calls["02_b"] == {"QUICK": True, "SEED": 0, "OUT_DIR": ".."}
+    with pytest.raises(SystemExit):
+        reproduce.main(["--workers", "0"])
+    assert "--workers must be >= 1; got 0" in capsys.readouterr().err

@@ -109,3 +109,61 @@ def test_the_stability_plots_draw_every_user_and_every_compared_stage():
     assert len(ax.collections[0].get_offsets()) == 3  # the stage without critiques is out
     plt.close("all")
 
+
+
+def test_the_forest_plot_puts_each_level_on_its_row_and_offsets_each_group():
+    import numpy as np
+    import pandas as pd
+
+    from critique.plots import plot_forest
+
+    summary = pd.DataFrame({"method": ["b", "a", "b", "a"], "noise": [0.0, 0.0, 0.2, 0.2],
+                            "mean": [1.0, 2.0, 3.0, 4.0], "ci_low": [0.0, 1.0, 2.0, 3.0],
+                            "ci_high": [2.0, 3.0, 4.0, 5.0]})
+    ax = plot_forest(summary, "method", group="noise", order=["a", "b"])
+    points = [line for line in ax.get_lines() if line.get_marker() == "o"]
+    assert [list(p.get_xdata()) for p in points] == [[2.0, 1.0], [4.0, 3.0]]
+    np.testing.assert_allclose([list(p.get_ydata()) for p in points], [[0, 1], [0.15, 1.15]])
+    assert [t.get_text() for t in ax.get_yticklabels()] == ["a", "b"]
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["noise 0.0", "noise 0.2"]
+    with pytest.raises(ValueError, match=r"no column\(s\) \['ci_high'\]"):
+        plot_forest(summary.drop(columns="ci_high"), "method")
+    plt.close("all")
+
+
+def test_the_score_grid_draws_a_heat_map_per_panel_on_one_scale():
+    import pandas as pd
+
+    from critique.plots import plot_score_grid
+
+    summary = pd.DataFrame([{"true": t, "p": p, "m": m, "mean": 10.0 * t + p + m,
+                             "ci_low": 0.0, "ci_high": 4.0}
+                            for t in (0, 1) for p in (0.0, 0.1) for m in (0.0, 0.1, 0.2)])
+    fig = plot_score_grid(summary, "true", "p", "m")
+    panels = [ax for ax in fig.axes if ax.get_images()]
+    assert [ax.get_title() for ax in panels] == ["true 0", "true 1"]
+    assert [ax.get_images()[0].get_array().shape for ax in panels] == [(2, 3), (2, 3)]
+    assert {ax.get_images()[0].get_clim() for ax in panels} == {(0.0, summary["mean"].max())}
+    assert panels[0].texts[0].get_text() == "0\n±2"  # the mean and the half-width
+    plt.close("all")
+
+
+def test_the_premise_plots_draw_a_series_per_map():
+    import numpy as np
+    import pandas as pd
+
+    from critique.expert import PremiseCheck
+    from critique.plots import plot_set_sizes, plot_tolerance_sweep
+
+    sizes = np.array([0, 80, 15, 5, 0, 0, 0, 0, 0, 0, 0])
+    checks = [PremiseCheck(m, 200, (1.0, 0.0, 2.0), (0.5, -0.5, 1.5), (-0.5, -1.0, 0.0), sizes)
+              for m in ("map1", "map2")]
+    ax = plot_set_sizes(checks, 0.05)
+    assert len(ax.patches) == 20 and ax.patches[0].get_height() == 0.8
+    sweep = pd.DataFrame([{"map": m, "tolerance": t, "gap": -t, "gap_low": -t - 1,
+                           "gap_high": -t + 1, "share_ties": t} for m in ("map1", "map2")
+                          for t in (0.0, 0.1)])
+    _, axes = plt.subplots(1, 2)
+    plot_tolerance_sweep(sweep, 0.05, axes)
+    assert len(axes[1].get_lines()) == 3  # two maps and the chosen tolerance
+    plt.close("all")

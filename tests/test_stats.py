@@ -135,3 +135,17 @@ def test_summarize_is_the_mean_and_normal_interval():
     assert mean == 3.0 and (low, high) == (3.0 - half, 3.0 + half)
     assert summarize([4.0])[0] == 4.0 and np.isnan(summarize([4.0])[1:]).all()
     assert all(type(v) is float for v in (mean, low, high, *summarize([4.0])))
+
+
+def test_paired_means_are_the_group_means_of_the_paired_differences():
+    from critique.stats import group_means, paired_differences, paired_means
+
+    frame = pd.DataFrame({"repeat": [0, 0, 1, 1, 2, 2], "method": ["a", "b"] * 3,
+                          "score": [1.0, 3.0, 2.0, 5.0, 0.0, 1.0]})
+    got = paired_means(frame, ["repeat"], "method", "score", "a", ["method"], seed=3)
+    want = group_means(paired_differences(frame, ["repeat"], "method", "score", "a"),
+                       ["method"], "score", 3)
+    pd.testing.assert_frame_equal(got, want)
+    assert got["mean"].tolist() == [2.0]
+    with pytest.raises(ValueError, match="baseline 'c' is not a level"):
+        paired_means(frame, ["repeat"], "method", "score", "c", ["method"])

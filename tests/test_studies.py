@@ -92,3 +92,18 @@ def test_the_lambda_stability_summary_reads_the_history():
     assert c.loc["all", "lambda if contradicting"] == 0.8
     assert c.loc["all", "share if lambda > 0.55"] == 0.5  # A's 0.8 rose, B's 0.6 did not
     assert c.loc["all", "share if lambda <= 0.55"] == 0.0
+
+
+def test_the_reference_table_summarises_every_policy_on_every_map():
+    import critique.battle as cb
+    from critique.stats import summarize
+    from critique.studies import reference_table
+
+    table = reference_table(("map1", "map2"), 4, seed=5)
+    assert list(table.columns) == ["map", "policy", "mean", "ci_low", "ci_high", "wins",
+                                   "timeouts", "steps", "return"]
+    assert table.groupby("map").size().to_dict() == {"map1": 5, "map2": 5}
+    again = cb.reference_scores("map2", 4, np.random.default_rng([5, 1]))["focus_fire"]
+    row = table[(table["map"] == "map2") & (table["policy"] == "focus_fire")].iloc[0]
+    assert (row["mean"], row["ci_low"], row["ci_high"]) == summarize(again.scores)
+    assert row["wins"] == again.wins.mean()
