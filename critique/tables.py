@@ -1,7 +1,11 @@
 """Writing result tables with their provenance.
 
 Every table is a CSV written atomically, with ``<name>.provenance.json`` beside
-it: the settings, the seed, the package versions and the git commit.
+it: the settings, the seed, the package versions, the git commit and the machine.
+The same seed gives byte-identical tables on any number of workers of one machine;
+another CPU may round the compiled and vectorised arithmetic (numba's code, numpy's
+SIMD kernels, OpenBLAS's kernels) differently, and a battle's critiques and fits then
+drift apart, so the machine is recorded (:func:`machine`).
 """
 
 from __future__ import annotations
@@ -19,7 +23,7 @@ import pandas as pd
 import critique
 from critique.atomic import write_text
 
-__all__ = ["provenance", "versions", "write_table"]
+__all__ = ["machine", "provenance", "versions", "write_table"]
 
 _PACKAGES = ("numpy", "scipy", "pandas", "cvxpy", "gymnasium", "matplotlib", "dask", "numba")
 
@@ -45,6 +49,36 @@ def _git_commit(root: Path = _REPOSITORY) -> str | None:
         return None
 
 
+def machine() -> dict[str, Any]:
+    """What this machine's floating-point results depend on: the CPU model, the CPU that
+    numba compiles for, numpy's SIMD extensions found at run time, and OpenBLAS's kernels."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as fh:
+            cpu = next((line.split(":", 1)[1].strip() for line in fh
+                        if line.startswith("model name")), cpu)
+    except OSError:
+        pass
+    out: dict[str, Any] = {"cpu": cpu}
+    try:
+        import llvmlite.binding as llvm
+
+        out["numba_target"] = llvm.get_host_cpu_name()
+    except ImportError:  # pragma: no cover - numba is a dependency
+        out["numba_target"] = None
+    try:
+        from numpy._core._multiarray_umath import __cpu_features__  # type: ignore[import-not-found]
+
+        out["numpy_simd"] = sorted(k for k, on in __cpu_features__.items() if on)
+    except ImportError:  # pragma: no cover - numpy moved its private module
+        out["numpy_simd"] = None
+    from threadpoolctl import threadpool_info
+
+    out["blas"] = sorted({f"{i.get('internal_api')} {i.get('architecture')}"
+                          for i in threadpool_info() if i.get("user_api") == "blas"})
+    return out
+
+
 def versions() -> dict[str, str | None]:
     """The versions of critique, Python and the libraries a result depends on."""
     found: dict[str, str | None] = {"critique": critique.__version__,
@@ -58,11 +92,11 @@ def versions() -> dict[str, str | None]:
 
 
 def provenance(settings: Any, seed: int, **extra: Any) -> dict[str, Any]:
-    """The provenance record of a result: settings, seed, versions, git commit."""
+    """The provenance record of a result: settings, seed, versions, git commit, machine."""
     if is_dataclass(settings) and not isinstance(settings, type):  # an instance
         settings = asdict(settings)
-    return {"settings": settings,
-            "seed": seed, "versions": versions(), "git_commit": _git_commit(), **extra}
+    return {"settings": settings, "seed": seed, "versions": versions(),
+            "git_commit": _git_commit(), "machine": machine(), **extra}
 
 
 def write_table(frame: pd.DataFrame, path: str | Path, prov: dict[str, Any],

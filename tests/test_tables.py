@@ -60,3 +60,16 @@ def test_provenance_records_settings_seed_versions_and_commit():
     assert prov["settings"] == {"stages": 3} and prov["seed"] == 7
     assert prov["command"] == "table1" and prov["versions"]["numpy"] == np.__version__
     assert "git_commit" in prov
+
+
+def test_provenance_records_the_machine_that_rounds_the_numbers():
+    import platform
+
+    prov = provenance({}, 0)
+    m = prov["machine"]
+    assert set(m) == {"cpu", "numba_target", "numpy_simd", "blas"}
+    assert isinstance(m["cpu"], str) and m["cpu"]
+    assert isinstance(m["numba_target"], str) and m["numba_target"]
+    if platform.machine() == "x86_64":  # numpy's baseline there includes SSE2
+        assert "SSE2" in m["numpy_simd"]
+    assert m["blas"] and all(isinstance(b, str) for b in m["blas"])  # numpy's BLAS is loaded
