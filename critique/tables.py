@@ -2,10 +2,10 @@
 
 Every table is a CSV written atomically, with ``<name>.provenance.json`` beside
 it: the settings, the seed, the package versions, the git commit and the machine.
-The same seed gives byte-identical tables on any number of workers of one machine;
-another CPU may round the compiled and vectorised arithmetic (numba's code, numpy's
-SIMD kernels, OpenBLAS's kernels) differently, and a battle's critiques and fits then
-drift apart, so the machine is recorded (:func:`machine`).
+The same seed gives byte-identical tables on any number of workers of one machine.
+Another CPU may round differently (OpenBLAS chooses its kernels by CPU, and that
+choice moves the fits, so the critiques and battles built on them drift apart), so
+the machine is recorded (:func:`machine`).
 """
 
 from __future__ import annotations

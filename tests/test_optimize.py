@@ -9,6 +9,17 @@ from tests.helpers import consistent_critiques, random_critiques, random_traject
 L2 = 0.05
 
 
+def _stationary(res, C, model) -> bool:
+    """L-BFGS-B's own convergence flag, or a gradient at rounding level. At ``ftol=1e-14``
+    its line search can end "ABNORMAL" at the optimum, when rounding noise exceeds the
+    decrease it looks for: seed 0 of the last test does so on an AMD EPYC with OpenBLAS's
+    Haswell kernels, with the largest gradient component at 2.1e-8 and a loss below
+    CCP's, while other machines report convergence."""
+    if res.converged:
+        return True
+    return float(np.abs(expected_all_loss(res.theta, C, model, l2=L2)[1]).max()) <= 1e-6
+
+
 def _agree(fit_loss: float, ccp_loss: float) -> None:
     assert abs(fit_loss - ccp_loss) <= 1e-4 * abs(ccp_loss), (fit_loss, ccp_loss)
     # "fit never worse", up to the accuracy of the conic solver inside CCP
@@ -26,7 +37,7 @@ def test_fit_and_ccp_agree_on_convex_instances(seed):
     model = UserModel(0.0, 0.0, 0.0)
     a = fit(0.0, None, C, model, l2=L2, ftol=1e-14, gtol=1e-9)
     b = fit_ccp(C, model, l2=L2, tol=1e-12, max_iter=2000)
-    assert a.converged and b.converged
+    assert _stationary(a, C, model) and b.converged
     np.testing.assert_allclose(-a.value, expected_all_loss(a.theta, C, model, l2=L2)[0])
     _agree(-a.value, b.value)
 
@@ -43,7 +54,7 @@ def test_fit_and_ccp_agree_on_consistent_random_critiques(seed):
     model = [UserModel(), UserModel(0.1, 0.2, 0.3)][seed % 2]
     a = fit(0.0, None, C, model, l2=L2, ftol=1e-14, gtol=1e-9)
     b = fit_ccp(C, model, l2=L2, tol=1e-12, max_iter=2000)
-    assert a.converged and b.converged
+    assert _stationary(a, C, model) and b.converged
     _agree(-a.value, b.value)
 
 
@@ -58,7 +69,7 @@ def test_fit_and_ccp_share_their_optima(seed):
     model = [UserModel(), UserModel(0.1, 0.2, 0.3)][seed % 2]
     a = fit(0.0, None, C, model, l2=L2, ftol=1e-14, gtol=1e-9)
     b = fit_ccp(C, model, l2=L2, tol=1e-12, max_iter=2000)
-    assert a.converged and b.converged
+    assert _stationary(a, C, model) and b.converged
     from_b = fit(0.0, None, C, model, l2=L2, theta0=b.theta, ftol=1e-14, gtol=1e-9)
     _agree(-from_b.value, b.value)
     from_a = fit_ccp(C, model, l2=L2, theta0=a.theta, tol=1e-12, max_iter=2000)
