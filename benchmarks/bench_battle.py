@@ -65,12 +65,19 @@ def battle_steps_per_second(batch: int, repeats: int, seed: int = 0,
     return float(np.median(rates))
 
 
-def simulate_steps_per_second(episodes: int = 256, seed: int = 0) -> float:
-    """Battle-steps/s of ``simulate`` (random log-linear policy, ``record=False``)."""
-    t0 = time.perf_counter()
-    r = cb.simulate(np.zeros(cb.N_FEATURES), "map1", episodes, np.random.default_rng(seed),
-                    record=False, batch_size=episodes)
-    return float(r.lengths.sum() / (time.perf_counter() - t0))
+def simulate_steps_per_second(episodes: int = 256, seed: int = 0, repeats: int = 5) -> float:
+    """Median battle-steps/s of ``simulate`` (random log-linear policy, ``record=False``)
+    over ``repeats`` calls, after one small call that loads the policy's compiled kernels
+    (``first_battle_s`` measures that cost)."""
+    theta = np.zeros(cb.N_FEATURES)
+    cb.simulate(theta, "map1", 4, np.random.default_rng([seed, repeats]), record=False)
+    rates = []
+    for r in range(repeats):
+        t0 = time.perf_counter()
+        res = cb.simulate(theta, "map1", episodes, np.random.default_rng([seed, r]),
+                          record=False, batch_size=episodes)
+        rates.append(res.lengths.sum() / (time.perf_counter() - t0))
+    return float(np.median(rates))
 
 
 def env_step_seconds(steps: int = 2000, seed: int = 0) -> float:

@@ -229,7 +229,10 @@ def tables(results: dict[str, Any], float32: dict[str, Any] | None = None,
            agreement: dict[str, Any] | None = None) -> dict[str, str]:
     """Every table of the README, by placeholder name."""
     core = results["bench_core"]
-    machine = (f"Python {results['python']}, numpy {results['numpy']}, {results['machine']}, "
+    cpu = results.get("cpu")  # absent from runs before the CPU was recorded
+    where = (f"{cpu['cpu']} (numba target {cpu['numba_target']}, {', '.join(cpu['blas'])})"
+             if cpu else results["machine"])
+    machine = (f"Python {results['python']}, numpy {results['numpy']}, {where}, "
                f"{results['cpus']} CPUs, {results['threads']} BLAS thread")
     return {"machine": machine, "core_workload": _workload(core), "core": _core(core),
             "core_estimators": _estimators(core),

@@ -28,8 +28,11 @@ SUITES = ("bench_core", "bench_battle", "bench_peer", "bench_experiments", "benc
 
 
 def main() -> None:
+    from critique.tables import machine
+
     results = {"python": platform.python_version(), "numpy": np.__version__,
-               "machine": platform.machine(), "cpus": os.cpu_count(), "threads": 1}
+               "machine": platform.machine(), "cpu": machine(), "cpus": os.cpu_count(),
+               "threads": 1}
     for name in SUITES:
         if not (HERE / f"{name}.py").exists():
             continue
