@@ -230,8 +230,11 @@ def tables(results: dict[str, Any], float32: dict[str, Any] | None = None,
     """Every table of the README, by placeholder name."""
     core = results["bench_core"]
     cpu = results.get("cpu")  # absent from runs before the CPU was recorded
-    where = (f"{cpu['cpu']} (numba target {cpu['numba_target']}, {', '.join(cpu['blas'])})"
-             if cpu else results["machine"])
+    where = results["machine"]
+    if cpu:
+        parts = [f"numba target {cpu['numba_target']}" if cpu.get("numba_target") else "",
+                 ", ".join(cpu.get("blas") or [])]
+        where = f"{cpu['cpu']} ({', '.join(p for p in parts if p) or 'no details'})"
     machine = (f"Python {results['python']}, numpy {results['numpy']}, {where}, "
                f"{results['cpus']} CPUs, {results['threads']} BLAS thread")
     return {"machine": machine, "core_workload": _workload(core), "core": _core(core),

@@ -272,6 +272,13 @@ def plot_option_differences(comparison: pd.DataFrame, axes) -> None:
         ax.legend(frameon=False, fontsize=8)
 
 
+def _require(frame: pd.DataFrame, columns, what: str) -> None:
+    """Raise ``ValueError`` naming the columns ``frame`` lacks."""
+    missing = [c for c in columns if c is not None and c not in frame.columns]
+    if missing:
+        raise ValueError(f"{what}: no column(s) {missing}")
+
+
 def plot_reference_scores(reference: pd.DataFrame, paper_random: dict[str, float] | None = None,
                           ax: plt.Axes | None = None) -> plt.Axes:
     """The reference policies' mean scores as bars with their 95% intervals, a bar per
@@ -283,10 +290,18 @@ def plot_reference_scores(reference: pd.DataFrame, paper_random: dict[str, float
         paper_random: the paper's score of the random policy per map (``|T| = 0`` of its
             pure RL rows, ``critique.paper.table1()``).
         ax: where to draw.
+
+    Raises:
+        ValueError: if a column is missing, or a map lacks a policy another map has.
     """
-    ax = ax or plt.subplots(figsize=(7, 3.5))[1]
+    _require(reference, ("map", "policy", "mean", "ci_low", "ci_high"), "reference")
     policies = list(dict.fromkeys(reference["policy"]))
     maps = list(dict.fromkeys(reference["map"]))
+    for name in maps:
+        lacking = sorted(set(policies) - set(reference.loc[reference["map"] == name, "policy"]))
+        if lacking:
+            raise ValueError(f"reference: map {name!r} has no row for policy(s) {lacking}")
+    ax = ax or plt.subplots(figsize=(7, 3.5))[1]
     width = 0.8 / len(maps)
     for j, name in enumerate(maps):
         sel = reference[reference["map"] == name].set_index("policy").loc[policies]
@@ -309,7 +324,7 @@ def plot_set_sizes(checks, tolerance: float, ax: plt.Axes | None = None) -> plt.
     ax = ax or plt.subplots(figsize=(6, 3))[1]
     width = 0.8 / max(len(checks), 1)
     for j, c in enumerate(checks):
-        share = c.sizes[1:] / c.sizes.sum()
+        share = c.sizes[1:] / max(int(c.sizes.sum()), 1)
         ax.bar(np.arange(1, len(share) + 1) + width * (j - (len(checks) - 1) / 2), share, width,
                label=c.map)
     ax.set(xlabel="|O(s)|", ylabel="share of decisions", yscale="log",
@@ -327,8 +342,8 @@ def plot_tolerance_sweep(sweep: pd.DataFrame, tolerance: float, axes,
     Args:
         sweep: ``critique.expert.tolerance_sweep(...)``.
         tolerance: the tolerance the users use.
-        gap_limit: the premise's limit on the gap.
         axes: two axes.
+        gap_limit: the premise's limit on the gap.
     """
     for name, part in sweep.groupby("map"):
         axes[0].errorbar(part["tolerance"], part["gap"], yerr=[part["gap"] - part["gap_low"],
@@ -355,19 +370,24 @@ def plot_forest(summary: pd.DataFrame, label: str, ax: plt.Axes | None = None,
         label: the column whose levels are the rows.
         ax: where to draw.
         group: a column whose levels are drawn as separate series.
-        order: the rows, top to bottom reversed (the first at y = 0).
+        order: the rows from the bottom up (the first at y = 0); it must name every level.
         xlabel: the x axis's label.
 
     Raises:
-        ValueError: if a column is missing.
+        ValueError: if a column is missing, ``order`` leaves out a level, or a level
+            occurs twice in a series.
     """
-    missing = [c for c in (label, group, "mean", "ci_low", "ci_high")
-               if c is not None and c not in summary.columns]
-    if missing:
-        raise ValueError(f"summary: no column(s) {missing}")
-    ax = ax or plt.subplots(figsize=(7, 2.8))[1]
+    _require(summary, (label, group, "mean", "ci_low", "ci_high"), "summary")
     rows = list(order) if order is not None else sorted(summary[label].unique())
+    left_out = sorted(set(summary[label]) - set(rows), key=str)
+    if left_out:
+        raise ValueError(f"order: leaves out the level(s) {left_out} of {label!r}")
     series = [(None, summary)] if group is None else list(summary.groupby(group))
+    for key, g in series:
+        if g[label].duplicated().any():
+            raise ValueError(f"summary: a level of {label!r} occurs twice"
+                             + ("" if key is None else f" in {group} {key}"))
+    ax = ax or plt.subplots(figsize=(7, 2.8))[1]
     for k, (key, g) in enumerate(series):
         g = g.set_index(label).reindex([r for r in rows if r in set(g[label])])
         y = np.array([rows.index(r) for r in g.index]) + 0.15 * k
@@ -394,8 +414,9 @@ def plot_score_grid(summary: pd.DataFrame, panel: str, rows: str, columns: str,
         value_label: the colour bar's label.
 
     Raises:
-        ValueError: if ``summary`` has no rows.
+        ValueError: if a column is missing or ``summary`` has no rows.
     """
+    _require(summary, (panel, rows, columns, "mean", "ci_low", "ci_high"), "summary")
     summary = summary.assign(half_width=(summary["ci_high"] - summary["ci_low"]) / 2)
     panels = list(summary.groupby(panel))
     if not panels:
@@ -427,7 +448,11 @@ def plot_mass_curves(summary: pd.DataFrame, axes) -> None:
         summary: ``critique.stats.group_means(naive_vs_expected_all(...), ["p_single",
             "noise", "method"], "mass")``.
         axes: two axes.
+
+    Raises:
+        ValueError: if a column is missing.
     """
+    _require(summary, ("p_single", "noise", "method", "mean", "ci_low", "ci_high"), "summary")
     last = summary["p_single"].max()
     for method, g in summary.groupby("method"):
         for ax, part, x in ((axes[0], g[g["noise"] == 0.0], "p_single"),

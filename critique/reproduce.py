@@ -17,8 +17,8 @@ path of the machine that ran them.
 Parameters are injected as papermill does: a new cell, tagged
 ``injected-parameters``, right after the cell tagged ``parameters``. ``--workers`` and
 ``--scheduler`` set ``WORKERS`` and ``SCHEDULER`` in the notebooks whose parameters
-cell has them (those that run their studies on ``critique.runner.make_executor``);
-the tables do not depend on either.
+cell has them (notebook 07 for now), with a warning for the notebooks run without
+them; the tables do not depend on either.
 """
 
 from __future__ import annotations
@@ -149,6 +149,11 @@ def main(argv: list[str] | None = None) -> int:
     for path in notebooks:
         print(f"executing {path.relative_to(ROOT)} ...", flush=True)
         names = _parameter_names_of(path) if optional else set()
+        ignored = sorted(set(optional) - names)
+        if ignored:
+            print(f"  warning: {path.name} has no parameter {', '.join(ignored)}; "
+                  f"--{'/--'.join(k.lower() for k in ignored)} does not apply to it",
+                  file=sys.stderr, flush=True)
         seconds = execute_notebook(path, path, {"QUICK": args.quick, "SEED": args.seed,
                                                 "OUT_DIR": out_dir_for(path, ROOT),
                                                 **{k: v for k, v in optional.items()

@@ -36,13 +36,14 @@ A finished task is written to ``cache_dir/<name>-<hash>.npz`` (``critique.cache`
 a format that cannot run code when read), where the hash covers the function, its
 arguments (every array's dtype, shape and bytes), the key, the seed, the package
 version, every file of the package, the versions of Python and of the libraries in
-the provenance records (``critique.tables.versions``), and the CPU the compiled
-kernels are built for (so no result of other code, other libraries or another kind
-of machine is reused); an interrupted experiment run again only computes what is missing. An
-entry that cannot be used (unreadable, damaged, another task's) is reported on
-stderr with its path and recomputed; an entry that cannot be written (a full
-disk, a folder in its place) is reported with its path, once per ``run_tasks``
-call, and the run goes on without it.
+the provenance records (``critique.tables.versions``), and the machine that rounds
+the numbers (``critique.tables.machine``: the CPU, the one the compiled kernels are
+built for, numpy's SIMD extensions, OpenBLAS's kernels; so no result of other code,
+other libraries or another kind of machine is reused); an interrupted experiment
+run again only computes what is missing. An entry that cannot be used (unreadable,
+damaged, another task's) is reported on stderr with its path and recomputed; an
+entry that cannot be written (a full disk, a folder in its place) is reported with
+its path, once per ``run_tasks`` call, and the run goes on without it.
 
 Local workers (``make_executor``) are started on demand, so never more than the
 tasks queued; they ignore SIGINT (the main process handles it), are ended when the
@@ -135,17 +136,16 @@ class Task:
 @functools.cache
 def _code_digest() -> str:
     """A hash of every file of the package (source and data, such as the saved expert;
-    not ``__pycache__``), the versions (``critique``'s, Python's, the libraries'), the CPU."""
-    import llvmlite.binding
-
-    from critique.tables import versions
+    not ``__pycache__``), the versions (``critique``'s, Python's, the libraries'), and the
+    machine record of the provenance (CPU, numba's target, numpy's SIMD, BLAS kernels)."""
+    from critique.tables import machine, versions
 
     h, root = hashlib.sha256(), Path(critique.__file__).parent
     for path in sorted(p for p in root.rglob("*") if p.is_file()
                        and "__pycache__" not in p.relative_to(root).parts):
         h.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes())
     h.update(json.dumps(versions(), sort_keys=True).encode())
-    h.update(f"{platform.machine()} {llvmlite.binding.get_host_cpu_name()}".encode())
+    h.update(f"{platform.machine()} {json.dumps(machine(), sort_keys=True)}".encode())
     return h.hexdigest()
 
 

@@ -5,11 +5,13 @@ it: the settings, the seed, the package versions, the git commit and the machine
 The same seed gives byte-identical tables on any number of workers of one machine.
 Another CPU may round differently (OpenBLAS chooses its kernels by CPU, and that
 choice moves the fits, so the critiques and battles built on them drift apart), so
-the machine is recorded (:func:`machine`).
+the machine is recorded (:func:`machine`): the one that writes the table, which on a
+dask cluster is the client's, not the workers'.
 """
 
 from __future__ import annotations
 
+import importlib
 import json
 import platform
 import subprocess
@@ -66,12 +68,14 @@ def machine() -> dict[str, Any]:
         out["numba_target"] = llvm.get_host_cpu_name()
     except ImportError:  # pragma: no cover - numba is a dependency
         out["numba_target"] = None
-    try:
-        from numpy._core._multiarray_umath import __cpu_features__  # type: ignore[import-not-found]
-
-        out["numpy_simd"] = sorted(k for k, on in __cpu_features__.items() if on)
-    except ImportError:  # pragma: no cover - numpy moved its private module
-        out["numpy_simd"] = None
+    out["numpy_simd"] = None
+    for module in ("numpy._core._multiarray_umath", "numpy.core._multiarray_umath"):  # 2.x, 1.x
+        try:
+            features = importlib.import_module(module).__cpu_features__
+        except (ImportError, AttributeError):
+            continue
+        out["numpy_simd"] = sorted(k for k, on in features.items() if on)
+        break
     from threadpoolctl import threadpool_info
 
     out["blas"] = sorted({f"{i.get('internal_api')} {i.get('architecture')}"

@@ -267,6 +267,11 @@ def test_make_reproduce_passes_workers_and_scheduler_to_the_notebooks_that_have_
     assert calls["01_a"] == {"QUICK": True, "SEED": 0, "OUT_DIR": "..", "WORKERS": 3,
                              "SCHEDULER": "tcp://h:8786"}
     assert calls["02_b"] == {"QUICK": True, "SEED": 0, "OUT_DIR": ".."}
+    assert ("02_b.ipynb has no parameter SCHEDULER, WORKERS; --scheduler/--workers does not "
+            "apply to it") in capsys.readouterr().err
+    assert reproduce.parameter_names(nbformat.read(tmp_path / "notebooks" / "01_a.ipynb",
+                                                   as_version=4)) == {"QUICK", "WORKERS",
+                                                                      "SCHEDULER"}
     with pytest.raises(SystemExit):
         reproduce.main(["--workers", "0"])
     assert "--workers must be >= 1; got 0" in capsys.readouterr().err

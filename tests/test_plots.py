@@ -110,7 +110,6 @@ def test_the_stability_plots_draw_every_user_and_every_compared_stage():
     plt.close("all")
 
 
-
 def test_the_forest_plot_puts_each_level_on_its_row_and_offsets_each_group():
     import numpy as np
     import pandas as pd
@@ -128,6 +127,48 @@ def test_the_forest_plot_puts_each_level_on_its_row_and_offsets_each_group():
     assert [t.get_text() for t in ax.get_legend().get_texts()] == ["noise 0.0", "noise 0.2"]
     with pytest.raises(ValueError, match=r"no column\(s\) \['ci_high'\]"):
         plot_forest(summary.drop(columns="ci_high"), "method")
+    with pytest.raises(ValueError, match=r"order: leaves out the level\(s\) \['b'\]"):
+        plot_forest(summary, "method", group="noise", order=["a"])
+    with pytest.raises(ValueError, match=r"a level of 'method' occurs twice"):
+        plot_forest(summary, "method")  # two noise levels, no group to keep them apart
+    plt.close("all")
+
+
+def test_the_reference_bars_draw_a_bar_per_map_and_policy_and_the_papers_lines():
+    import pandas as pd
+
+    from critique.plots import plot_reference_scores
+
+    reference = pd.DataFrame([{"map": m, "policy": p, "mean": v, "ci_low": v - 1,
+                               "ci_high": v + 1}
+                              for m, off in (("map1", 0.0), ("map2", 10.0))
+                              for p, v in (("random", -200.0 + off), ("focus_fire", 50.0 + off))])
+    ax = plot_reference_scores(reference, {"map1": -230.9, "map2": -210.9})
+    assert [b.get_height() for b in ax.patches] == [-200.0, 50.0, -190.0, 60.0]
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["random", "focus_fire"]
+    dotted = [line.get_ydata()[0] for line in ax.get_lines() if line.get_linestyle() == ":"]
+    assert dotted == [-230.9, -210.9]
+    with pytest.raises(ValueError, match=r"map 'map2' has no row for policy\(s\) \['random'\]"):
+        plot_reference_scores(reference.drop(index=2))
+    plt.close("all")
+
+
+def test_the_mass_curves_draw_each_method_against_p_single_and_against_noise():
+    import pandas as pd
+
+    from critique.plots import plot_mass_curves
+
+    summary = pd.DataFrame([{"p_single": p, "noise": n, "method": m, "mean": 0.9 - p / 10 - n,
+                             "ci_low": 0.8 - n, "ci_high": 1.0 - n}
+                            for p in (0.0, 1.0) for n in (0.0, 0.2) for m in ("naive", "all")])
+    _, axes = plt.subplots(1, 2)
+    plot_mass_curves(summary, axes)
+    left = [list(line.get_xdata()) for line in axes[0].get_lines() if line.get_marker() == "o"]
+    right = [list(line.get_xdata()) for line in axes[1].get_lines() if line.get_marker() == "o"]
+    assert left == [[0.0, 1.0]] * 2 and right == [[0.0, 0.2]] * 2  # one line per method
+    assert axes[1].get_title() == "p_single = 1.0: noise"
+    with pytest.raises(ValueError, match=r"no column\(s\) \['noise'\]"):
+        plot_mass_curves(summary.drop(columns="noise"), axes)
     plt.close("all")
 
 
@@ -164,6 +205,10 @@ def test_the_premise_plots_draw_a_series_per_map():
                            "gap_high": -t + 1, "share_ties": t} for m in ("map1", "map2")
                           for t in (0.0, 0.1)])
     _, axes = plt.subplots(1, 2)
-    plot_tolerance_sweep(sweep, 0.05, axes)
+    plot_tolerance_sweep(sweep, 0.05, axes, gap_limit=-7.0)
     assert len(axes[1].get_lines()) == 3  # two maps and the chosen tolerance
+    flat = [line.get_ydata()[0] for line in axes[0].get_lines()
+            if len(set(line.get_ydata())) == 1 and line.get_linestyle() == ":"]
+    assert flat == [-7.0]  # the premise's limit
+    assert len(axes[0].containers) == 2  # the gap with its error bars, per map
     plt.close("all")

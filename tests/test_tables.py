@@ -70,6 +70,7 @@ def test_provenance_records_the_machine_that_rounds_the_numbers():
     assert set(m) == {"cpu", "numba_target", "numpy_simd", "blas"}
     assert isinstance(m["cpu"], str) and m["cpu"]
     assert isinstance(m["numba_target"], str) and m["numba_target"]
+    assert isinstance(m["numpy_simd"], list)
     if platform.machine() == "x86_64":  # numpy's baseline there includes SSE2
         assert "SSE2" in m["numpy_simd"]
     assert m["blas"] and all(isinstance(b, str) for b in m["blas"])  # numpy's BLAS is loaded
