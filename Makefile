@@ -6,7 +6,6 @@ PYTHON_VERSION := 3.11
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
-KERNEL := critique
 
 .PHONY: install test test-slow reproduce conjectures robustness bench bench-full lab lock lint \
         clean-venv
@@ -21,7 +20,7 @@ $(STAMP): requirements.lock pyproject.toml
 	  $(PYTHON) -m venv $(VENV); }
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-compile -r requirements.lock
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
-	$(BIN)/python -m ipykernel install --sys-prefix --name $(KERNEL) --display-name "Python (critique)" >/dev/null
+	$(BIN)/python -c "from critique.arithmetic import install_kernel; install_kernel()"
 	@touch $(STAMP)
 
 # create .venv from requirements.lock (and the Jupyter kernel) and nothing else

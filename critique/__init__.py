@@ -24,13 +24,19 @@ Learning via Practice and Critique Advice" (AAAI 2010). The public API:
 * ``critique.studies``, ``critique.stats``, ``critique.tables``, ``critique.plots``,
   ``critique.paper``: what the notebooks use.
 
-The names above are imported on first use, so ``import critique`` is cheap.
+The names above are imported on first use, so ``import critique`` is cheap. It sets the
+environment variables that pin OpenBLAS's and numpy's kernels, unless they are set
+(``critique.arithmetic``): the same seed gives the same tables on every x86-64 CPU.
 """
 
 from __future__ import annotations
 
 import importlib
 from typing import TYPE_CHECKING, Any
+
+from critique.arithmetic import pin as _pin
+
+_pin()
 
 if TYPE_CHECKING:
     from critique.data import CritiqueSet, TrajectorySet

@@ -30,6 +30,7 @@ import sys
 import time
 from pathlib import Path
 
+from critique.arithmetic import pinned
 from critique.atomic import atomic_write
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -101,9 +102,10 @@ def kernel_env(environ: dict[str, str] | None = None) -> dict[str, str]:
     Returns:
         A copy of ``environ`` without ``MPLBACKEND``, so that matplotlib's inline backend
         shows every figure in the executed notebook even when the caller runs with
-        ``MPLBACKEND=Agg`` (as ``make test`` does).
+        ``MPLBACKEND=Agg`` (as ``make test`` does), and with the kernels pinned
+        (:func:`critique.arithmetic.pinned`).
     """
-    return {k: v for k, v in (os.environ if environ is None else environ).items()
+    return {k: v for k, v in pinned(os.environ if environ is None else environ).items()
             if k != "MPLBACKEND"}
 
 

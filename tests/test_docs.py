@@ -184,12 +184,13 @@ def test_reproduce_injects_out_dir_relative_to_the_notebook(tmp_path):
 
 
 def test_the_notebook_kernel_runs_without_the_callers_mpl_backend(monkeypatch):
+    from critique.arithmetic import pinned
     from critique.reproduce import kernel_env
 
     monkeypatch.setenv("MPLBACKEND", "Agg")
     env = kernel_env()
     assert "MPLBACKEND" not in env and env["PATH"]
-    assert kernel_env({"MPLBACKEND": "Agg", "X": "1"}) == {"X": "1"}
+    assert kernel_env({"MPLBACKEND": "Agg", "X": "1"}) == pinned({"X": "1"})
 
 
 def test_saved_paths_show_relative_to_the_out_dir(tmp_path):
