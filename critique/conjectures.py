@@ -58,7 +58,6 @@ from critique.experiments import ExperimentSettings, participant_task, practice_
 from critique.findings import contradicting
 from critique.importance import UTILITIES, check_utility
 from critique.options import table1_options
-from critique.plots import OPTION_COLOURS, plot_reaction_grid
 from critique.profiles import PARTICIPANTS, TABLE1_USERS
 from critique.robustness import check_counts, level_comparison
 from critique.runner import Task, run_tasks, stream
@@ -68,12 +67,10 @@ from critique.teach import SELECTIONS
 
 __all__ = [
     "ESTIMATORS_KEY",
-    "OPTION_COLOURS",
     "REACTIONS_KEY",
     "SYSTEMS",
     "ConjectureSettings",
     "estimator_study",
-    "plot_reaction_grid",
     "reaction_study",
     "stability_share",
     "table1_options",
