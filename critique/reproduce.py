@@ -17,8 +17,13 @@ path of the machine that ran them.
 Parameters are injected as papermill does: a new cell, tagged
 ``injected-parameters``, right after the cell tagged ``parameters``. ``--workers`` and
 ``--scheduler`` set ``WORKERS`` and ``SCHEDULER`` in the notebooks whose parameters
-cell has them (notebook 07 for now), with a warning for the notebooks run without
+cell has them (02-05, 07 and 08), with a warning for the notebooks run without
 them; the tables do not depend on either.
+
+``--check`` regenerates nothing: it executes each notebook in a scratch copy of the
+layout (the committed tables beside it, an empty task cache) and compares every table
+it writes with the committed one, byte for byte (:func:`check_notebook`); it exits 1
+when one differs. That tells whether this machine reproduces the committed tables.
 """
 
 from __future__ import annotations
@@ -26,7 +31,9 @@ from __future__ import annotations
 import argparse
 import os
 import re
+import shutil
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -114,6 +121,52 @@ def out_dir_for(notebook: Path, root: Path = ROOT) -> str:
     return Path(os.path.relpath(root, notebook.parent)).as_posix()
 
 
+def compare_tables(written: Path, committed: Path) -> str:
+    """``"identical"``, ``"not committed"``, or where the CSV ``written`` first differs
+    from ``committed`` (its line number and both lines, shortened)."""
+    if not committed.exists():
+        return "not committed"
+    new, old = written.read_bytes(), committed.read_bytes()
+    if new == old:
+        return "identical"
+    a, b = new.decode().splitlines(), old.decode().splitlines()
+    line = next((i for i, (x, y) in enumerate(zip(a, b, strict=False)) if x != y),
+                min(len(a), len(b)))
+    new_line, old_line = ((rows[line][:100] if line < len(rows) else "(no line)")
+                          for rows in (a, b))
+    return (f"differs at line {line + 1}: {new_line!r}, committed {old_line!r}"
+            f" ({len(a)} lines, committed {len(b)})")
+
+
+def check_notebook(path: Path, parameters: dict, root: Path | None = None) -> dict[str, str]:
+    """Execute a copy of ``path`` in a scratch copy of ``root``'s layout and compare each
+    table (CSV under ``data/results``) that it writes with ``root``'s, by
+    :func:`compare_tables`.
+
+    The scratch layout holds the notebook, an empty ``figures/`` and the committed
+    tables (a notebook may read another's), not the task cache, so every task is
+    computed afresh; nothing under ``root`` (default: the repository) is written.
+
+    Returns:
+        The verdict for each table the notebook wrote, by file name.
+    """
+    root = ROOT if root is None else root
+    with tempfile.TemporaryDirectory(prefix="critique-check-") as scratch:
+        out = Path(scratch)
+        results = out / "data" / "results"
+        results.mkdir(parents=True)
+        (out / "figures").mkdir()
+        (out / "notebooks").mkdir()
+        for table in (root / "data" / "results").glob("*.*"):
+            shutil.copy2(table, results / table.name)
+        before = {p.name: p.stat().st_mtime_ns for p in results.glob("*.csv")}
+        copy = Path(shutil.copy(path, out / "notebooks" / path.name))
+        execute_notebook(copy, copy, {**parameters, "OUT_DIR": out_dir_for(copy, out)})
+        return {p.name: compare_tables(p, root / "data" / "results" / p.name)
+                for p in sorted(results.glob("*.csv"))
+                if before.get(p.name) != p.stat().st_mtime_ns}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m critique.reproduce", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -129,6 +182,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scheduler", metavar="ADDRESS",
                         help="SCHEDULER, a dask scheduler (tcp://host:8786) for the notebooks "
                              "that have it")
+    parser.add_argument("--check", action="store_true",
+                        help="regenerate nothing: run each notebook in a scratch copy and "
+                             "compare its tables with the committed ones (exit 1 if any "
+                             "differs)")
     args = parser.parse_args(argv)
     if args.workers is not None and args.workers < 1:
         parser.error(f"--workers must be >= 1; got {args.workers}")
@@ -147,19 +204,14 @@ def main(argv: list[str] | None = None) -> int:
         print("make reproduce: there are no notebooks yet (notebooks/NN_topic.ipynb); "
               "nothing to regenerate.")
         return 0
+    if args.check:
+        return _check(notebooks, {"QUICK": args.quick, "SEED": args.seed}, optional)
     total = 0.0
     for path in notebooks:
         print(f"executing {path.relative_to(ROOT)} ...", flush=True)
-        names = _parameter_names_of(path) if optional else set()
-        ignored = sorted(set(optional) - names)
-        if ignored:
-            print(f"  warning: {path.name} has no parameter {', '.join(ignored)}; "
-                  f"--{'/--'.join(k.lower() for k in ignored)} does not apply to it",
-                  file=sys.stderr, flush=True)
         seconds = execute_notebook(path, path, {"QUICK": args.quick, "SEED": args.seed,
                                                 "OUT_DIR": out_dir_for(path, ROOT),
-                                                **{k: v for k, v in optional.items()
-                                                   if k in names}})
+                                                **_applicable(path, optional)})
         total += seconds
         print(f"  done in {seconds:.1f} s", flush=True)
     print(f"make reproduce: executed {len(notebooks)} notebook(s) in {total:.1f} s")
@@ -171,6 +223,32 @@ def main(argv: list[str] | None = None) -> int:
         written = write_results_md(ROOT / "data" / "results", ROOT / "docs")
         print("rendered " + ", ".join(str(p.relative_to(ROOT)) for p in written))
     return 0
+
+
+def _applicable(path: Path, optional: dict) -> dict:
+    """The entries of ``optional`` that ``path``'s parameters cell has; warns of the others."""
+    names = _parameter_names_of(path) if optional else set()
+    ignored = sorted(set(optional) - names)
+    if ignored:
+        print(f"  warning: {path.name} has no parameter {', '.join(ignored)}; "
+              f"--{'/--'.join(k.lower() for k in ignored)} does not apply to it",
+              file=sys.stderr, flush=True)
+    return {k: v for k, v in optional.items() if k in names}
+
+
+def _check(notebooks: list[Path], parameters: dict, optional: dict) -> int:
+    """``--check``: :func:`check_notebook` for each notebook, printed; 1 if a table differs."""
+    differ = 0
+    for path in notebooks:
+        print(f"checking {path.relative_to(ROOT)} in a scratch copy ...", flush=True)
+        start = time.perf_counter()
+        verdicts = check_notebook(path, {**parameters, **_applicable(path, optional)})
+        for name, verdict in verdicts.items():
+            print(f"  {name}: {verdict}", flush=True)
+        differ += sum(v.startswith("differs") for v in verdicts.values())
+        print(f"  {len(verdicts)} table(s) in {time.perf_counter() - start:.1f} s", flush=True)
+    print(f"make reproduce --check: {differ} table(s) differ from the committed ones")
+    return 1 if differ else 0
 
 
 if __name__ == "__main__":

@@ -276,3 +276,42 @@ def test_make_reproduce_passes_workers_and_scheduler_to_the_notebooks_that_have_
     with pytest.raises(SystemExit):
         reproduce.main(["--workers", "0"])
     assert "--workers must be >= 1; got 0" in capsys.readouterr().err
+
+
+def test_reproduce_check_compares_each_table_written_with_the_committed_one(tmp_path, monkeypatch,
+                                                                            capsys):
+    """`--check` runs the notebook in a scratch copy (execution stubbed: it rewrites one
+    table as committed, changes another, writes a new one, leaves the rest) and reports
+    each table it wrote; the layout itself is untouched."""
+    import critique.reproduce as reproduce
+
+    (tmp_path / "notebooks").mkdir()
+    (tmp_path / "notebooks" / "01_x.ipynb").write_text("{}")
+    results = tmp_path / "data" / "results"
+    results.mkdir(parents=True)
+    for name, text in (("same.csv", "a,b\n1,2\n"), ("moved.csv", "a,b\n1,2\n3,4\n"),
+                       ("untouched.csv", "a\n1\n")):
+        (results / name).write_text(text)
+    seen = {}
+
+    def run(path, out, parameters):
+        scratch = (path.parent / parameters["OUT_DIR"]).resolve() / "data" / "results"
+        seen.update(parameters=parameters, scratch=scratch,
+                    read=(scratch / "untouched.csv").read_text())
+        (scratch / "same.csv").write_text("a,b\n1,2\n")
+        (scratch / "moved.csv").write_text("a,b\n1,2\n3,5\n")
+        (scratch / "new.csv").write_text("a\n")
+        return 0.0
+
+    monkeypatch.setattr(reproduce, "ROOT", tmp_path)
+    monkeypatch.setattr(reproduce, "execute_notebook", run)
+    assert reproduce.main(["--check"]) == 1
+    out = capsys.readouterr().out
+    assert seen["parameters"] == {"QUICK": False, "SEED": 0, "OUT_DIR": ".."}
+    assert seen["read"] == "a\n1\n" and not seen["scratch"].exists()
+    assert "same.csv: identical" in out and "new.csv: not committed" in out
+    assert "moved.csv: differs at line 3: '3,5', committed '3,4' (3 lines, committed 3)" in out
+    assert "untouched.csv" not in out and "1 table(s) differ" in out
+    assert sorted(p.name for p in results.iterdir()) == ["moved.csv", "same.csv", "untouched.csv"]
+    assert (results / "moved.csv").read_text() == "a,b\n1,2\n3,4\n"
+    assert not (tmp_path / "docs").exists()  # nothing rendered
