@@ -40,12 +40,15 @@ def _git_commit(root: Path = _REPOSITORY) -> str | None:
         out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
                              cwd=root, timeout=10, check=True)
         # dirty: a tracked file changed outside the generated outputs (notebooks run in
-        # place, figures, tables), or a file in the package that git does not track
+        # place, figures, tables) and the prose (docs/results.md, which `make reproduce`
+        # renders before `make conjectures` runs, and every other Markdown file), or a
+        # file in the package that git does not track
         dirty = any(subprocess.run(["git", "status", "--porcelain", *args],
                                    capture_output=True, text=True, timeout=10,
                                    cwd=root).stdout.strip()
                     for args in (["--untracked-files=no", "--", ".", ":!notebooks", ":!figures",
-                                  ":!data"], ["--untracked-files=normal", "--", "critique"]))
+                                  ":!data", ":!*.md"],
+                                 ["--untracked-files=normal", "--", "critique"]))
         return out.stdout.strip() + ("-dirty" if dirty else "")
     except (OSError, subprocess.SubprocessError):
         return None

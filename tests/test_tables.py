@@ -26,7 +26,8 @@ def test_git_commit_is_dirty_for_source_changes_but_not_for_outputs(tmp_path):
                               text=True).stdout.strip()
 
     git("init", "-q")
-    for name in ("critique/a.py", "data/t.csv", "notebooks/n.ipynb"):
+    for name in ("critique/a.py", "data/t.csv", "notebooks/n.ipynb", "docs/results.md",
+                 "README.md"):
         (tmp_path / name).parent.mkdir(exist_ok=True)
         (tmp_path / name).write_text("x\n")
     git("add", ".")
@@ -34,6 +35,8 @@ def test_git_commit_is_dirty_for_source_changes_but_not_for_outputs(tmp_path):
     assert _git_commit(tmp_path) == git("rev-parse", "HEAD")
     (tmp_path / "data/t.csv").write_text("y\n")  # a regenerated output
     (tmp_path / "data/new.csv").write_text("y\n")
+    (tmp_path / "docs/results.md").write_text("y\n")  # rendered from the tables
+    (tmp_path / "README.md").write_text("y\n")  # prose
     (tmp_path / ".gitignore").write_text("__pycache__/\n")
     git("add", ".gitignore")
     git("commit", "-q", "-m", "ignore")
