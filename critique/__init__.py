@@ -26,7 +26,7 @@ Learning via Practice and Critique Advice" (AAAI 2010). The public API:
 
 The names above are imported on first use, so ``import critique`` is cheap. It sets the
 environment variables that pin OpenBLAS's and numpy's kernels, unless they are set
-(``critique.arithmetic``): the same seed gives the same tables on every x86-64 CPU.
+(``critique.arithmetic``), so that x86-64 CPUs with and without AVX-512 compute alike.
 """
 
 from __future__ import annotations

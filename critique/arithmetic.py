@@ -5,7 +5,7 @@ they run on: OpenBLAS's dot products and matrix products (which L-BFGS-B and the
 objectives call) sum in another order with AVX-512 than with AVX2, and numpy has
 AVX-512 versions of ``exp``, ``log`` and its sorts. L-BFGS-B amplifies those last
 digits: the same seed on two CPUs gave the same first critique collection and a
-different second one (one more label, another policy), and from there other tables.
+different second one (other labels, another policy), and from there other tables.
 
 So the package runs on one set of kernels wherever it can: OpenBLAS's ``Haswell``
 kernels (AVX2 and FMA, which every x86-64 CPU of the last ten years has) and numpy
