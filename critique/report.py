@@ -255,10 +255,13 @@ def _conjectures_reactions(d: Path) -> str:
 def _conjectures_stability(d: Path) -> str:
     s = _read(d, "conjectures_stability_shares")
     rows = [(r.selection, r.user, f"{r.contradicting} of {r.stages}",
-             _cell(r.share, r.ci_low, r.ci_high), _f(r.critique_loss_after, 3))
+             _cell(r.share, r.ci_low, r.ci_high), _f(r.critique_loss_after, 3),
+             str(r.kept_current), _f(r.final_best_value, 1, True))
             for r in s.itertuples()]
     return markdown_table(("selection", "user", "stages contradicting the critiques",
-                           "share (Wilson 95% CI)", "mean critique loss after a stage"), rows)
+                           "share (Wilson 95% CI)", "mean critique loss after a stage",
+                           "stages that kept the current policy",
+                           "best value after the last stage (mean over the sessions)"), rows)
 
 
 def _conjectures_estimators(d: Path) -> str:

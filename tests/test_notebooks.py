@@ -56,14 +56,8 @@ def test_quick_run_shows_saved_paths_relative_to_the_out_dir(quick_runs):
     assert "['figures/reference_scores.png', 'figures/reference_scores.svg']" in shown
 
 
-_PENDING = {"07_paper_conjectures": "committed from a kernel run with MPLBACKEND=Agg; its "
-                                    "re-execution with inline figures is pending"}
-
-
-@pytest.mark.parametrize("path", [
-    pytest.param(p, marks=pytest.mark.xfail(strict=True, reason=_PENDING[p.stem]))
-    if p.stem in _PENDING else p
-    for p in NOTEBOOKS if "save_figure(" in p.read_text()], ids=lambda p: p.stem)
+@pytest.mark.parametrize("path", [p for p in NOTEBOOKS if "save_figure(" in p.read_text()],
+                         ids=lambda p: p.stem)
 def test_committed_notebook_shows_the_figures_it_saves(path):
     nb = nbformat.read(path, as_version=4)
     unshown = [i for i, c in enumerate(nb.cells)
