@@ -41,11 +41,11 @@ reproduce: $(STAMP)
 	$(BIN)/python -m critique.reproduce
 
 # the paper's conjectures (notebook 07): reacting users, stable practice, estimators;
-# about 4 hours on 2 cores
+# the longest target (the README gives its minutes)
 conjectures: $(STAMP)
 	$(BIN)/python -m critique.reproduce --only 07_paper_conjectures
 
-# the robustness study (notebook 08): Tables 1 and 2 over fresh draws (about 100 minutes on 2 cores)
+# the robustness study (notebook 08): Tables 1 and 2 over fresh draws (the README gives its minutes)
 robustness: $(STAMP)
 	$(BIN)/python -m critique.reproduce --only 08_robustness
 

@@ -3,7 +3,7 @@
 Executes every ``notebooks/NN_topic.ipynb`` in place with nbclient, in full mode
 (``QUICK = False``), so the committed notebooks carry the outputs of a full run;
 the notebooks in :data:`SEPARATE` (the paper's conjectures and the robustness
-study, about 4 hours and 100 minutes on 2 cores) only with ``--only`` (``make conjectures``,
+study, the longest; the README gives their minutes) only with ``--only`` (``make conjectures``,
 ``make robustness``);
 the notebooks write ``figures/`` and ``data/results/``. Then ``docs/results.md``
 (and the reference-score block of ``docs/battle.md``) is rendered from the new
