@@ -44,23 +44,20 @@ def applies(machine: str | None = None) -> bool:
     return (platform.machine() if machine is None else machine).lower() in ("x86_64", "amd64")
 
 
-def pinned(environ: Mapping[str, str] | None = None) -> dict[str, str]:
-    """A copy of ``environ`` (default ``os.environ``) with each variable of :data:`PINNED`
-    that it does not set added; unchanged where the pins do not apply."""
-    out = dict(os.environ if environ is None else environ)
-    if applies():
-        for name, value in PINNED.items():
-            out.setdefault(name, value)
-    return out
-
-
 def pin(environ: MutableMapping[str, str] | None = None) -> None:
     """Set each variable of :data:`PINNED` that ``environ`` (default ``os.environ``) does
-    not set. Called by ``import critique``."""
+    not set, where the pins apply. Called by ``import critique``."""
     target = os.environ if environ is None else environ
-    for name, value in pinned(target).items():
-        if name in PINNED and name not in target:
-            target[name] = value
+    if applies():
+        for name, value in PINNED.items():
+            target.setdefault(name, value)
+
+
+def pinned(environ: Mapping[str, str] | None = None) -> dict[str, str]:
+    """A copy of ``environ`` (default ``os.environ``) with the pins of :func:`pin`."""
+    out = dict(os.environ if environ is None else environ)
+    pin(out)
+    return out
 
 
 def install_kernel(name: str = "critique", display_name: str = "Python (critique)") -> str:
@@ -68,5 +65,5 @@ def install_kernel(name: str = "critique", display_name: str = "Python (critique
     it starts with the pinned kernels; returns the folder of its kernel spec."""
     from ipykernel.kernelspec import install
 
-    env = {k: v for k, v in pinned({}).items() if k in PINNED}
-    return install(kernel_name=name, display_name=display_name, prefix=sys.prefix, env=env)
+    return install(kernel_name=name, display_name=display_name, prefix=sys.prefix,
+                   env=pinned({}))

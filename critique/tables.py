@@ -3,10 +3,11 @@
 Every table is a CSV written atomically, with ``<name>.provenance.json`` beside
 it: the settings, the seed, the package versions, the git commit and the machine.
 The same seed gives byte-identical tables on any number of workers of one machine.
-Another CPU may round differently (OpenBLAS chooses its kernels by CPU, and that
-choice moves the fits, so the critiques and battles built on them drift apart), so
-the machine is recorded (:func:`machine`): the one that writes the table, which on a
-dask cluster is the client's, not the workers'.
+Another CPU may round differently (OpenBLAS and numpy choose their kernels by CPU, and
+that choice moves the fits, so the critiques and battles built on them drift apart;
+``critique.arithmetic`` pins the kernels against it), so the machine is recorded
+(:func:`machine`): the one that writes the table, which on a dask cluster is the
+client's, not the workers'.
 """
 
 from __future__ import annotations
