@@ -74,6 +74,9 @@ FEATURE_NAMES: tuple[str, ...] = (
 )
 N_FEATURES = len(FEATURE_NAMES)
 _BIG = 30_000  # above any distance or HP
+# isqrt(n) of the squared distances of maps up to 46 x 46 (int(sqrt(n)) beyond, the same
+# integer below 2**52); a table lookup costs less than a square root and two conversions
+_ISQRT = np.array([math.isqrt(n) for n in range(4096)], dtype=np.int64)
 
 
 def features(state: BattleState, out: np.ndarray | None = None,
@@ -115,12 +118,12 @@ def _fill(pos, hp, alive, target, mode, done, diag, out, mask):  # pragma: no co
     tg = np.empty(UNITS, dtype=np.int64)
     al = np.empty(UNITS, dtype=np.bool_)
     live_t = np.empty(UNITS, dtype=np.bool_)  # alive with a living target
-    dist = np.empty((UNITS, UNITS), dtype=np.int64)
+    dist = np.empty((UNITS, UNITS), dtype=np.int64)  # of pairs with a friend
     f_att = np.empty(UNITS, dtype=np.int64)  # friends whose live target is k
     e_att = np.empty(UNITS, dtype=np.int64)  # enemies whose live target is k
     f_near = np.empty(UNITS, dtype=np.int64)  # living friends i != k within 2 of living k
     e_near = np.empty(UNITS, dtype=np.int64)  # living enemies i != k within 2 of living k
-    nearest_f = np.empty(UNITS, dtype=np.int64)  # smallest distance of a living friend i != k
+    nearest_f = np.empty(UNITS, dtype=np.int64)  # of a living friend i != k to living k
     Z = np.empty((UNITS, 12))  # features 0-11 of each living target
     de = np.empty(SIDE, dtype=np.int64)
     for b in range(B):
@@ -150,27 +153,33 @@ def _fill(pos, hp, alive, target, mode, done, diag, out, mask):  # pragma: no co
                     f_att[t] += 1
                 else:
                     e_att[t] += 1
-        for i in range(UNITS):  # each pair once: distance, neighbours, nearest friend
-            dist[i, i] = 0
+        for i in range(SIDE):  # each pair with a friend once: distance, neighbours, nearest
+            ai = al[i]
             for k in range(i + 1, UNITS):
                 dx = x[i] - x[k]
                 dy = y[i] - y[k]
-                d = int(math.sqrt(dx * dx + dy * dy))
+                n2 = dx * dx + dy * dy
+                d = _ISQRT[n2] if n2 < _ISQRT.size else int(math.sqrt(n2))
                 dist[i, k] = d
                 dist[k, i] = d
-                if al[i] and al[k] and d <= 2:
-                    if i < SIDE:
+                if ai and al[k]:
+                    if d <= 2:
                         f_near[k] += 1
-                    else:
-                        e_near[k] += 1
-                    if k < SIDE:
-                        f_near[i] += 1
-                    else:
-                        e_near[i] += 1
-                if al[i] and i < SIDE and d < nearest_f[k]:
-                    nearest_f[k] = d
-                if al[k] and k < SIDE and d < nearest_f[i]:
-                    nearest_f[i] = d
+                        if k < SIDE:
+                            f_near[i] += 1
+                        else:
+                            e_near[i] += 1
+                    if d < nearest_f[k]:
+                        nearest_f[k] = d
+                    if k < SIDE and d < nearest_f[i]:
+                        nearest_f[i] = d
+        for i in range(SIDE, UNITS):  # pairs of enemies: only neighbours count, no distance
+            for k in range(i + 1, UNITS):
+                dx = x[i] - x[k]
+                dy = y[i] - y[k]
+                if al[i] and al[k] and dx * dx + dy * dy <= 8:  # isqrt(n) <= 2 iff n <= 8
+                    e_near[k] += 1
+                    e_near[i] += 1
         weakest_hp = _BIG
         max_f_att = 0
         for k in range(UNITS):

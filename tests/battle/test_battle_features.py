@@ -101,3 +101,17 @@ def test_compiled_features_on_the_hand_made_state_and_with_a_buffer():
     X, _ = features(s, out=out)
     assert X is out
     np.testing.assert_array_equal(X, reference_features(s)[0])
+
+
+def test_compiled_features_on_a_map_beyond_the_square_root_table():
+    """Distances past ``_ISQRT`` (maps over 46 x 46) take the square root, with equal results."""
+    maps = [cb.random_map(np.random.default_rng(i), width=90, height=40) for i in range(3)]
+    states = cb.BattleState.concat([cb.run(cb.focus_fire, m, 2, np.random.default_rng(i),
+                                           record=True).states for i, m in enumerate(maps)])
+    dx = states.pos[:, :, None, 0] - states.pos[:, None, :, 0]
+    dy = states.pos[:, :, None, 1] - states.pos[:, None, :, 1]
+    assert (dx ** 2 + dy ** 2).max() >= 4096, "no pair beyond the table: the test tests nothing"
+    X, mask = features(states)
+    X_ref, mask_ref = reference_features(states)
+    np.testing.assert_array_equal(mask, mask_ref)
+    np.testing.assert_array_equal(X, X_ref)
