@@ -158,7 +158,8 @@ def check_notebook(path: Path, parameters: dict, root: Path | None = None) -> di
         (out / "figures").mkdir()
         (out / "notebooks").mkdir()
         for table in (root / "data" / "results").glob("*.*"):
-            shutil.copy2(table, results / table.name)
+            if table.is_file():  # the tables and their provenance, not the task cache .cache/
+                shutil.copy2(table, results / table.name)
         before = {p.name: p.stat().st_mtime_ns for p in results.glob("*.csv")}
         copy = Path(shutil.copy(path, out / "notebooks" / path.name))
         execute_notebook(copy, copy, {**parameters, "OUT_DIR": out_dir_for(copy, out)})

@@ -292,12 +292,15 @@ def test_reproduce_check_compares_each_table_written_with_the_committed_one(tmp_
     for name, text in (("same.csv", "a,b\n1,2\n"), ("moved.csv", "a,b\n1,2\n3,4\n"),
                        ("untouched.csv", "a\n1\n")):
         (results / name).write_text(text)
+    (results / ".cache").mkdir()  # the task cache a make reproduce leaves: not copied
+    (results / ".cache" / "task.pkl").write_text("x")
     seen = {}
 
     def run(path, out, parameters):
         scratch = (path.parent / parameters["OUT_DIR"]).resolve() / "data" / "results"
         seen.update(parameters=parameters, scratch=scratch,
-                    read=(scratch / "untouched.csv").read_text())
+                    read=(scratch / "untouched.csv").read_text(),
+                    cache=(scratch / ".cache").exists())
         (scratch / "same.csv").write_text("a,b\n1,2\n")
         (scratch / "moved.csv").write_text("a,b\n1,2\n3,5\n")
         (scratch / "new.csv").write_text("a\n")
@@ -308,10 +311,11 @@ def test_reproduce_check_compares_each_table_written_with_the_committed_one(tmp_
     assert reproduce.main(["--check"]) == 1
     out = capsys.readouterr().out
     assert seen["parameters"] == {"QUICK": False, "SEED": 0, "OUT_DIR": ".."}
-    assert seen["read"] == "a\n1\n" and not seen["scratch"].exists()
+    assert seen["read"] == "a\n1\n" and not seen["cache"] and not seen["scratch"].exists()
     assert "same.csv: identical" in out and "new.csv: not committed" in out
     assert "moved.csv: differs at line 3: '3,5', committed '3,4' (3 lines, committed 3)" in out
     assert "untouched.csv" not in out and "1 table(s) differ" in out
-    assert sorted(p.name for p in results.iterdir()) == ["moved.csv", "same.csv", "untouched.csv"]
+    assert sorted(p.name for p in results.iterdir()) == [".cache", "moved.csv", "same.csv",
+                                                         "untouched.csv"]
     assert (results / "moved.csv").read_text() == "a,b\n1,2\n3,4\n"
     assert not (tmp_path / "docs").exists()  # nothing rendered
