@@ -98,15 +98,17 @@ def _steps(lo, hi, pos, hp, alive, target, mode, ready, hit_at, swing_target, cy
             work[_HP0, u], work[_ALIVE0, u] = hp[b, u], 1 if alive[b, u] else 0
         end = cycle[b] + (cycles if running else 0)
         while True:
-            now = NEVER  # the next event cycle: a unit ready or a hit due
+            now = next_hit = NEVER  # the next event cycle: a unit ready or a hit due
             for u in range(UNITS):
-                now = min(now, ready[b, u], hit_at[b, u])
+                now = min(now, ready[b, u])
+                next_hit = min(next_hit, hit_at[b, u])
+            now = min(now, next_hit)
             if now >= end:
                 break
             counts[b, 0] += 1
-            # (1) every hit due lands, the damage drawn in slot order
+            # (1) every hit due lands, the damage drawn in slot order (no scan if none is due)
             n = 0
-            for u in range(UNITS):
+            for u in range(UNITS if next_hit == now else 0):
                 if hit_at[b, u] == now:
                     hit_at[b, u] = NEVER
                     k = swing_target[b, u]
