@@ -66,7 +66,7 @@ from critique.teach import LAMBDA_GRID, SELECTIONS, TeachingSession, TeachSettin
 
 __all__ = ["BATTLES", "LEVELS", "PERCENTS", "PRACTICE_SECONDS", "UPDATE_SECONDS",
            "ExperimentSettings", "SessionClock", "critique_segments", "cut_tasks", "paper_layout",
-           "table1", "table1_findings", "table2"]
+           "table1", "table1_findings", "table2", "work_table"]
 
 PERCENTS = (25, 50, 75, 100)
 LEVELS = (-50, 0, 50, 80, 100)
@@ -357,20 +357,34 @@ def table1(settings: ExperimentSettings, seed: int = 0, executor=None, cache_dir
     long = pd.concat([f.assign(map=t.args[0], run=t.key[-1])
                       for t, f in zip(rl_long, long_frames, strict=True)])
     rl_long_cells = group_means(long, ["map", "episodes"], "value", seed)
-    ends = [c["history"].iloc[-1] for c in collected]  # the counters are cumulative
-    work = pd.DataFrame([
-        {"phase": "collect", "tasks": len(collect),
-         "fits": int(sum(c["history"]["fits"].sum() for c in collected)),
-         **{b: int(sum(e.get(b, 0) for e in ends)) for b in BATTLES}},
-        _work("rl", second[: len(rl)]), _work("rl_long", long_frames),
-        _work("practice", second[len(rl):])])
+    work = work_table(collected, second[: len(rl)], second[len(rl):], long_frames)
     return {"table": table, "runs": runs, "cells": cells, "rl_long": rl_long_cells,
             "collection": pd.DataFrame(labels), "work": work}
 
 
+def work_table(collected: list[dict[str, Any]], rl: list[pd.DataFrame],
+               practice: list[pd.DataFrame],
+               rl_long: list[pd.DataFrame] | None = None) -> pd.DataFrame:
+    """The ``work`` table of a Table 1: one row per phase (``collect``, ``rl``, then
+    ``rl_long`` if given, ``practice``) with its tasks, fits and battles (``BATTLES``).
+
+    Args:
+        collected: the ``collect_task`` results.
+        rl, practice, rl_long: the ``practice_task`` frames of each phase (whose battle
+            counters are cumulative, so each frame's last row holds its total).
+    """
+    ends = [c["history"].iloc[-1] for c in collected]  # the counters are cumulative
+    rows = [{"phase": "collect", "tasks": len(collected),
+             "fits": int(sum(c["history"]["fits"].sum() for c in collected)),
+             **{b: int(sum(e.get(b, 0) for e in ends)) for b in BATTLES}},
+            _work("rl", rl)]
+    if rl_long is not None:
+        rows.append(_work("rl_long", rl_long))
+    return pd.DataFrame([*rows, _work("practice", practice)])
+
+
 def _work(phase: str, frames: list[pd.DataFrame]) -> dict[str, Any]:
-    """A ``work`` row of Table 1: the tasks, fits and battles of ``practice_task`` frames
-    (whose battle counters are cumulative, so each frame's last row holds its total)."""
+    """A row of :func:`work_table` from ``practice_task`` frames."""
     return {"phase": phase, "tasks": len(frames), "fits": int(sum(f["fits"].sum() for f in frames)),
             "critique_battles": 0,
             **{b: int(sum(f[b].iloc[-1] for f in frames)) for b in BATTLES[1:]}}

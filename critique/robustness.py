@@ -44,12 +44,14 @@ import numpy as np
 import pandas as pd
 
 from critique.experiments import (
+    BATTLES,
     PERCENTS,
     ExperimentSettings,
     collect_task,
     cut_tasks,
     participant_task,
     practice_task,
+    work_table,
 )
 from critique.findings import paper_layout, table1_findings
 from critique.profiles import PARTICIPANTS, TABLE1_USERS
@@ -128,13 +130,16 @@ def table1_robustness(settings: RobustnessSettings, seed: int = 0, executor=None
         executor, cache_dir, progress: as in :func:`critique.runner.run_tasks`.
 
     Returns:
-        ``{"findings", "per_collection", "cells", "runs", "collection"}``: per finding
+        ``{"findings", "per_collection", "cells", "runs", "collection", "work"}``: per finding
         the collections in which it holds (``holds``), their ``share`` and its Wilson
         95% interval (``ci_low``, ``ci_high``, ``ci_method``); the findings of each
         collection (``table1_findings``' rows with a ``collection`` column); the cells
         (``map, user, percent, episodes``) as the mean over collections with a
-        bootstrap CI (pure RL: over its shared runs); every run's values; the labels
-        of each cut of each collection.
+        bootstrap CI (pure RL: over its shared runs); every run's rows (its values,
+        lambdas, fits and the battles it had played up to each ``|T|``, as in Table 1's
+        ``runs``); the labels of each cut of each collection; the tasks, fits and
+        battles of each phase (``critique.experiments.work_table``: ``collect``, ``rl``,
+        ``practice``).
     """
     s, exp = settings, settings.experiment
     users = list(TABLE1_USERS)
@@ -162,7 +167,8 @@ def table1_robustness(settings: RobustnessSettings, seed: int = 0, executor=None
                                        percent=PERCENTS[t.key[4]], collection=t.key[3],
                                        run=t.key[-1]))
     runs = pd.concat(frames, ignore_index=True)[
-        ["map", "user", "percent", "collection", "run", "episodes", "value"]]
+        ["map", "user", "percent", "collection", "run", "episodes", "lambda", "fits",
+         *BATTLES[1:], "value"]]
     keys = ["map", "user", "percent", "episodes"]
     rl_cells = runs[runs.user == "RL"].groupby(keys, as_index=False)["value"].mean()
     per_collection = (runs[runs.user != "RL"]
@@ -181,7 +187,8 @@ def table1_robustness(settings: RobustnessSettings, seed: int = 0, executor=None
     cells = pd.concat([group_means(runs[runs.user == "RL"], keys, "value", seed),
                        group_means(per_collection, keys, "value", seed)], ignore_index=True)
     return {"findings": pd.DataFrame(findings), "per_collection": per, "cells": cells,
-            "runs": runs, "collection": pd.DataFrame(labels)}
+            "runs": runs, "collection": pd.DataFrame(labels),
+            "work": work_table(collected, done[: len(rl)], done[len(rl):])}
 
 
 def table2_robustness(settings: RobustnessSettings, seed: int = 0, executor=None,

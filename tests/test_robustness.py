@@ -94,6 +94,17 @@ def test_table1_robustness_evaluates_every_finding_per_collection(monkeypatch):
     got = users[(users.user == "User 4") & (users.percent == 50) & (users.episodes == 0)]
     assert got["mean"].item() == pytest.approx(by_hand["value"].mean())
     assert set(out["collection"]["percent"]) == {25, 50, 75, 100}
+    # the battles each run played, and every phase's total (as Table 1 reports them)
+    work = out["work"].set_index("phase")
+    assert list(work.index) == ["collect", "rl", "practice"]
+    assert work.loc["collect", "tasks"] == 2 * 2 and work.loc["collect", "critique_battles"] > 0
+    last = runs[runs.episodes == runs.episodes.max()]
+    for phase, sel in (("rl", last.user == "RL"), ("practice", last.user != "RL")):
+        assert work.loc[phase, "tasks"] == sel.sum()
+        for b in ("practice_battles", "validation_battles", "test_battles", "fits"):
+            total = last.loc[sel, b].sum() if b != "fits" else runs.loc[
+                (runs.user == "RL") == (phase == "rl"), "fits"].sum()
+            assert work.loc[phase, b] == total > 0, (phase, b)
 
 
 @pytest.mark.slow
