@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import json
 import math
+import numbers
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol, runtime_checkable
@@ -82,6 +83,18 @@ def expert_theta(path: str | Path = EXPERT_THETA_PATH) -> tuple[float, ...]:
     return tuple(float(v) for v in theta)
 
 
+def _check_field(oracle: object, name: str, low: int = 0, integer: bool = False) -> None:
+    """``ValueError`` naming ``Class.name`` unless the field is a finite number (an integer
+    if ``integer``; not a bool) ``>= low``."""
+    value = getattr(oracle, name)
+    kinds = numbers.Integral if integer else numbers.Real
+    if (isinstance(value, bool) or not isinstance(value, kinds) or not math.isfinite(value)
+            or value < low):
+        what = "an integer" if integer else "a finite number"
+        raise ValueError(f"{type(oracle).__name__}.{name} must be {what} >= {low}; got "
+                         f"{value!r}")
+
+
 @dataclass(frozen=True)
 class FocusFireOracle:
     """``O(s)`` by the focus-fire rule, with ties.
@@ -92,12 +105,18 @@ class FocusFireOracle:
     ``distance_tolerance`` tiles farther from the unit than the nearest of them.
 
     Attributes:
-        hp_tolerance: HP within which targets count as equally weak (7: one hit).
-        distance_tolerance: extra tiles within which targets count as equally near.
+        hp_tolerance: HP within which targets count as equally weak (7: one hit); an
+            integer >= 0.
+        distance_tolerance: extra tiles within which targets count as equally near; an
+            integer >= 0.
     """
 
     hp_tolerance: int = 7
     distance_tolerance: int = 3
+
+    def __post_init__(self) -> None:
+        _check_field(self, "hp_tolerance", integer=True)
+        _check_field(self, "distance_tolerance", integer=True)
 
     def good_actions(self, states: BattleState, units: np.ndarray,
                      rng: np.random.Generator | None = None) -> np.ndarray:
@@ -136,10 +155,7 @@ class ExpertOracle:
     theta: tuple[float, ...] = field(default_factory=expert_theta)
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.tolerance, (int, float)) and math.isfinite(self.tolerance)
-                and self.tolerance >= 0):
-            raise ValueError(f"ExpertOracle.tolerance must be a finite number >= 0; got "
-                             f"{self.tolerance!r}")
+        _check_field(self, "tolerance")
         theta = np.asarray(self.theta, dtype=np.float64)
         if theta.shape != (N_FEATURES,) or not np.isfinite(theta).all():
             raise ValueError(f"ExpertOracle.theta must be {N_FEATURES} finite numbers; got "
@@ -168,12 +184,17 @@ class RolloutOracle:
     """``O(s)`` from Monte-Carlo estimates of ``Q(s, a)`` under the focus-fire policy.
 
     Attributes:
-        rollouts: battles simulated per action (fresh damage draws each).
-        tolerance: score points within which actions count as equally good.
+        rollouts: battles simulated per action (fresh damage draws each); >= 1.
+        tolerance: score points within which actions count as equally good; finite
+            and >= 0.
     """
 
     rollouts: int = 8
     tolerance: float = 10.0
+
+    def __post_init__(self) -> None:
+        _check_field(self, "rollouts", low=1, integer=True)
+        _check_field(self, "tolerance")
 
     def q_values(self, states: BattleState, units: np.ndarray, rng: np.random.Generator
                  ) -> np.ndarray:

@@ -218,3 +218,25 @@ def test_label_probabilities_are_the_probabilities_of_the_known_sets(recordings)
     assert isinstance(C, CritiqueSet)
     with pytest.raises(ValueError, match="explicit rng"):
         user.label(T.features[rows], T.mask[rows], T.actions[rows], P.good, rng=None)
+
+
+
+_INTEGERS_FROM_0 = ([-1, 2.5, float("nan"), "3", True], [0, 3])
+_INTEGERS_FROM_1 = ([0, -1, 2.5, float("nan"), "3", True], [1, 4])
+_NUMBERS_FROM_0 = ([-1, -0.5, float("nan"), float("inf"), "3", True], [0, 2.5])
+
+
+@pytest.mark.parametrize("make, field, values", [
+    (lambda v: FocusFireOracle(hp_tolerance=v), "FocusFireOracle.hp_tolerance",
+     _INTEGERS_FROM_0),
+    (lambda v: FocusFireOracle(distance_tolerance=v), "FocusFireOracle.distance_tolerance",
+     _INTEGERS_FROM_0),
+    (lambda v: RolloutOracle(rollouts=v), "RolloutOracle.rollouts", _INTEGERS_FROM_1),
+    (lambda v: RolloutOracle(tolerance=v), "RolloutOracle.tolerance", _NUMBERS_FROM_0)])
+def test_the_oracles_reject_a_bad_field_naming_it(make, field, values):
+    bad, good = values
+    for v in bad:
+        with pytest.raises(ValueError, match=rf"{field} must be"):
+            make(v)
+    for v in good:
+        make(v)
