@@ -28,6 +28,11 @@ resamples), a nominal 95% interval covered the mean in 84.5% (BCa), 84.6%
 (percentile) and 95.7% (t) of the samples of 5 values, and 90.2%, 90.2% and
 95.6% of the samples of 10. Read the intervals of 5 runs or 10 collections
 with that in mind.
+
+The shares (a finding's collections, :func:`proportion_ci`) use Wilson's score
+interval, whose coverage the tests compute exactly from the binomial law: with 10
+trials it covers p in 95.5% on average over p = 0.01 ... 0.99, and 90.4% at worst
+(at p = 0.01).
 """
 
 from __future__ import annotations

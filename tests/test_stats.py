@@ -107,6 +107,23 @@ def test_proportion_ci_is_wilsons_interval():
             proportion_ci(*args)
 
 
+@pytest.mark.parametrize("n", [10, 40])
+def test_coverage_of_the_wilson_interval(n):
+    """The shares of findings over 10 collections (or draws) use Wilson's interval; its
+    coverage is computed exactly here (the binomial probability of the counts whose
+    interval holds p), over p = 0.01 ... 0.99. With 10 trials: mean 95.5%, lowest
+    90.4% (at p = 0.01), 92.4% at p = 0.3. The bounds below only catch a broken
+    interval."""
+    cis = [proportion_ci(k, n) for k in range(n + 1)]
+    ps = np.linspace(0.01, 0.99, 99)
+    pmf = scipy.stats.binom.pmf(np.arange(n + 1)[:, None], n, ps)  # (k, p)
+    holds = np.array([[c.low <= p <= c.high for p in ps] for c in cis])
+    coverage = (pmf * holds).sum(0)
+    print(f"n = {n}: Wilson coverage mean {coverage.mean():.3f}, lowest {coverage.min():.3f}")
+    assert 0.93 <= coverage.mean() <= 0.97
+    assert coverage.min() >= 0.85 and coverage.max() < 1.0
+
+
 def test_paired_differences_subtract_the_baseline_within_each_pair():
     frame = pd.DataFrame({"noise": [0, 0, 0, 0, 1, 1], "repeat": [0, 0, 1, 1, 0, 0],
                           "method": ["a", "b", "b", "a", "a", "b"],
