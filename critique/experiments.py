@@ -65,8 +65,8 @@ from critique.stats import group_means
 from critique.teach import LAMBDA_GRID, SELECTIONS, TeachingSession, TeachSettings
 
 __all__ = ["BATTLES", "LEVELS", "PERCENTS", "PRACTICE_SECONDS", "UPDATE_SECONDS",
-           "ExperimentSettings", "SessionClock", "critique_segments", "cut_tasks", "paper_layout",
-           "table1", "table1_findings", "table2", "work_table"]
+           "ExperimentSettings", "SessionClock", "critique_segments", "cut_tasks", "oracle_sizes",
+           "paper_layout", "table1", "table1_findings", "table2", "work_table"]
 
 PERCENTS = (25, 50, 75, 100)
 LEVELS = (-50, 0, 50, 80, 100)
@@ -322,8 +322,9 @@ def table1(settings: ExperimentSettings, seed: int = 0, executor=None, cache_dir
         per-run results (with the battles each run had played up to each ``|T|``:
         ``practice_battles``, ``validation_battles``, ``test_battles``), the cells with
         bootstrap 95% CIs, the long pure-RL curve, the labels of each cut of the
-        collected critiques, and the tasks, fits and battles (``BATTLES``) of each
-        phase.
+        collected critiques, the tasks, fits and battles (``BATTLES``) of each
+        phase, and the sizes of the users' ``O(s)`` on the critiqued states
+        (:func:`oracle_sizes`).
     """
     users = list(TABLE1_USERS)
     maps = sorted({TABLE1_USERS[u].map for u in users})
@@ -359,7 +360,24 @@ def table1(settings: ExperimentSettings, seed: int = 0, executor=None, cache_dir
     rl_long_cells = group_means(long, ["map", "episodes"], "value", seed)
     work = work_table(collected, second[: len(rl)], second[len(rl):], long_frames)
     return {"table": table, "runs": runs, "cells": cells, "rl_long": rl_long_cells,
-            "collection": pd.DataFrame(labels), "work": work}
+            "collection": pd.DataFrame(labels), "work": work,
+            "oracle_sizes": oracle_sizes(users, collected)}
+
+
+def oracle_sizes(users: list[str], collected: list[dict[str, Any]]) -> pd.DataFrame:
+    """``|O(s)|`` over the states each collection critiqued, with its user's oracle
+    (``critique.expert.critique_set_sizes``): one row per collection, with ``user`` and
+    ``map`` (users whose oracle is not an ``ExpertOracle`` are left out)."""
+    from critique.expert import critique_set_sizes
+    from critique.oracles import ExpertOracle
+
+    rows = []
+    for u, c in zip(users, collected, strict=True):
+        p = get_profile(u)
+        if isinstance(p.user.oracle, ExpertOracle):
+            rows.append({"user": u, "map": p.map,
+                         **critique_set_sizes(p.user.oracle, c["critiques"])})
+    return pd.DataFrame(rows)
 
 
 def work_table(collected: list[dict[str, Any]], rl: list[pd.DataFrame],

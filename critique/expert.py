@@ -38,14 +38,15 @@ import pandas as pd
 from critique.atomic import write_text
 from critique.battle import run
 from critique.battle.features import FEATURE_NAMES, N_FEATURES
-from critique.battle.policies import Policy
+from critique.battle.policies import Policy, log_linear
 from critique.battle.state import SIDE, BattleState
+from critique.data import CritiqueSet
 from critique.oracles import EXPERT_THETA_PATH, ExpertOracle
 from critique.stats import summarize
 
-__all__ = ["DEFAULT_SEARCH", "PremiseCheck", "SearchSettings", "greedy", "main",
-           "premise_check", "save_expert", "search", "tolerance_sweep", "uniform_within",
-           "within_tolerance"]
+__all__ = ["DEFAULT_SEARCH", "PremiseCheck", "SearchSettings", "critique_set_sizes", "greedy",
+           "learner_set_sizes", "main", "premise_check", "save_expert", "search", "set_sizes",
+           "size_shares", "tolerance_sweep", "uniform_within", "within_tolerance"]
 
 
 @dataclass(frozen=True)
@@ -259,7 +260,7 @@ class PremiseCheck:
     @property
     def share_ties(self) -> float:
         """The share of decisions with ``|O(s)| >= 2``."""
-        return float(self.sizes[2:].sum() / max(self.sizes.sum(), 1))
+        return size_shares(self.sizes)["share_ties"]
 
     def row(self) -> dict[str, Any]:
         """One table row: the three intervals, the share of ties and the shares of
@@ -267,12 +268,65 @@ class PremiseCheck:
         out: dict[str, Any] = {"map": self.map, "battles": self.battles}
         for name in ("greedy", "uniform", "gap"):
             out[name], out[f"{name}_low"], out[f"{name}_high"] = getattr(self, name)
-        total = max(int(self.sizes.sum()), 1)
-        out["share_ties"] = self.share_ties
-        for k in range(1, 6):
-            out[f"size_{k}"] = float(self.sizes[k] / total)
-        out["size_6_plus"] = float(self.sizes[6:].sum() / total)
-        return out
+        return {**out, **size_shares(self.sizes)}
+
+
+def size_shares(sizes: np.ndarray) -> dict[str, float]:
+    """``share_ties`` (``|O(s)| >= 2``) and the shares of ``|O(s)| = 1 ... 5`` and ``>= 6``
+    (``size_1`` ... ``size_5``, ``size_6_plus``) of counts ``sizes (11,)`` of
+    ``|O(s)| = 0 ... 10``."""
+    total = max(int(sizes.sum()), 1)
+    out = {"share_ties": float(sizes[2:].sum() / total)}
+    for k in range(1, 6):
+        out[f"size_{k}"] = float(sizes[k] / total)
+    out["size_6_plus"] = float(sizes[6:].sum() / total)
+    return out
+
+
+def set_sizes(oracle: ExpertOracle, X: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """``(11,)`` counts of ``|O(s)| = 0 ... 10`` over the decisions ``X (n, 10, 27)``,
+    ``mask (n, 10)`` that have a legal action (``ExpertOracle.good_in``)."""
+    rows = mask.any(-1)
+    if not rows.any():
+        return np.zeros(2 * SIDE + 1, dtype=np.int64)
+    return np.bincount(oracle.good_in(X[rows], mask[rows]).sum(-1), minlength=2 * SIDE + 1)
+
+
+def learner_set_sizes(oracle: ExpertOracle, map: str, battles: int = 200, seed: Any = 0,
+                      theta: np.ndarray | None = None) -> np.ndarray:
+    """``(11,)`` counts of ``|O(s)|`` over the decisions of ``battles`` battles of the
+    log-linear policy ``theta`` (default 0: uniformly random among the legal targets,
+    the policy whose battle every user watches first), drawn from ``SeedSequence(seed)``.
+
+    These are the states a user critiques, where :class:`PremiseCheck` counts the
+    states of the uniform-within-``O(s)`` policy, which plays like the expert.
+    """
+    inner = log_linear(np.zeros(N_FEATURES) if theta is None else np.asarray(theta))
+    seen: list[np.ndarray] = []
+
+    def policy(state: BattleState, X: np.ndarray, mask: np.ndarray, uniforms: np.ndarray,
+               ) -> tuple[np.ndarray, np.ndarray]:
+        seen.append(set_sizes(oracle, X.reshape(-1, *X.shape[2:]),
+                              mask.reshape(-1, mask.shape[-1])))  # an ended battle: no row
+        return inner(state, X, mask, uniforms)
+
+    run(policy, map, battles, None, rngs=_battle_rngs(seed, battles))
+    return np.sum(seen, axis=0)
+
+
+def critique_set_sizes(oracle: ExpertOracle, critiques: CritiqueSet) -> dict[str, float]:
+    """``|O(s)|`` over the critiqued states: ``states``, the shares of
+    :func:`size_shares`, and ``partial``, the share of the states with a good label in
+    which part of ``O(s)`` is left unlabelled (where the naive loss, which takes ``c+``
+    for ``O(s)``, and the expected ALL loss differ)."""
+    C = critiques
+    good = oracle.good_in(C.features, C.mask) if len(C.features) else np.zeros_like(C.mask)
+    sizes = np.bincount(good.sum(-1), minlength=2 * SIDE + 1)
+    labelled = C.plus.any(-1)
+    partial = labelled & (good & ~C.plus).any(-1)
+    return {"states": len(C.features), **size_shares(sizes),
+            "good_labelled": int(labelled.sum()),
+            "partial": float(partial.sum() / max(int(labelled.sum()), 1))}
 
 
 def _uniform_scores(oracle: Any, map: str, battles: int, seed: Any
@@ -342,7 +396,7 @@ def tolerance_sweep(tolerances: list[float] | np.ndarray, maps: tuple[str, ...] 
             row: dict[str, Any] = {"map": m, "tolerance": float(tol)}
             for name, v in (("greedy", g), ("uniform", u), ("gap", u - g)):
                 row[name], row[f"{name}_low"], row[f"{name}_high"] = summarize(v)
-            row["share_ties"] = float(sizes[2:].sum() / max(sizes.sum(), 1))
+            row["share_ties"] = size_shares(sizes)["share_ties"]
             row["mean_size"] = float((sizes * np.arange(len(sizes))).sum() / max(sizes.sum(), 1))
             rows.append(row)
     return pd.DataFrame(rows)

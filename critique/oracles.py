@@ -167,15 +167,27 @@ class ExpertOracle:
         illegal."""
         X, mask = features(states)
         i = np.arange(states.batch)
-        z = X[i, units] @ np.asarray(self.theta)
-        return np.where(mask[i, units], z, -np.inf)
+        return self._logits(X[i, units], mask[i, units])
+
+    def _logits(self, X: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        return np.where(mask, X @ np.asarray(self.theta), -np.inf)
 
     def good_actions(self, states: BattleState, units: np.ndarray,
                      rng: np.random.Generator | None = None) -> np.ndarray:
         """``(n, 10)`` bool ``O(s)``: the legal actions within ``tolerance`` of the best
         (empty where the unit has no legal action)."""
-        z = self.logits(states, np.asarray(units))
-        best = z.max(1, keepdims=True)
+        X, mask = features(states)
+        i = np.arange(states.batch)
+        units = np.asarray(units)
+        return self.good_in(X[i, units], mask[i, units])
+
+    def good_in(self, X: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """``O(s)`` of decisions given by their features: ``X (..., 10, 27)`` and the legal
+        actions ``mask (..., 10)`` give ``(..., 10)`` bool (the decisions of a
+        ``CritiqueSet`` or a ``TrajectorySet``, say; the same sets as
+        :meth:`good_actions` on the states they come from)."""
+        z = self._logits(X, mask)
+        best = z.max(-1, keepdims=True)
         return np.isfinite(z) & (z >= best - self.tolerance)
 
 

@@ -49,6 +49,7 @@ from critique.experiments import (
     ExperimentSettings,
     collect_task,
     cut_tasks,
+    oracle_sizes,
     participant_task,
     practice_task,
     work_table,
@@ -130,7 +131,8 @@ def table1_robustness(settings: RobustnessSettings, seed: int = 0, executor=None
         executor, cache_dir, progress: as in :func:`critique.runner.run_tasks`.
 
     Returns:
-        ``{"findings", "per_collection", "cells", "runs", "collection", "work"}``: per finding
+        ``{"findings", "per_collection", "cells", "runs", "collection", "work",
+        "oracle_sizes"}``: per finding
         the collections in which it holds (``holds``), their ``share`` and its Wilson
         95% interval (``ci_low``, ``ci_high``, ``ci_method``); the findings of each
         collection (``table1_findings``' rows with a ``collection`` column); the cells
@@ -139,7 +141,8 @@ def table1_robustness(settings: RobustnessSettings, seed: int = 0, executor=None
         lambdas, fits and the battles it had played up to each ``|T|``, as in Table 1's
         ``runs``); the labels of each cut of each collection; the tasks, fits and
         battles of each phase (``critique.experiments.work_table``: ``collect``, ``rl``,
-        ``practice``).
+        ``practice``); the sizes of ``O(s)`` on each collection's critiqued states
+        (``critique.experiments.oracle_sizes``, with a ``collection`` column).
     """
     s, exp = settings, settings.experiment
     users = list(TABLE1_USERS)
@@ -188,7 +191,9 @@ def table1_robustness(settings: RobustnessSettings, seed: int = 0, executor=None
                        group_means(per_collection, keys, "value", seed)], ignore_index=True)
     return {"findings": pd.DataFrame(findings), "per_collection": per, "cells": cells,
             "runs": runs, "collection": pd.DataFrame(labels),
-            "work": work_table(collected, done[: len(rl)], done[len(rl):])}
+            "work": work_table(collected, done[: len(rl)], done[len(rl):]),
+            "oracle_sizes": oracle_sizes([users[t.key[2]] for t in collect], collected).assign(
+                collection=[t.key[3] for t in collect])}
 
 
 def table2_robustness(settings: RobustnessSettings, seed: int = 0, executor=None,

@@ -9,6 +9,7 @@ import pytest
 
 from critique import CritiqueSet
 from critique.experiments import ExperimentSettings, critique_segments
+from critique.profiles import TABLE1_USERS
 from tests.helpers import random_critiques
 
 CHEAP = ExperimentSettings(runs=1, stages=1, practice_episodes=2, lambdas=(0.0, 1.0), n_eval=2,
@@ -139,6 +140,10 @@ def test_table1_work_sums_the_battles_of_every_task(monkeypatch):
     assert work.loc["practice", "fits"] == 3 * 16
     assert (work["test_battles"].drop("collect") == 6 * work["tasks"].drop("collect")).all()
     assert {"practice_battles", "validation_battles", "test_battles"} <= set(out["runs"].columns)
+    # the users' O(s) on the states each collection critiqued
+    sizes = out["oracle_sizes"]
+    assert list(sizes["user"]) == list(TABLE1_USERS) and (sizes["states"] == len(C.features)).all()
+    assert sizes["good_labelled"].tolist() == [int(C.plus.any(1).sum())] * 4
 
 
 # ---- Table 2: the clock ----------------------------------------------------------------

@@ -12,13 +12,17 @@ from critique.critics import (
     decision_states,
     expert_theta,
 )
+from critique.data import CritiqueSet
 from critique.expert import (
     DEFAULT_SEARCH,
     SearchSettings,
+    critique_set_sizes,
     greedy,
+    learner_set_sizes,
     premise_check,
     save_expert,
     search,
+    set_sizes,
     tolerance_sweep,
     uniform_within,
 )
@@ -109,6 +113,35 @@ def test_expert_oracle_is_the_legal_actions_within_tolerance_of_the_best(recordi
     small = exact.good_actions(states, units)
     assert small.any(1).all() and not (small & ~wide.good_actions(states, units)).any()
     np.testing.assert_array_equal(small[np.arange(len(rows)), z.argmax(1)], True)
+    # the same sets from the recorded features of the decisions (a CritiqueSet's, say)
+    X = recording.trajectories.features[rows]
+    np.testing.assert_array_equal(wide.good_in(X, mask), expected)
+    sizes = set_sizes(wide, X, mask)
+    assert sizes.sum() == len(rows) and (sizes == np.bincount(expected.sum(1), minlength=11)).all()
+
+
+def test_the_sizes_of_o_s_on_a_learners_battles_and_on_critiqued_states():
+    oracle = ExpertOracle(EXPERT_TOLERANCE)
+    sizes = learner_set_sizes(oracle, "map1", battles=3, seed=4)
+    played = simulate(np.zeros(27), "map1", 3, None, rngs=[np.random.default_rng(c) for c in
+                                                           np.random.SeedSequence(4).spawn(3)])
+    T = played.trajectories
+    assert sizes.sum() == T.mask.any(1).sum() and sizes[0] == 0  # every decision, once
+    assert (learner_set_sizes(ExpertOracle(1e6), "map1", 3, 4)[2:].sum()) > sizes[2:].sum()
+    # three states: O(s) = {0, 1} labelled {0} (part left), {0, 1} labelled {0, 1}, and a
+    # state with a bad label only
+    X = np.zeros((3, 10, 27))
+    X[:, :2, 0] = 1.0  # actions 0 and 1 tie at the top under theta_0 > 0
+    theta = np.zeros(27)
+    theta[0] = 1.0
+    mask = np.zeros((3, 10), bool)
+    mask[:, :4] = True
+    plus, minus = np.zeros_like(mask), np.zeros_like(mask)
+    plus[0, 0] = plus[1, 0] = plus[1, 1] = True
+    minus[2, 3] = True
+    row = critique_set_sizes(ExpertOracle(0.0, tuple(theta)), CritiqueSet(X, mask, plus, minus))
+    assert row["states"] == 3 and row["good_labelled"] == 2 and row["partial"] == 0.5
+    assert row["share_ties"] == 1.0 and row["size_2"] == 1.0
 
 
 @pytest.mark.parametrize("bad", [-0.1, float("nan"), float("inf"), "0.1"])
