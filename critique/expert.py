@@ -315,18 +315,25 @@ def learner_set_sizes(oracle: ExpertOracle, map: str, battles: int = 200, seed: 
 
 
 def critique_set_sizes(oracle: ExpertOracle, critiques: CritiqueSet) -> dict[str, float]:
-    """``|O(s)|`` over the critiqued states: ``states``, the shares of
-    :func:`size_shares`, and ``partial``, the share of the states with a good label in
-    which part of ``O(s)`` is left unlabelled (where the naive loss, which takes ``c+``
-    for ``O(s)``, and the expected ALL loss differ)."""
+    """``|O(s)|`` over the critiqued states, where the naive loss's premise (``c+`` is
+    ``O(s)``) can fail in two ways.
+
+    Returns:
+        ``states``; the shares of :func:`size_shares`; ``good_labelled``, the states with
+        a good label; and as shares of those: ``partial``, the good labels all inside
+        ``O(s)`` but part of ``O(s)`` left unlabelled (a tie labelled in part), and
+        ``outside``, a good label outside ``O(s)`` (a wrong good label).
+    """
     C = critiques
     good = oracle.good_in(C.features, C.mask) if len(C.features) else np.zeros_like(C.mask)
     sizes = np.bincount(good.sum(-1), minlength=2 * SIDE + 1)
     labelled = C.plus.any(-1)
-    partial = labelled & (good & ~C.plus).any(-1)
+    outside = labelled & (C.plus & ~good).any(-1)
+    partial = labelled & ~outside & (good & ~C.plus).any(-1)
+    n = max(int(labelled.sum()), 1)
     return {"states": len(C.features), **size_shares(sizes),
-            "good_labelled": int(labelled.sum()),
-            "partial": float(partial.sum() / max(int(labelled.sum()), 1))}
+            "good_labelled": int(labelled.sum()), "partial": float(partial.sum() / n),
+            "outside": float(outside.sum() / n)}
 
 
 def _uniform_scores(oracle: Any, map: str, battles: int, seed: Any

@@ -63,9 +63,11 @@ EXPERT_TOLERANCE = 0.02
 of notebook 01 alone (``critique.expert.tolerance_sweep``, 200 battles per map), before
 any Table 1 or Table 2 outcome was produced with it: the largest swept tolerance whose
 uniform-within-``O(s)`` policy stays within 10 points of the greedy expert on both maps
-(0.03 loses 47 points on ``map1``). At it ``O(s)`` rarely holds ties (0.06% of the
-decisions on ``map1``, 1.9% on ``map2``): the premise and frequent ties pull against
-each other in this simulator."""
+(0.03 loses 47 points on ``map1``). At it ``O(s)`` rarely holds ties on the expert's own
+states (0.06% of the decisions on ``map1``, 1.9% on ``map2``): the premise and frequent
+ties pull against each other in this simulator. On the learner's states, which the users
+critique, ties are more common (the uniform random policy's battles: 9.9% and 2.4%;
+``critique.expert.learner_set_sizes``)."""
 
 
 def expert_theta(path: str | Path = EXPERT_THETA_PATH) -> tuple[float, ...]:

@@ -128,19 +128,20 @@ def test_the_sizes_of_o_s_on_a_learners_battles_and_on_critiqued_states():
     T = played.trajectories
     assert sizes.sum() == T.mask.any(1).sum() and sizes[0] == 0  # every decision, once
     assert (learner_set_sizes(ExpertOracle(1e6), "map1", 3, 4)[2:].sum()) > sizes[2:].sum()
-    # three states: O(s) = {0, 1} labelled {0} (part left), {0, 1} labelled {0, 1}, and a
-    # state with a bad label only
-    X = np.zeros((3, 10, 27))
+    # four states with O(s) = {0, 1}: labelled good {0} (a tie labelled in part), {0, 1},
+    # {2} (a wrong good label), and a bad label only
+    X = np.zeros((4, 10, 27))
     X[:, :2, 0] = 1.0  # actions 0 and 1 tie at the top under theta_0 > 0
     theta = np.zeros(27)
     theta[0] = 1.0
-    mask = np.zeros((3, 10), bool)
+    mask = np.zeros((4, 10), bool)
     mask[:, :4] = True
     plus, minus = np.zeros_like(mask), np.zeros_like(mask)
-    plus[0, 0] = plus[1, 0] = plus[1, 1] = True
-    minus[2, 3] = True
+    plus[0, 0] = plus[1, 0] = plus[1, 1] = plus[2, 2] = True
+    minus[3, 3] = True
     row = critique_set_sizes(ExpertOracle(0.0, tuple(theta)), CritiqueSet(X, mask, plus, minus))
-    assert row["states"] == 3 and row["good_labelled"] == 2 and row["partial"] == 0.5
+    assert (row["states"], row["good_labelled"]) == (4, 3)
+    assert row["partial"] == row["outside"] == 1 / 3
     assert row["share_ties"] == 1.0 and row["size_2"] == 1.0
 
 

@@ -106,8 +106,8 @@ def test_table1_robustness_evaluates_every_finding_per_collection(monkeypatch):
                 (runs.user == "RL") == (phase == "rl"), "fits"].sum()
             assert work.loc[phase, b] == total > 0, (phase, b)
     sizes = out["oracle_sizes"]
-    assert sorted(zip(sizes.user, sizes.collection)) == [(u, c) for u in ("User 1", "User 4")
-                                                        for c in (0, 1)]
+    pairs = sorted(zip(sizes.user, sizes.collection, strict=True))
+    assert pairs == [(u, c) for u in ("User 1", "User 4") for c in (0, 1)]
     assert (sizes["states"] > 0).all() and sizes["share_ties"].between(0, 1).all()
 
 
