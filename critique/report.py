@@ -102,11 +102,25 @@ def _table1_rl_500(d: Path) -> str:
 
 def _table1_work(d: Path) -> str:
     w = _read(d, "table1_work")
-    counts = ["fits", "practice_battles", "validation_battles", "test_battles"]
+    counts = ["fits", "critique_battles", "practice_battles", "validation_battles",
+              "test_battles"]
     rows = [(r.phase, r.tasks, *(f"{getattr(r, c):,}" for c in counts)) for r in w.itertuples()]
     rows.append(("all", int(w.tasks.sum()), *(f"{int(w[c].sum()):,}" for c in counts)))
-    return markdown_table(("phase", "tasks", "fits", "practice battles", "validation battles",
-                           "test battles"), rows)
+    return markdown_table(("phase", "tasks", "fits", "critique battles", "practice battles",
+                           "validation battles", "test battles"), rows)
+
+
+def _oracle_sizes(d: Path) -> str:
+    one = _read(d, "table1_oracle_sizes").set_index("user")
+    many = _read(d, "table1_robustness_oracle_sizes").groupby("user")
+    share = ["share_ties", "partial", "outside"]
+    mean, low, high = many[share].mean(), many[share].min(), many[share].max()
+    rows = [(u, r["map"], r["states"], *(f"{100 * r[c]:.1f}%" for c in share),
+             *(f"{100 * mean.loc[u, c]:.1f}% [{100 * low.loc[u, c]:.1f}, "
+               f"{100 * high.loc[u, c]:.1f}]" for c in share))
+            for u, r in one.iterrows()]
+    return markdown_table(("user", "map", "states (04)", "ties (04)", "partial (04)",
+                           "outside (04)", "ties (08)", "partial (08)", "outside (08)"), rows)
 
 
 def _table1_robustness(d: Path) -> str:
@@ -306,7 +320,8 @@ def _conjectures_table1_findings(d: Path) -> str:
 
 _TABLES: dict[str, Callable[[Path], str]] = {
     "table1": _table1, "table1_findings": _table1_findings, "table1_rl_500": _table1_rl_500,
-    "table1_work": _table1_work, "table2": _table2("table2_table"),
+    "table1_work": _table1_work, "oracle_sizes": _oracle_sizes,
+    "table2": _table2("table2_table"),
     "table1_robustness": _table1_robustness, "table2_robustness": _table2_robustness,
     "table2_paper": lambda d: _levels(paper.table2()),
     "table2_not_captive": _table2("table2_not_captive_table"), "table2_effort": _table2_effort,
