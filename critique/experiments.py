@@ -55,9 +55,11 @@ import pandas as pd
 from critique.battle import evaluate_policies
 from critique.clock import PRACTICE_SECONDS, UPDATE_SECONDS, SessionClock
 from critique.data import CritiqueSet
+from critique.expert import critique_set_sizes
 from critique.findings import paper_layout, table1_findings
 from critique.importance import check_utility
 from critique.objectives import effective_sample_size
+from critique.oracles import ExpertOracle
 from critique.profiles import PARTICIPANTS, TABLE1_USERS, get_profile
 from critique.reacting import ReactingUser, reacting
 from critique.runner import Task, run_tasks, stream
@@ -368,9 +370,6 @@ def oracle_sizes(users: list[str], collected: list[dict[str, Any]]) -> pd.DataFr
     """``|O(s)|`` over the states each collection critiqued, with its user's oracle
     (``critique.expert.critique_set_sizes``): one row per collection, with ``user`` and
     ``map`` (users whose oracle is not an ``ExpertOracle`` are left out)."""
-    from critique.expert import critique_set_sizes
-    from critique.oracles import ExpertOracle
-
     rows = []
     for u, c in zip(users, collected, strict=True):
         p = get_profile(u)

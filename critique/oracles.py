@@ -178,17 +178,16 @@ class ExpertOracle:
                      rng: np.random.Generator | None = None) -> np.ndarray:
         """``(n, 10)`` bool ``O(s)``: the legal actions within ``tolerance`` of the best
         (empty where the unit has no legal action)."""
-        X, mask = features(states)
-        i = np.arange(states.batch)
-        units = np.asarray(units)
-        return self.good_in(X[i, units], mask[i, units])
+        return self._within(self.logits(states, np.asarray(units)))
 
     def good_in(self, X: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """``O(s)`` of decisions given by their features: ``X (..., 10, 27)`` and the legal
         actions ``mask (..., 10)`` give ``(..., 10)`` bool (the decisions of a
         ``CritiqueSet`` or a ``TrajectorySet``, say; the same sets as
         :meth:`good_actions` on the states they come from)."""
-        z = self._logits(X, mask)
+        return self._within(self._logits(X, mask))
+
+    def _within(self, z: np.ndarray) -> np.ndarray:
         best = z.max(-1, keepdims=True)
         return np.isfinite(z) & (z >= best - self.tolerance)
 
