@@ -39,6 +39,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from critique.jit import stamp_cache
 from critique.softmax import row_dots  # the logits pass, shared with the simulator
 
 __all__ = ["row_dots", "trajectory_scores", "weighted_row_sum"]
@@ -104,6 +105,10 @@ def _trajectory_scores(X, theta, mask, actions, offsets):  # pragma: no cover - 
         logp[j] = _one_trajectory(X, theta, mask, actions, offsets[j], offsets[j + 1],
                                   z, m, score[j])
     return logp, score
+
+
+for _kernel in (_weighted_row_sum, _one_trajectory, _trajectory_scores):
+    stamp_cache(_kernel)  # numba's cache checks only this file (critique.jit)
 
 
 def _check_theta(X: np.ndarray, theta: np.ndarray) -> None:

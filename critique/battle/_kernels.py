@@ -18,16 +18,12 @@ work a step needs).
 
 from __future__ import annotations
 
-import hashlib
-import inspect
 import math
-import os
-from pathlib import Path
 
 import numba
 import numpy as np
 
-from critique.atomic import write_text
+from critique.battle.ai import REACT_ENEMY, REACT_FRIEND
 from critique.battle.features import _fill as _lazy_fill
 from critique.battle.state import (
     BLOCKED_WAIT,
@@ -45,9 +41,9 @@ from critique.battle.state import (
     UNITS,
     WAIT,
 )
+from critique.jit import stamp_cache
 from critique.softmax import _row_dots as _lazy_row_dots
 
-REACT_FRIEND, REACT_ENEMY = 4, 6  # critique.battle.ai's reaction ranges
 _OX = np.ascontiguousarray(OFFSETS[:, 0])
 _OY = np.ascontiguousarray(OFFSETS[:, 1])
 _NONE = np.iinfo(np.int64).max
@@ -272,8 +268,7 @@ def step_all_parallel(pos, hp, alive, target, mode, ready, hit_at, swing_target,
 
 # The log-linear policy's logits, computed with the features battle chunk by battle chunk
 # (critique.battle.policies). It calls the features' and the dot products' own compiled
-# loops, so its numbers are theirs. numba's on-disk cache of it checks only this file, not
-# critique/battle/features.py or critique/softmax.py: _drop_stale_cache, below, adds them.
+# loops, so its numbers are theirs.
 _fill = _lazy_fill.compiled()
 _row_dots = _lazy_row_dots.compiled()
 
@@ -333,40 +328,7 @@ def log_linear_logits(pos, hp, alive, target, mode, done, diag, theta, X, mask, 
     return n, finite
 
 
-def _drop_stale_cache(cache_dir: str | os.PathLike | None, name: str,
-                      sources: tuple[str | os.PathLike, ...]) -> bool:
-    """Delete numba's on-disk cache files ``cache_dir/name-*.nbi|nbc`` if ``sources`` changed.
-
-    numba reuses a cached function while the file that defines it is unchanged, even
-    when a compiled function it calls, from another file, has been edited. A stamp
-    ``cache_dir/name.sources`` holds the SHA-256 of ``sources``' bytes; when it is
-    missing or differs, the cache files go (numba compiles afresh and caches again)
-    and the stamp is rewritten. ``cache_dir`` None (caching off) does nothing; a cache
-    folder that cannot be written is left alone, as numba leaves it.
-
-    Returns:
-        Whether cache files were deleted.
-    """
-    if cache_dir is None:
-        return False
-    digest = hashlib.sha256(b"".join(Path(f).read_bytes() for f in sources)).hexdigest()
-    stamp = Path(cache_dir) / f"{name}.sources"
-    try:
-        if stamp.read_text() == digest:
-            return False
-    except OSError:
-        pass
-    stale = sorted(Path(cache_dir).glob(f"{name}-*.nb[ci]"))
-    try:
-        for f in stale:
-            f.unlink(missing_ok=True)
-        stamp.parent.mkdir(parents=True, exist_ok=True)  # before numba's first cache file
-        write_text(stamp, digest)
-    except OSError:
-        return False
-    return bool(stale)
-
-
-_drop_stale_cache(getattr(getattr(log_linear_logits, "_cache", None), "_cache_path", None),
-                  f"{Path(__file__).stem}.log_linear_logits",
-                  (inspect.getfile(_lazy_fill.py_func), inspect.getfile(_lazy_row_dots.py_func)))
+# numba's cache checks only this file; the stamp adds the files these loops depend on
+# (critique.battle.state's constants, the features' and dot products' loops)
+for _kernel in (_order, order_all, _steps, step_all, step_all_parallel, log_linear_logits):
+    stamp_cache(_kernel)

@@ -39,7 +39,7 @@ not be at the same cycle). The loop is compiled (numba,
 batch of ``PARALLEL_BATCH`` (1,024) battles on, when numba has more than one
 thread (``numba.set_num_threads``, ``NUMBA_NUM_THREADS``), the battles are spread
 over them; a battle's result does not depend on which thread plays it. The first
-call in a new environment compiles the loop (tens of seconds); numba caches it on
+call in a new environment compiles the loop (several seconds); numba caches it on
 disk beside the module, so later processes only load it. The compiled module (and
 numba) is imported by the first :func:`order`, :func:`step` or :func:`advance`, not
 with this module. ``tests/battle`` checks

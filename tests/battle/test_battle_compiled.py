@@ -2,12 +2,19 @@
 
 from __future__ import annotations
 
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
+import critique
 import critique.battle as cb
 from critique.battle import _kernels, engine, policies
-from critique.battle.state import CYCLE_LIMIT, NEVER
+from critique.battle.state import CYCLE_LIMIT, NEVER, SIDE, SWING
+from critique.jit import drop_stale_cache, kernel_sources
 from critique.policy import log_probs
 from tests.battle import engine_reference
 
@@ -27,13 +34,24 @@ def assert_same_state(got, want, where):
 
 def play_both(maps, seeds, policy, *, cycle_limit=CYCLE_LIMIT, kill_bonus=50.0,
               illegal=0.1):
-    """Play the same battles on both engines; compare every array after every step."""
+    """Play the same battles on both engines; compare every array after every step.
+
+    Returns:
+        The compiled engine's final state, each step's outcome, and per step the
+        number of friends hurt by the swing of a friend.
+    """
     compiled = engine.start(maps, [np.random.default_rng(x) for x in seeds],
                             cycle_limit=cycle_limit)
     reference = compiled.copy()
     rng = np.random.default_rng(list(seeds))
-    outcomes = []
+    outcomes, friendly_hits = [], []
     for t in range(cycle_limit // 20 + 1):
+        # friends in a swing at a friend, and that friend's hp, before the step
+        b, u = np.nonzero((compiled.mode[:, :SIDE] == SWING) & compiled.alive[:, :SIDE]
+                          & (compiled.swing_target[:, :SIDE] >= 0)
+                          & (compiled.swing_target[:, :SIDE] < SIDE))
+        victims = compiled.swing_target[b, u]
+        hp_before = compiled.hp[b, victims].copy()
         X, mask = cb.features(compiled)
         actions, _ = policy(compiled, X, mask, rng.random((compiled.batch, 5)))
         noise = rng.random(actions.shape) < illegal
@@ -44,11 +62,12 @@ def play_both(maps, seeds, policy, *, cycle_limit=CYCLE_LIMIT, kill_bonus=50.0,
         for field in ("reward", "terminated", "truncated"):
             np.testing.assert_array_equal(getattr(got, field), getattr(want, field),
                                           err_msg=f"step {t}: {field}")
+        friendly_hits.append(int((compiled.hp[b, victims] < hp_before).sum()))
         outcomes.append(got)
         if compiled.done.all():
             break
     assert compiled.done.all()
-    return compiled, outcomes
+    return compiled, outcomes, friendly_hits
 
 
 @pytest.mark.parametrize("policy", sorted(POLICIES))
@@ -57,26 +76,26 @@ def test_compiled_engine_equals_numpy_reference(map_name, policy):
     seeds = range(12)
     maps = {"random": [cb.random_map(np.random.default_rng(s)) for s in seeds],
             "custom": CUSTOM}.get(map_name) or cb.get_map(map_name)
-    state, _ = play_both(maps, seeds, POLICIES[policy])
+    state, _, _ = play_both(maps, seeds, POLICIES[policy])
     assert (~state.alive).any(), "the battles must see deaths"
 
 
 def test_compiled_engine_equals_reference_through_timeouts_and_friendly_fire():
     # A short cycle limit cuts most battles; the uniform policy attacks friends too.
-    state, outcomes = play_both(cb.MAP1, range(16), POLICIES["random"], cycle_limit=400,
-                                kill_bonus=7.5)
+    state, outcomes, friendly_hits = play_both(cb.MAP1, range(16), POLICIES["random"],
+                                               cycle_limit=400, kill_bonus=7.5)
     truncated = np.any([o.truncated for o in outcomes], axis=0)
     assert truncated.any() and (state.ready[truncated] == NEVER).all()
-    friendly = cb.run(POLICIES["random"], "map1", 4, np.random.default_rng(0), record=True)
-    X, a = friendly.trajectories.features, friendly.trajectories.actions
-    assert X[np.arange(len(a)), a, 1].any(), "the uniform policy must order friendly fire"
+    # friends swung at friends and hurt them, in the compared battles
+    assert sum(friendly_hits) > 0
 
 
 def test_units_that_never_meet_time_out_alike():
     far = cb.load_map({"width": 30, "height": 3, "friends": [[0, 0]], "enemies": [[29, 2]]})
-    state, outcomes = play_both(far, range(3), lambda s, X, m, u: (np.full((s.batch, 5), -1),
-                                                                   np.zeros((s.batch, 5))),
-                                cycle_limit=200, illegal=0.0)
+    def no_orders(s, X, m, u):
+        return np.full((s.batch, 5), -1), np.zeros((s.batch, 5))
+
+    state, outcomes, _ = play_both(far, range(3), no_orders, cycle_limit=200, illegal=0.0)
     assert outcomes[-1].truncated.all() and state.cycle.tolist() == [200] * 3
 
 
@@ -160,7 +179,7 @@ def test_log_linear_policy_keeps_its_errors_and_its_samples():
                                   log_probs(theta, X[rows], mask[rows]))
 
 
-def test_the_logits_cache_goes_when_a_compiled_callee_s_file_changes(tmp_path):
+def test_a_kernel_cache_goes_when_a_file_it_depends_on_changes(tmp_path):
     callee = tmp_path / "features.py"
     callee.write_text("def _fill(): pass\n")
     cache = tmp_path / "__pycache__"
@@ -172,27 +191,77 @@ def test_the_logits_cache_goes_when_a_compiled_callee_s_file_changes(tmp_path):
         f.write_bytes(b"compiled")
     name = "_kernels.log_linear_logits"
     # no stamp yet: the cache may predate the stamp, so it goes
-    assert _kernels._drop_stale_cache(cache, name, (callee,))
+    assert drop_stale_cache(cache, name, (callee,))
     assert not any(f.exists() for f in files) and other.exists()
     for f in files:  # numba compiles and caches again
         f.write_bytes(b"compiled")
-    assert not _kernels._drop_stale_cache(cache, name, (callee,))
+    assert not drop_stale_cache(cache, name, (callee,))
     assert all(f.exists() for f in files)
     callee.write_text("def _fill(): return 1\n")  # the callee is edited
-    assert _kernels._drop_stale_cache(cache, name, (callee,))
+    assert drop_stale_cache(cache, name, (callee,))
     assert not any(f.exists() for f in files) and other.exists()
-    assert not _kernels._drop_stale_cache(None, name, (callee,))  # caching off
+    assert not drop_stale_cache(None, name, (callee,))  # caching off
     fresh = tmp_path / "fresh" / "__pycache__"  # a fresh clone: no cache folder yet
-    assert not _kernels._drop_stale_cache(fresh, name, (callee,))
+    assert not drop_stale_cache(fresh, name, (callee,))
     assert (fresh / f"{name}.sources").exists()
 
 
-def test_the_installed_logits_cache_carries_the_stamp_of_its_callees():
+def test_every_cached_kernel_carries_the_stamp_of_the_kernel_sources():
+    import hashlib
     import importlib
-    from pathlib import Path
 
-    cache = Path(_kernels.log_linear_logits._cache._cache_path)
-    assert (cache / "_kernels.log_linear_logits.sources").exists()
-    callees = tuple(importlib.import_module(m).__file__
-                    for m in ("critique.battle.features", "critique.softmax"))
-    assert not _kernels._drop_stale_cache(cache, "_kernels.log_linear_logits", callees)
+    import critique.kernels as learning
+    from critique.softmax import _row_dots
+
+    features, simulate = (importlib.import_module(f"critique.battle.{m}")
+                          for m in ("features", "simulate"))
+
+    digest = hashlib.sha256(b"".join(f.read_bytes() for f in kernel_sources())).hexdigest()
+    names = {p.name for p in kernel_sources()}
+    assert {"state.py", "ai.py", "features.py", "softmax.py", "kernels.py"} <= names
+    lazy = [features._fill, _row_dots, policies._legal_rows, policies._gather, policies._sample,
+            simulate._record]
+    compiled = [_kernels._order, _kernels.order_all, _kernels._steps, _kernels.step_all,
+                _kernels.step_all_parallel, _kernels.log_linear_logits,
+                learning._weighted_row_sum, learning._one_trajectory,
+                learning._trajectory_scores, *(k.compiled() for k in lazy)]
+    for kernel in compiled:
+        func = kernel.py_func
+        stamp = (Path(kernel._cache._cache_path)
+                 / f"{func.__module__.rsplit('.', 1)[-1]}.{func.__qualname__}.sources")
+        assert stamp.read_text() == digest, stamp
+
+
+_PLAY = """
+import numpy as np
+import critique.battle as cb
+s = cb.start(cb.MAP1, [np.random.default_rng(0)])
+hp = []
+for orders in np.random.default_rng(1).integers(0, 10, (40, 1, 5)):
+    cb.step(s, orders)
+    hp.append(int(s.hp.sum()))
+print(hp)
+"""
+
+
+@pytest.mark.slow
+def test_an_edited_constant_of_the_rules_reaches_the_cached_engine(tmp_path):
+    # a copy of the package with its numba caches; HIT_CYCLE is read only by the compiled
+    # engine, which freezes it: numba alone would keep the cached loop after the edit
+    package = tmp_path / "critique"
+    shutil.copytree(Path(critique.__file__).parent, package)
+
+    def play() -> str:
+        return subprocess.run([sys.executable, "-c", _PLAY], cwd=tmp_path, check=True,
+                              capture_output=True, text=True,
+                              env={"PYTHONPATH": str(tmp_path), "PATH": "/usr/bin:/bin"}).stdout
+
+    before = play()
+    state = package / "battle" / "state.py"
+    text = state.read_text()
+    line = "MOVE_CYCLES, BLOCKED_WAIT, SWING_CYCLES, HIT_CYCLE, RESCAN_CYCLES = 16, 10, 25, 10, 15"
+    assert line in text
+    state.write_text(text.replace(line, line[:-6] + "11, 15"))
+    after = play()
+    assert after != before
+    assert play() == after  # and the recompiled engine is cached again
