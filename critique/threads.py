@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from contextlib import contextmanager
+from typing import Any
 
 from threadpoolctl import ThreadpoolController
 
@@ -53,12 +54,14 @@ def one_blas_thread() -> Iterator[None]:
     Libraries already at one thread are left alone; the others get their limit
     back on exit, also when the block raises.
     """
-    busy = [lib for lib in _blas().lib_controllers if lib.num_threads != 1]
-    before = [lib.num_threads for lib in busy]
-    for lib in busy:
-        lib.set_num_threads(1)
+    limited: list[tuple[Any, int]] = []  # (library, its limit before), as each is set
     try:
+        for lib in _blas().lib_controllers:
+            if lib.num_threads != 1:
+                n = lib.num_threads
+                lib.set_num_threads(1)
+                limited.append((lib, n))
         yield
     finally:
-        for lib, n in zip(busy, before, strict=True):
+        for lib, n in reversed(limited):
             lib.set_num_threads(n)

@@ -53,3 +53,27 @@ def test_the_limit_is_restored_when_the_block_raises(two_threads):
         assert set(blas_threads()) == {1}
         raise RuntimeError("inside")
     assert blas_limits() == before
+
+
+def test_a_library_that_refuses_its_limit_leaves_the_others_restored(monkeypatch):
+    import critique.threads
+
+    class Library:
+        def __init__(self, n, fails=False):
+            self.num_threads, self.fails = n, fails
+
+        def set_num_threads(self, n):
+            if self.fails:
+                raise OSError("cannot set the limit")
+            self.num_threads = n
+
+    first, second = Library(4), Library(2, fails=True)
+
+    class Controller:
+        def __init__(self):
+            self.lib_controllers = [first, second]
+
+    monkeypatch.setattr(critique.threads, "_blas", Controller)
+    with pytest.raises(OSError, match="cannot set"), one_blas_thread():
+        pass
+    assert (first.num_threads, second.num_threads) == (4, 2)
