@@ -24,7 +24,9 @@ Learning via Practice and Critique Advice" (AAAI 2010). The public API:
 * ``critique.studies``, ``critique.stats``, ``critique.tables``, ``critique.plots``,
   ``critique.paper``: what the notebooks use.
 
-The names above are imported on first use, so ``import critique`` is cheap. It sets the
+The classes and functions of ``__all__`` are imported on first use (``critique.fit``
+loads ``critique.optimize``), so ``import critique`` is cheap; a submodule is imported
+as usual (``import critique.battle``). It sets the
 environment variables that pin OpenBLAS's and numpy's kernels, unless they are set
 (``critique.arithmetic``), so that x86-64 CPUs with and without AVX-512 compute alike.
 """

@@ -261,6 +261,8 @@ def _on_sigterm(signum: int, frame: Any) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run ``python -m critique`` with ``argv`` (default ``sys.argv[1:]``); returns the
+    exit status (module docstring for the commands)."""
     args = _parser().parse_args(argv)
     prog = f"python -m critique {args.command}"
     in_main = threading.current_thread() is threading.main_thread()

@@ -56,6 +56,7 @@ from critique.battle import evaluate_policies
 from critique.clock import PRACTICE_SECONDS, UPDATE_SECONDS, SessionClock
 from critique.data import CritiqueSet
 from critique.expert import critique_set_sizes
+from critique.fielddoc import documented
 from critique.findings import paper_layout, table1_findings
 from critique.importance import check_utility
 from critique.objectives import effective_sample_size
@@ -76,6 +77,7 @@ BATTLES = ("critique_battles", "practice_battles", "validation_battles", "test_b
 """The battle counters every table reports."""
 
 
+@documented
 @dataclass(frozen=True)
 class ExperimentSettings:
     """Settings of the Table 1 and Table 2 experiments."""

@@ -164,6 +164,15 @@ def naive_loss(
     ``-sum_{i: c-_i != {}} log(1 - pi(c-_i))``. States without the label type
     contribute nothing.
 
+    Args:
+        theta: ``(d,)`` parameters.
+        critiques: the critique data ``C``.
+        negatives: add the term of the states' bad labels ``c-``.
+        l2: weight of ``l2/2 ||theta||^2`` added to the loss.
+
+    Returns:
+        ``(loss, dloss/dtheta)``; only the ``l2`` term for an empty set.
+
     Raises:
         TypeError: if ``critiques`` is not a ``CritiqueSet`` or ``negatives`` not a bool.
         ValueError: with ``negatives=True``, if every legal action of a state is in

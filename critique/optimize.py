@@ -102,13 +102,17 @@ def fit(
         A ``FitResult`` with ``value = J_lambda(theta)``.
 
     Raises:
-        TypeError: if ``max_iter`` is not an integer or ``ftol``/``gtol`` not a
-            number; as :func:`critique.objectives.combined_objective` for the others.
+        TypeError: if ``trajectories`` is not a ``TrajectorySet`` or ``None``,
+            ``critiques`` not a ``CritiqueSet`` or ``None``, ``max_iter`` not an
+            integer or ``ftol``/``gtol`` not a number; as
+            :func:`critique.objectives.combined_objective` for the others.
         ValueError: if ``max_iter < 1`` or ``ftol``/``gtol`` is negative or not finite,
             or ``utility`` is not one of ``critique.importance.UTILITIES``.
     """
     _check_stopping(max_iter, ftol, gtol)
     check_utility(utility)
+    instance("trajectories", trajectories, TrajectorySet, optional=True)
+    instance("critiques", critiques, CritiqueSet, optional=True)
     d = _n_features(theta0, trajectories, critiques)
     x0 = _start(theta0, d)
 

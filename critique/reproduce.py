@@ -169,6 +169,8 @@ def check_notebook(path: Path, parameters: dict, root: Path | None = None) -> di
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run ``python -m critique.reproduce`` with ``argv`` (default ``sys.argv[1:]``);
+    returns the exit status."""
     parser = argparse.ArgumentParser(prog="python -m critique.reproduce", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="run the notebooks in QUICK mode")

@@ -54,6 +54,7 @@ from critique.experiments import (
     practice_task,
     work_table,
 )
+from critique.fielddoc import documented
 from critique.findings import paper_layout, table1_findings
 from critique.profiles import PARTICIPANTS, TABLE1_USERS
 from critique.runner import Task, run_tasks, stream
@@ -88,6 +89,7 @@ def check_counts(settings: object, fields: tuple[tuple[str, int], ...]) -> None:
                              f"[{low}, {MAX_REPEATS}]; got {value!r}")
 
 
+@documented
 @dataclass(frozen=True)
 class RobustnessSettings:
     """Settings of the robustness studies of Tables 1 and 2."""

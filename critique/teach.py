@@ -47,19 +47,24 @@ import pandas as pd
 from critique.battle import N_FEATURES, SimulationResult, evaluate_policies, get_map, simulate
 from critique.checks import kind, positive_int
 from critique.data import CritiqueSet, TrajectorySet
+from critique.fielddoc import documented
 from critique.importance import check_utility
 from critique.objectives import expected_all_loss
 from critique.optimize import fit
 from critique.usermodel import PAPER_USER_MODEL, UserModel
 
-__all__ = ["LAMBDA_GRID", "SELECTIONS", "SYSTEMS", "Critic", "TeachSettings", "TeachingSession",
-           "system_grid"]
+__all__ = ["HISTORY_COLUMNS", "LAMBDA_GRID", "SELECTIONS", "SYSTEMS", "Critic", "TeachSettings",
+           "TeachingSession", "system_grid"]
 
 LAMBDA_GRID: tuple[float, ...] = tuple(round(float(x), 10) for x in np.linspace(0.0, 1.0, 11))
 SYSTEMS = ("combined", "supervised", "rl")
 SELECTIONS = ("best", "stable")
 N_ACTIONS = 10
 BATTLE_COUNTERS = ("critique_battles", "practice_battles", "validation_battles")
+# the columns of TeachingSession.frame(), one row per stage
+HISTORY_COLUMNS = ("stage", "critique_states", "labels", "episodes", "lambda", "value",
+                   "best_value", "critique_loss_before", "critique_loss_after", "fits",
+                   "fit_iterations", *BATTLE_COUNTERS, "wall_time_s")
 
 
 def system_grid(system: str, lambdas: tuple[float, ...] = LAMBDA_GRID) -> tuple[float, ...]:
@@ -88,6 +93,7 @@ class Critic(Protocol):
         ...
 
 
+@documented
 @dataclass(frozen=True)
 class TeachSettings:
     """Settings of one teaching session (Algorithm 1)."""
@@ -370,9 +376,11 @@ class TeachingSession:
         (``critique_loss_before`` / ``_after``, on all critiques given up to the end of
         the stage), the number of fits and their iterations, the battles played up to the
         end of the stage (``critique_battles``, ``practice_battles``,
-        ``validation_battles``), and the wall time. The
-        value of every candidate is in ``candidates_frame``."""
-        return pd.DataFrame(self.history)
+        ``validation_battles``), and the wall time (:data:`HISTORY_COLUMNS`; before the
+        first stage, no rows but these columns). The value of every candidate is in
+        ``candidates_frame``."""
+        return pd.DataFrame(self.history) if self.history else pd.DataFrame(
+            columns=list(HISTORY_COLUMNS))
 
     def candidates_frame(self) -> pd.DataFrame:
         """The validated candidates in long form: one row per stage and lambda, with the

@@ -92,6 +92,12 @@ def test_fit_errors():
         fit(0.5, None, None)
     with pytest.raises(ValueError, match="theta0 must have shape"):
         fit(0.5, None, random_critiques(np.random.default_rng(0)), theta0=np.zeros(3))
+    C = random_critiques(np.random.default_rng(0))
+    with pytest.raises(TypeError, match="critiques must be a CritiqueSet or None; got list"):
+        fit(0.0, None, [C])
+    with pytest.raises(TypeError, match="trajectories must be a TrajectorySet or None; got "
+                                        "CritiqueSet"):
+        fit(1.0, C, None)
 
 
 @pytest.mark.parametrize("kwargs, error, message", [

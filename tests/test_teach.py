@@ -3,7 +3,7 @@ import pytest
 
 from critique import fit
 from critique.critics import SimulatedUser
-from critique.teach import TeachingSession, TeachSettings
+from critique.teach import HISTORY_COLUMNS, TeachingSession, TeachSettings
 
 TINY = dict(practice_episodes=3, n_eval=3, fit_max_iter=15, lambdas=(0.0, 0.5, 1.0))
 
@@ -28,13 +28,20 @@ def test_chosen_lambda_is_the_argmax_of_the_measured_values():
         assert list(cands["chosen"]) == [lam == row["lambda"] for lam in TINY["lambdas"]]
         assert row["fit_iterations"] == cands["fit_iterations"].sum()
     frame = s.frame()
-    assert not any(c.startswith("U[") for c in frame.columns)
+    assert list(frame.columns) == list(HISTORY_COLUMNS)
     assert list(s.candidates_frame().columns) == ["stage", "lambda", "value",
                                                   "fit_iterations", "chosen"]
     assert list(s.candidates_frame()["stage"]) == [1, 1, 1, 2, 2, 2, 3, 3, 3]
     assert list(frame["episodes"]) == [3, 6, 9]
     assert (np.diff(frame["labels"]) >= 0).all()
     assert list(frame["best_value"]) == list(np.maximum.accumulate(frame["value"]))
+
+
+def test_the_history_of_a_new_session_has_its_columns_and_no_rows():
+    frame = _session("combined").frame()
+    assert len(frame) == 0 and list(frame.columns) == list(HISTORY_COLUMNS)
+    assert list(_session("rl").candidates_frame().columns) == ["stage", "lambda", "value",
+                                                               "fit_iterations", "chosen"]
 
 
 def test_the_chosen_theta_is_the_fit_at_the_chosen_lambda():

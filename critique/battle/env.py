@@ -91,6 +91,15 @@ class BattleEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None,
               ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start a new battle; returns its first observation and ``info``.
+
+        Args:
+            seed: reseeds ``self.np_random`` (Gymnasium's convention), which draws the
+                battle's damage stream and, for ``map="random"``, its placement;
+                ``None`` keeps the current stream (an unseeded one at the first
+                reset).
+            options: accepted for Gymnasium's API and ignored.
+        """
         super().reset(seed=seed)
         battle_map = random_map(self.np_random) if self._map is None else self._map
         self.state = engine.start(battle_map, [self.np_random], cycle_limit=self.cycle_limit)
@@ -116,6 +125,8 @@ class BattleEnv(gym.Env):
         return self._observe(), float(out.reward[0]), terminated, truncated, self._info()
 
     def render(self) -> np.ndarray | None:
+        """The battle as a ``(384, 384, 3)`` uint8 frame with ``render_mode="rgb_array"``;
+        ``None`` for any other mode or before ``reset``."""
         if self.render_mode != "rgb_array" or self.state is None:
             return None
         return rgb_frame(self.state)

@@ -102,7 +102,8 @@ def episode_rngs(rng: np.random.Generator | None, episodes: int
                  ) -> list[np.random.Generator]:
     """The per-battle generators of ``episodes`` battles (module docstring)."""
     if not isinstance(rng, np.random.Generator):
-        raise ValueError("an explicit rng=np.random.Generator is required")
+        raise ValueError("an explicit rng=np.random.Generator is required (or rngs=, one "
+                         f"generator per battle); got {type(rng).__name__}")
     positive_int("episodes", episodes)
     root = np.random.SeedSequence(int(rng.integers(0, 2**63)))
     return [np.random.default_rng(s) for s in root.spawn(episodes)]
@@ -127,7 +128,7 @@ def run(
         map: ``"map1"``, ``"map2"``, ``"random"`` (a fresh placement per battle),
             a :class:`BattleMap`, a dict or a JSON path.
         episodes: number of battles ``E``.
-        rng: source of the battles' seeds (used only if ``rngs`` is None).
+        rng: source of the battles' seeds; ``None`` only when ``rngs`` is given.
         record: keep trajectories and states (memory: about 2.2 kB per decision
             plus 2.3 kB per battle step on a 36 x 36 map). Each batch is played, then
             replayed from its start with the same orders to write the recording once,
@@ -180,7 +181,7 @@ def simulate(
             policies are scored together, on the same seeds if ``rngs`` repeats them.
         map: as in :func:`run`.
         episodes: number of battles.
-        rng: source of the battles' seeds (unused if ``rngs`` is given).
+        rng: source of the battles' seeds; ``None`` only when ``rngs`` is given.
         temperature: a scalar, or ``(episodes,)`` with a 2-d ``theta``.
         record: keep trajectories and states.
         **kwargs: passed to :func:`run`.
