@@ -55,6 +55,7 @@ import numpy as np
 import pandas as pd
 
 from critique.experiments import ExperimentSettings, participant_task, practice_task
+from critique.fielddoc import documented
 from critique.findings import contradicting
 from critique.importance import UTILITIES, check_utility
 from critique.options import table1_options
@@ -96,6 +97,7 @@ def _check_strengths(name: str, values: Any, allow_empty: bool) -> None:
         raise ValueError(f"ConjectureSettings.{name} must be distinct; got {values!r}")
 
 
+@documented
 @dataclass(frozen=True)
 class ConjectureSettings:
     """Settings of the four studies of this module."""
@@ -196,8 +198,9 @@ def reaction_study(settings: ConjectureSettings, seed: int = 0, executor=None, c
         the session's ``strength``, ``draw``, ``user`` and ``system``); and what the
         reactions did, per strength and system: the means over the sessions of the
         fitted labels, the critique stages, the contradicting stages, the final
-        frustration and the best value, and the share of the given labels that were
-        errors (``error_share``, over all the stages' labels).
+        frustration and the best value, the share of the given labels that were
+        errors (``error_share``, over all the stages' labels), and a bootstrap 95% CI
+        of the mean fitted labels over the sessions (``labels_ci_low``/``_high``).
     """
     s, names = settings, list(PARTICIPANTS)
     stable = replace(s.experiment, selection="stable")
@@ -244,6 +247,9 @@ def _effect(sessions: pd.DataFrame, log: pd.DataFrame) -> pd.DataFrame:
         best_value=("best_value", "mean"))
     errors = log.groupby(by, sort=False)[["errors", "labels"]].sum()
     effect["error_share"] = errors["errors"] / errors["labels"]
+    ci = group_means(sessions, by, "labels").set_index(by)[["ci_low", "ci_high"]]
+    effect = effect.join(ci.rename(columns={"ci_low": "labels_ci_low",
+                                            "ci_high": "labels_ci_high"}))
     return effect.reset_index()
 
 
@@ -261,14 +267,15 @@ def stability_share(settings: ConjectureSettings, seed: int = 0, executor=None, 
 
     A stage counts as contradicting by notebook 06's rule
     (``critique.findings.contradicting``), a rise of the critique loss by more than
-    ``1e-9``; the stable selection accepts rises up to its
-    ``stable_tolerance``, so its stages can count too (the history holds both losses).
+    ``critique.findings.CONTRADICTION_TOLERANCE``; the stable selection accepts rises
+    up to its ``stable_tolerance``, so its stages can count too (the history holds
+    both losses and the ``contradicting`` flag).
 
     Returns:
         ``{"history", "shares"}``: every stage (``stability_study``'s history with a
         ``selection`` column); per selection and user the stages whose policy has a
         higher critique loss than the one it replaced (``contradicting``, by more than
-        ``1e-9``; a stage is compared when the session had critiques before its
+        the tolerance; a stage is compared when the session had critiques before its
         selection, in the combined system every stage), the stages compared, their share
         with a Wilson 95% interval, the mean critique loss after a stage; and over all the
         stages, those in which no candidate qualified and the current policy was kept

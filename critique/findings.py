@@ -18,9 +18,13 @@ import pandas as pd
 
 __all__ = ["CONTRADICTION_TOLERANCE", "contradicting", "paper_layout", "table1_findings"]
 
-CONTRADICTION_TOLERANCE = 1e-9
-"""A stage contradicts the critiques when its critique loss rises by more than this
-(rounding of the fits aside)."""
+CONTRADICTION_TOLERANCE = 1e-4
+"""A stage contradicts the critiques when its critique loss (mean expected-ALL loss per
+critiqued state, nats) rises by more than this. Smaller rises are the fits' own noise:
+in the sessions of notebooks 06 and 07 every rise below it (at most 2e-6) came from a
+lambda = 0 refit, which minimises this very loss (its L2 term and its stopping rule
+move it), and the smallest rise of any other stage was 4e-4. The value was chosen after
+seeing those sessions; every tolerance from 1e-5 to 4e-4 counts the same stages there."""
 
 
 def contradicting(history: pd.DataFrame) -> pd.Series:

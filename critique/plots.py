@@ -207,9 +207,11 @@ def plot_reaction_effect(reactions: pd.DataFrame, effect: pd.DataFrame, strength
                      color=SYSTEM_COLOURS[system])
     axes[0].set(xlabel="critique stage", ylabel="mean frustration", title=f"strength {strength:g}")
     for system, g in effect.groupby("system", sort=False):
-        axes[1].plot(g["strength"], g["labels"], marker="o", label=system,
-                     color=SYSTEM_COLOURS[system])
-    axes[1].set(xlabel="reaction strength", ylabel="labels fitted per session (mean)")
+        axes[1].errorbar(g["strength"], g["labels"], marker="o", label=system, capsize=3,
+                         yerr=[g["labels"] - g["labels_ci_low"], g["labels_ci_high"] - g["labels"]],
+                         color=SYSTEM_COLOURS[system])
+    axes[1].set(xlabel="reaction strength",
+                ylabel="labels fitted per session (mean, 95% CI)")
     for ax in axes:
         ax.legend(frameon=False, fontsize=8)
 
@@ -233,8 +235,11 @@ def plot_estimators(cells: pd.DataFrame, runs: pd.DataFrame, history: pd.DataFra
         for utility, g in cells[cells["map"] == map].groupby("utility", sort=False):
             ax.plot(g["episodes"], g["mean"], marker=".", label=utility,
                     color=UTILITY_COLOURS[utility])
+            ax.fill_between(g["episodes"], g["ci_low"], g["ci_high"], alpha=0.15, lw=0,
+                            color=UTILITY_COLOURS[utility])
         ax.axhline(reference[map], color="grey", ls=":", lw=1, label="paper, 500 episodes")
-        ax.set(xlabel="practice episodes |T|", ylabel="value of the best policy", title=map)
+        ax.set(xlabel="practice episodes |T|", ylabel="value of the best policy (95% CI)",
+               title=map)
         ax.legend(frameon=False, fontsize=8)
     for utility, g in runs.dropna(subset=["ess"]).groupby("utility", sort=False):
         m = g.groupby("episodes")["ess"].median()

@@ -20,7 +20,6 @@ import pandas as pd
 
 from critique import paper
 from critique.atomic import write_text
-from critique.findings import contradicting
 
 __all__ = ["fill_template", "markdown_table", "reference_scores_markdown", "result_tables",
            "results_markdown", "update_block", "write_results_md"]
@@ -227,8 +226,9 @@ def _naive_vs_all_battle(d: Path) -> str:
 
 
 def _lambda_stability(d: Path) -> str:
+    # the flag computed from the losses before they were rounded into the CSV
     h = _read(d, "lambda_stability").dropna(subset=["critique_loss_before"])
-    h = h.assign(away=contradicting(h), high=h["lambda"] > 0.55)
+    h = h.assign(away=h["contradicting"].astype(bool), high=h["lambda"] > 0.55)
     rows = [(user, len(g), int(g.away.sum()), _f(g["lambda"].mean(), 2))
             for user, g in h.groupby("user")]
     rows += [(f"all, lambda {'>' if high else '<='} 0.55", len(g), int(g.away.sum()), "")

@@ -243,7 +243,9 @@ def stability_study(users: Mapping[str, SimulatedUser], stages: int, settings: T
         (``TeachingSession.candidates_frame``: one row per user, run, stage and
         lambda); ``"history"``: one row per user, run and stage
         (``TeachingSession.frame``) with the value of each candidate beside it, in a
-        column ``U[lambda]`` per lambda (the layout of ``lambda_stability.csv``).
+        column ``U[lambda]`` per lambda and the stage's ``contradicting`` flag
+        (``critique.findings.contradicting``; empty where not compared), the layout of
+        ``lambda_stability.csv``.
         From them the notebook measures which lambda validation chooses and how
         often practice returns a policy that disagrees more with the critiques.
     """
@@ -257,7 +259,8 @@ def stability_study(users: Mapping[str, SimulatedUser], stages: int, settings: T
         name, r = names[t.key[1]], t.key[2]
         histories.append(_beside(out["history"], out["candidates"]).assign(user=name, run=r))
         candidates.append(out["candidates"].assign(user=name, run=r))
-    return {"history": pd.concat(histories, ignore_index=True),
+    history = pd.concat(histories, ignore_index=True)
+    return {"history": history.assign(contradicting=contradicting(history)),
             "candidates": pd.concat(candidates, ignore_index=True)}
 
 

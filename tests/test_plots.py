@@ -51,7 +51,8 @@ def test_the_conjecture_plots_draw_one_line_per_series_in_its_colour():
                                    for o in ("selection=stable", "utility=pois")]
         assert len(ax.get_lines()) == 3
     assert [ax.get_title() for ax in axes] == ["both maps", "map1"]
-    cells = pd.DataFrame([{"utility": u, "map": m, "episodes": e, "mean": 0.0}
+    cells = pd.DataFrame([{"utility": u, "map": m, "episodes": e, "mean": 0.0,
+                           "ci_low": -1.0, "ci_high": 1.0}
                           for u in ("paper", "truncated") for m in ("map1", "map2")
                           for e in (10, 20)])
     runs = pd.DataFrame([{"utility": u, "episodes": e, "ess": 1.0 + e}
@@ -61,6 +62,8 @@ def test_the_conjecture_plots_draw_one_line_per_series_in_its_colour():
     _, axes = plt.subplots(1, 3)
     plot_estimators(cells, runs, history, {"map1": -7.4, "map2": 12.1}, axes)
     assert axes[0].get_lines()[-1].get_ydata()[0] == -7.4  # the paper's value
+    band = axes[0].collections[0].get_paths()[0].vertices[:, 1]  # each utility's 95% CI
+    assert len(axes[0].collections) == 2 and band.min() == -1.0 and band.max() == 1.0
     assert len(axes[2].get_lines()) == 4  # pure RL and combined, per utility
     combined = axes[2].get_lines()[2]
     assert list(combined.get_ydata()) == [1.0, 2.0]  # the "best" selection only
@@ -80,12 +83,18 @@ def test_the_reaction_effect_plot_draws_each_system_and_names_a_missing_strength
                               "stage": [1, 2, 1, 2], "frustration": [0.0, 0.5, 0.0, 0.25]})
     effect = pd.DataFrame({"strength": [0.0, 1.0, 0.0, 1.0],
                            "system": ["supervised", "supervised", "combined", "combined"],
-                           "labels": [30.0, 20.0, 25.0, 15.0]})
+                           "labels": [30.0, 20.0, 25.0, 15.0],
+                           "labels_ci_low": [28.0, 17.0, 24.0, 14.0],
+                           "labels_ci_high": [33.0, 22.0, 26.0, 15.5]})
     _, axes = plt.subplots(1, 2)
     plot_reaction_effect(reactions, effect, 1.0, axes)
-    left, right = axes[0].get_lines(), axes[1].get_lines()
+    left = axes[0].get_lines()
+    right = [c.lines[0] for c in axes[1].containers]  # the means, with their 95% CIs
     assert [list(line.get_ydata()) for line in left] == [[0.0, 0.5], [0.0, 0.25]]
     assert [list(line.get_ydata()) for line in right] == [[30.0, 20.0], [25.0, 15.0]]
+    bars = [[tuple(seg[:, 1]) for seg in c.lines[2][0].get_segments()]
+            for c in axes[1].containers]
+    assert bars == [[(28.0, 33.0), (17.0, 22.0)], [(24.0, 26.0), (14.0, 15.5)]]
     assert [mcolors.to_hex(line.get_color()) for line in right] == [
         mcolors.to_hex(SYSTEM_COLOURS[s]) for s in ("supervised", "combined")]
     with pytest.raises(ValueError, match=r"strength: no critique stage ran at 0.5"):

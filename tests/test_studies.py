@@ -6,6 +6,7 @@ import pytest
 
 from critique import UserModel
 from critique.critics import FocusFireOracle, SimulatedUser
+from critique.findings import CONTRADICTION_TOLERANCE
 from critique.runner import repeated_study
 from critique.studies import (
     any_label_problem,
@@ -75,7 +76,13 @@ def test_stability_study_keeps_the_candidates_in_long_form():
     assert [c for c in history.columns if c.startswith("U[")] == ["U[0.0]", "U[0.25]", "U[1.0]"]
     for lam, column in zip((0.0, 0.25, 1.0), ("U[0.0]", "U[0.25]", "U[1.0]"), strict=True):
         assert history[column].tolist() == cands[cands["lambda"] == lam]["value"].tolist()
-    assert list(history.columns[-2:]) == ["user", "run"]
+    assert list(history.columns[-3:]) == ["user", "run", "contradicting"]
+    # the flag of critique.findings.contradicting, empty where a stage is not compared
+    compared = history["critique_loss_before"].notna()
+    assert history["contradicting"][~compared].isna().all()
+    assert (history["contradicting"][compared]
+            == (history["critique_loss_after"] > history["critique_loss_before"]
+                + CONTRADICTION_TOLERANCE)[compared]).all()
     # no clock in the table: the same seed gives the same table, column for column
     again = stability_study({"u": _users()[0.0]}, 2, settings, seeds=1, seed=0)["history"]
     assert "wall_time_s" not in history.columns
