@@ -167,6 +167,7 @@ class TeachSettings:
         if self.selection not in SELECTIONS:
             raise ValueError(f"selection must be one of {SELECTIONS}; got {self.selection!r}")
         if not (isinstance(self.stable_tolerance, (int, float))
+                and not isinstance(self.stable_tolerance, bool)
                 and 0.0 <= self.stable_tolerance < float("inf")):
             raise ValueError(f"stable_tolerance must be a finite number >= 0; got "
                              f"{self.stable_tolerance!r}")

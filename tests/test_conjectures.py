@@ -124,6 +124,7 @@ def test_reaction_study_pairs_every_strength_and_system_on_one_key(monkeypatch):
         log = out["reactions"][(out["reactions"]["strength"] == strength)
                                & (out["reactions"]["system"] == system)]
         assert e["error_share"] == pytest.approx(log["errors"].sum() / log["labels"].sum())
+        assert e["labels_ci_low"] <= e["labels"] <= e["labels_ci_high"]
 
 
 def test_at_strength_0_a_reacting_participant_is_the_captive_one():
@@ -131,7 +132,10 @@ def test_at_strength_0_a_reacting_participant_is_the_captive_one():
         key = (REACTIONS_KEY, 0, 4, int(system == "combined"))
         captive = participant_task("P05", system, TINY, None, rng=task_rng(5, key))
         still = participant_task("P05", system, TINY, 0.0, rng=task_rng(5, key))
-        assert still["frustration"] == 0.0 and still["contradicted"] >= 0
+        # the user still judges each stage (a count of its critique stages) but never reacts
+        assert still["frustration"] == 0.0
+        assert still["contradicted"] == int(still["contradicted"])
+        assert 0 <= still["contradicted"] < still["critique_battles"]
         for name, value in captive.items():
             assert still[name] == value, name
 

@@ -263,7 +263,7 @@ def test_selection_errors():
     with pytest.raises(ValueError, match=r"selection must be one of \('best', 'stable'\); "
                                          r"got 'safest'"):
         TeachSettings(selection="safest")
-    for bad in (-0.1, float("nan"), float("inf"), "0.1"):
+    for bad in (-0.1, float("nan"), float("inf"), "0.1", True):
         with pytest.raises(ValueError, match="stable_tolerance must be a finite number >= 0"):
             TeachSettings(stable_tolerance=bad)
     assert TeachSettings().selection == "best"
