@@ -14,6 +14,7 @@ committed JSON files without running anything.
 from __future__ import annotations
 
 import json
+import statistics
 import sys
 from pathlib import Path
 from typing import Any
@@ -70,6 +71,15 @@ def _core(core: dict[str, Any]) -> str:
          f"{core['sweep_11_lambdas_s']:.2f} s ({core['sweep_iterations']} iterations)",
          _verdict(core["sweep_11_lambdas_s"], t.get("sweep_11_lambdas_s"), " s")),
     ]
+    blas = core.get("blas_threads")
+    if blas:  # the A/B of critique.threads.one_blas_thread
+        default = ", ".join(str(n) for n in blas["default_blas_threads"])
+        rows += [("the cold fit with one BLAS thread (the package's limit inside every fit)",
+                  f"{blas['cold_fit_one_blas_thread_s']:.2f} s", ""),
+                 (f"the same at BLAS's default threads ({default}), the limit lifted",
+                  f"{blas['cold_fit_default_blas_threads_s']:.2f} s", ""),
+                 ("entering and leaving the limit once",
+                  f"{blas['enter_limit_s'] * 1e6:.0f} µs", "")]
     return markdown_table(("measurement (median)", "measured", "target"), rows)
 
 
@@ -93,11 +103,23 @@ def _workload(core: dict[str, Any]) -> str:
             f"{w['critique_states']} critique states")
 
 
-def _battle(b: dict[str, Any]) -> str:
+def _battle(b: dict[str, Any], peer: dict[str, Any] | None = None) -> str:
     steps = "battle-steps/s"
+
+    def again(key: str, what: str, unit: str, fmt: str, at_most: bool) -> list[tuple]:
+        """The same loop measured again in the peer's rounds of the same run."""
+        if not peer or "rounds_detail" not in peer:
+            return []
+        measured = peer["rounds_detail"][f"ours_{key}"]
+        mid = statistics.median(measured)
+        return [(f"{what}, again in the same run's {len(measured)} peer rounds (median, range)",
+                 f"{mid:{fmt}}{unit} ({min(measured):{fmt}}-{max(measured):{fmt}})",
+                 _verdict(mid, BATTLE_TARGETS[key], unit, at_most=at_most))]
+
     rows = [(f"{steps}, batch 1", f"{b['steps_per_s_batch_1']:,.0f}",
              _verdict(b["steps_per_s_batch_1"], BATTLE_TARGETS["steps_per_s_batch_1"],
                       at_most=False)),
+            *again("steps_per_s_batch_1", f"{steps}, batch 1", "", ",.0f", False),
             (f"{steps}, batch 64", f"{b['steps_per_s_batch_64']:,.0f}", ""),
             (f"{steps}, batch 1024", f"{b['steps_per_s_batch_1024']:,.0f}",
              _verdict(b["steps_per_s_batch_1024"], BATTLE_TARGETS["steps_per_s_batch_1024"],
@@ -109,12 +131,22 @@ def _battle(b: dict[str, Any]) -> str:
              _verdict(b["simulate_steps_per_s_batch_256"],
                       BATTLE_TARGETS["simulate_steps_per_s_batch_256"], at_most=False)),
             ("one `BattleEnv.step`", f"{b['env_step_ms']:.2f} ms",
-             _verdict(b["env_step_ms"], BATTLE_TARGETS["env_step_ms"], " ms"))]
+             _verdict(b["env_step_ms"], BATTLE_TARGETS["env_step_ms"], " ms")),
+            *again("env_step_ms", "one `BattleEnv.step`", " ms", ".2f", True)]
     if "import_s" in b:  # measured since numba and Gymnasium are imported on first use
         rows += [("`import critique.battle` (with numpy), fresh process", f"{b['import_s']:.2f} s",
                   _verdict(b["import_s"], BATTLE_TARGETS["import_s"], " s")),
                  ("import and the first `simulate` of one battle (cached kernels)",
                   f"{b['first_battle_s']:.2f} s", "")]
+    if "compile_s" in b:  # the first step and features call, empty numba cache, then cached
+        rows += [("first step and features call, empty numba cache (compilation)",
+                  f"{b['compile_s']:.2f} s", ""),
+                 ("the same in the next process (loaded from the cache)",
+                  f"{b['cached_load_s']:.2f} s", "")]
+    if "event_cycles_per_step" in b:
+        rows += [("work of one battle-step: event cycles, unit actions, hits (means)",
+                  f"{b['event_cycles_per_step']:.2f}, {b['unit_actions_per_step']:.2f}, "
+                  f"{b['hits_per_step']:.2f}", "")]
     return markdown_table(("measurement", "measured", "target"), rows)
 
 
@@ -239,7 +271,7 @@ def tables(results: dict[str, Any], float32: dict[str, Any] | None = None,
                f"{results['cpus']} CPUs, {results['threads']} BLAS thread")
     return {"machine": machine, "core_workload": _workload(core), "core": _core(core),
             "core_estimators": _estimators(core),
-            "battle": _battle(results["bench_battle"]),
+            "battle": _battle(results["bench_battle"], results.get("bench_peer")),
             "peer": _peer(results.get("bench_peer"), results["bench_battle"]),
             "experiments": _experiments(results["bench_experiments"]),
             "widget": _widget(results.get("bench_widget")),
