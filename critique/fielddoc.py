@@ -20,7 +20,7 @@ __all__ = ["documented"]
 C = TypeVar("C", bound=type)
 
 
-def field_docs(cls: type) -> dict[str, str]:
+def _field_docs(cls: type) -> dict[str, str]:
     """The string literal under each annotated field of ``cls``'s body, by field name."""
     body = ast.parse(textwrap.dedent(inspect.getsource(cls))).body[0]
     assert isinstance(body, ast.ClassDef)
@@ -46,7 +46,7 @@ def documented(cls: C) -> C:
     if not dataclasses.is_dataclass(cls):
         raise TypeError(f"documented: {cls.__name__} is not a dataclass")
     try:
-        docs = field_docs(cls)
+        docs = _field_docs(cls)
     except OSError:  # no source to read
         return cls
     lines = []

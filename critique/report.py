@@ -80,6 +80,12 @@ def _table1(d: Path) -> str:
     return markdown_table(("map", "user", "%C", *episodes), rows)
 
 
+def _table1_paper() -> str:
+    t = paper.table1()
+    rows = [(m, u, pct, *(_f(v) for v in r)) for (m, u, pct), r in t.iterrows()]
+    return markdown_table(("map", "user", "%C", *t.columns), rows)
+
+
 def _table1_findings(d: Path) -> str:
     f = _read(d, "table1_findings")
     rows = [(i + 1, r.finding, "holds" if r.holds else "**does not hold**", r.evidence)
@@ -319,7 +325,8 @@ def _conjectures_table1_findings(d: Path) -> str:
 
 
 _TABLES: dict[str, Callable[[Path], str]] = {
-    "table1": _table1, "table1_findings": _table1_findings, "table1_rl_500": _table1_rl_500,
+    "table1": _table1, "table1_paper": lambda d: _table1_paper(),
+    "table1_findings": _table1_findings, "table1_rl_500": _table1_rl_500,
     "table1_work": _table1_work, "oracle_sizes": _oracle_sizes,
     "table2": _table2("table2_table"),
     "table1_robustness": _table1_robustness, "table2_robustness": _table2_robustness,
