@@ -207,9 +207,9 @@ def plot_reaction_effect(reactions: pd.DataFrame, effect: pd.DataFrame, strength
                      color=SYSTEM_COLOURS[system])
     axes[0].set(xlabel="critique stage", ylabel="mean frustration", title=f"strength {strength:g}")
     for system, g in effect.groupby("system", sort=False):
-        axes[1].errorbar(g["strength"], g["labels"], marker="o", label=system, capsize=3,
-                         yerr=[g["labels"] - g["labels_ci_low"], g["labels_ci_high"] - g["labels"]],
-                         color=SYSTEM_COLOURS[system])
+        mean, low, high = (g[c].to_numpy() for c in ("labels", "labels_ci_low", "labels_ci_high"))
+        axes[1].errorbar(g["strength"].to_numpy(), mean, yerr=[mean - low, high - mean],
+                         marker="o", capsize=3, label=system, color=SYSTEM_COLOURS[system])
     axes[1].set(xlabel="reaction strength",
                 ylabel="labels fitted per session (mean, 95% CI)")
     for ax in axes:

@@ -1,3 +1,5 @@
+import warnings
+
 import matplotlib.pyplot as plt
 import pytest
 
@@ -81,22 +83,25 @@ def test_the_reaction_effect_plot_draws_each_system_and_names_a_missing_strength
     reactions = pd.DataFrame({"strength": [1.0] * 4,
                               "system": ["supervised"] * 2 + ["combined"] * 2,
                               "stage": [1, 2, 1, 2], "frustration": [0.0, 0.5, 0.0, 0.25]})
-    effect = pd.DataFrame({"strength": [0.0, 1.0, 0.0, 1.0],
-                           "system": ["supervised", "supervised", "combined", "combined"],
-                           "labels": [30.0, 20.0, 25.0, 15.0],
-                           "labels_ci_low": [28.0, 17.0, 24.0, 14.0],
-                           "labels_ci_high": [33.0, 22.0, 26.0, 15.5]})
+    effect = pd.DataFrame({"strength": [0.0, 1.0, 0.0, 1.0, 1.0],
+                           "system": ["supervised", "supervised", "combined", "combined",
+                                      "combined, stable"],  # one strength only, as in 07
+                           "labels": [30.0, 20.0, 25.0, 15.0, 14.0],
+                           "labels_ci_low": [28.0, 17.0, 24.0, 14.0, 12.0],
+                           "labels_ci_high": [33.0, 22.0, 26.0, 15.5, 16.0]})
     _, axes = plt.subplots(1, 2)
-    plot_reaction_effect(reactions, effect, 1.0, axes)
+    with warnings.catch_warnings():  # a notebook cell must not write to stderr
+        warnings.simplefilter("error")
+        plot_reaction_effect(reactions, effect, 1.0, axes)
     left = axes[0].get_lines()
     right = [c.lines[0] for c in axes[1].containers]  # the means, with their 95% CIs
     assert [list(line.get_ydata()) for line in left] == [[0.0, 0.5], [0.0, 0.25]]
-    assert [list(line.get_ydata()) for line in right] == [[30.0, 20.0], [25.0, 15.0]]
+    assert [list(line.get_ydata()) for line in right] == [[30.0, 20.0], [25.0, 15.0], [14.0]]
     bars = [[tuple(seg[:, 1]) for seg in c.lines[2][0].get_segments()]
             for c in axes[1].containers]
-    assert bars == [[(28.0, 33.0), (17.0, 22.0)], [(24.0, 26.0), (14.0, 15.5)]]
+    assert bars == [[(28.0, 33.0), (17.0, 22.0)], [(24.0, 26.0), (14.0, 15.5)], [(12.0, 16.0)]]
     assert [mcolors.to_hex(line.get_color()) for line in right] == [
-        mcolors.to_hex(SYSTEM_COLOURS[s]) for s in ("supervised", "combined")]
+        mcolors.to_hex(SYSTEM_COLOURS[s]) for s in ("supervised", "combined", "combined, stable")]
     with pytest.raises(ValueError, match=r"strength: no critique stage ran at 0.5"):
         plot_reaction_effect(reactions, effect, 0.5, axes)
     plt.close("all")
