@@ -121,9 +121,36 @@ def test_quick_figures_written(quick_runs):
     assert {"battle_maps", "reference_scores", "user_model_loss", "misspecification",
             "naive_vs_all_synthetic", "naive_vs_all_battle", "user_model_variants",
             "table1_learning_curves", "table2_levels",
-            "lambda_choice", "stability"} <= names
+            "lambda_choice", "stability", "conjectures_reaction_grid",
+            "conjectures_reaction_effect", "conjectures_estimators",
+            "conjectures_table1_options", "table1_robustness_findings",
+            "table2_robustness_levels"} <= names
     for p in (out / "figures").glob("*.png"):
         assert (out / "figures" / f"{p.stem}.svg").exists()
+
+
+@pytest.mark.slow
+def test_quick_conjectures_tables_follow_from_their_sessions(quick_runs):
+    out, _ = quick_runs
+    results = out / "data/results"
+    history = pd.read_csv(results / "conjectures_quick_stability_history.csv")
+    shares = pd.read_csv(results / "conjectures_quick_stability_shares.csv")
+    flags = history.groupby(["selection", "user"])["contradicting"].apply(
+        lambda s: int(s.eq(True).sum()))
+    for r in shares.itertuples():
+        assert r.contradicting == flags[(r.selection, r.user)]
+        assert r.ci_low <= r.share <= r.ci_high
+    effect = pd.read_csv(results / "conjectures_quick_reactions_effect.csv")
+    sessions = pd.read_csv(results / "conjectures_quick_reactions_sessions.csv")
+    labels = sessions.groupby(["strength", "system"])["labels"].mean()
+    for r in effect.itertuples():  # a bootstrap interval need not hold the mean: its ends
+        assert r.labels == pytest.approx(labels[(r.strength, r.system)])
+        assert r.labels_ci_low <= r.labels_ci_high
+    cells = pd.read_csv(results / "conjectures_quick_estimators_cells.csv")
+    assert set(cells["utility"]) == {"paper", "truncated", "pois"}
+    defined = cells["ci_method"] != "none"
+    assert (cells.ci_low[defined] <= cells.ci_high[defined]).all()
+    assert cells.ci_low[~defined].isna().all() and (cells.n[~defined] == 1).all()
 
 
 @pytest.mark.slow
