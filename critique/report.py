@@ -72,18 +72,14 @@ def reference_scores_markdown(results_dir: str | Path) -> str:
                            "return"), rows)
 
 
-def _table1(d: Path) -> str:
-    t = _read(d, "table1_table")
-    episodes = [c for c in t.columns if c not in ("map", "user", "percent")]
-    rows = [(r["map"], r["user"], r["percent"], *(_f(r[e]) for e in episodes))
-            for _, r in t.iterrows()]
-    return markdown_table(("map", "user", "%C", *episodes), rows)
-
-
-def _table1_paper() -> str:
-    t = paper.table1()
+def _paper_layout(t: pd.DataFrame) -> str:
+    """A Table 1 in the paper's layout (rows ``(map, user, percent)``, columns ``|T|``)."""
     rows = [(m, u, pct, *(_f(v) for v in r)) for (m, u, pct), r in t.iterrows()]
     return markdown_table(("map", "user", "%C", *t.columns), rows)
+
+
+def _table1(d: Path) -> str:
+    return _paper_layout(_read(d, "table1_table").set_index(["map", "user", "percent"]))
 
 
 def _table1_findings(d: Path) -> str:
@@ -325,7 +321,7 @@ def _conjectures_table1_findings(d: Path) -> str:
 
 
 _TABLES: dict[str, Callable[[Path], str]] = {
-    "table1": _table1, "table1_paper": lambda d: _table1_paper(),
+    "table1": _table1, "table1_paper": lambda d: _paper_layout(paper.table1()),
     "table1_findings": _table1_findings, "table1_rl_500": _table1_rl_500,
     "table1_work": _table1_work, "oracle_sizes": _oracle_sizes,
     "table2": _table2("table2_table"),
