@@ -56,7 +56,9 @@ Not here: weighted per-decision importance sampling (Precup, Sutton and Singh 20
 "Eligibility traces for off-policy policy evaluation", ICML) weights the reward of
 step ``t`` by the ratios of the decisions up to ``t`` only. It needs the reward of
 every step and the step of every decision, which a ``TrajectorySet`` does not store
-(it keeps one return per trajectory); see ``docs/learning.md``.
+(it keeps one return per trajectory). ``critique.objectives.step_effective_sample_size``
+measures what it would gain: the per-step weights collapse within the first steps of a
+battle, before most of the reward comes (``docs/learning.md`` gives the numbers).
 """
 
 from __future__ import annotations

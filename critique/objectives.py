@@ -10,10 +10,12 @@
   importance-sampling estimate with ``w_j = p_theta(T_j) / p_theta_j(T_j)``; the
   weights are normalised in log space, so a trajectory of 10,000 decisions is fine.
   ``importance_weights`` gives ``log wbar`` and ``effective_sample_size``
-  ``1 / sum_j wbar_j^2``. With ``utility="truncated"`` the three use truncated
-  importance sampling (Ionides 2008) instead, and with ``utility="pois"`` the
-  utility is POIS's penalised bound (Metelli et al. 2018): the estimators and their
-  gradients are described in ``critique.importance``.
+  ``1 / sum_j wbar_j^2``; ``step_effective_sample_size`` the same step by step (the
+  weights of a per-decision estimator), with the share of the reward at each step.
+  With ``utility="truncated"`` the three use truncated importance sampling (Ionides
+  2008) instead, and with ``utility="pois"`` the utility is POIS's penalised bound
+  (Metelli et al. 2018): the estimators and their gradients are described in
+  ``critique.importance``.
 * ``combined_objective``: ``J_lambda = lambda U - (1 - lambda) L`` (Equation 1).
 
 Regularisation: every function takes ``l2 >= 0`` (default 0, off). A loss gets
@@ -39,7 +41,7 @@ are a ``TypeError`` naming the argument.
 
 from __future__ import annotations
 
-from typing import NoReturn
+from typing import Any, NoReturn
 
 import numpy as np
 
@@ -56,6 +58,7 @@ __all__ = [
     "expected_all_loss",
     "importance_weights",
     "naive_loss",
+    "step_effective_sample_size",
     "trajectory_utility",
 ]
 
@@ -244,6 +247,72 @@ def effective_sample_size(
     """
     wbar = np.exp(importance_weights(theta, trajectories, utility=utility))
     return float(1.0 / (wbar @ wbar)) if len(wbar) else 0.0
+
+
+def step_effective_sample_size(theta: np.ndarray, recordings: Any) -> dict[str, np.ndarray]:
+    """Kong's effective sample size step by step: how long the weights stay spread.
+
+    A per-decision estimator (weighted per-decision importance sampling, Precup,
+    Sutton and Singh 2000) weights the reward of step ``t`` of battle ``j`` by
+    ``w_jt = prod`` of ``pi_theta(a|s) / pi_j(a|s)`` over the decisions of steps
+    ``0..t`` only, normalised over the battles at each step (a battle that has ended
+    keeps its last weight and adds no reward). This gives, for each step, the
+    effective sample size ``1 / sum_j wbar_jt^2`` of those weights and the share of
+    the total absolute reward ``sum_j |r_jt|`` that falls in it: where the reward
+    comes after the weights have collapsed, weighting per decision cannot help. At
+    the last step the weights are the whole trajectories', so the ESS is
+    :func:`effective_sample_size`'s (``utility="paper"``) to rounding.
+
+    Args:
+        theta: ``(d,)`` the policy whose weights these are.
+        recordings: one ``SimulationResult`` of ``simulate(..., record=True)`` or a
+            sequence of them (say, the practice batches of a session): their
+            trajectories (with the behaviour log-probabilities they were played
+            with), ``decision_step`` and ``step_rewards``.
+
+    Returns:
+        A dict of ``(T_max,)`` arrays: ``step``, ``running`` (battles not yet ended
+        before the step), ``ess`` and ``reward_share`` (summing to 1; zeros when
+        every reward is 0).
+
+    Raises:
+        ValueError: if a recording lacks its trajectories, steps or rewards (played
+            without ``record=True``), if there are none, or as
+            :func:`importance_weights`.
+    """
+    results = [recordings] if hasattr(recordings, "trajectories") else list(recordings)
+    if not results:
+        raise ValueError("step_effective_sample_size: no recordings")
+    for i, r in enumerate(results):
+        if r.trajectories is None or r.decision_step is None or r.step_rewards is None:
+            raise ValueError(f"recordings[{i}] holds no trajectories, decision_step or "
+                             f"step_rewards: simulate it with record=True")
+    T = TrajectorySet.concat([r.trajectories for r in results])
+    theta = _theta(theta, T.features.shape[2])
+    steps = np.concatenate([r.decision_step for r in results]).astype(np.int64)
+    lengths = np.concatenate([r.lengths for r in results]).astype(np.int64)
+    rewards = np.concatenate([r.step_rewards for r in results])
+    J, N, horizon = len(T), len(T.actions), int(lengths.max())
+    each = np.arange(N + 1, dtype=np.int64)  # every decision its own segment
+    logp = trajectory_scores(T.features, theta, T.mask, T.actions, each)[0]
+    if np.isnan(logp).any():
+        _name_overflow(theta, T)
+    ratio = logp - T.behaviour_logp
+    log_w = np.zeros((J, horizon))
+    np.add.at(log_w, (T.trajectory_index, steps), ratio)
+    log_w = np.cumsum(log_w, axis=1)  # an ended battle keeps its last weight
+    if np.isneginf(log_w[:, -1]).all():
+        raise ValueError("step_effective_sample_size: log p_theta is -inf in every "
+                         "trajectory (no weight is defined)")
+    wbar = np.exp(log_w - log_w.max(axis=0))
+    wbar /= wbar.sum(axis=0)
+    R = np.zeros((J, horizon))
+    R[np.repeat(np.arange(J), lengths), np.concatenate([np.arange(n) for n in lengths])] = rewards
+    magnitude = np.abs(R).sum(axis=0)
+    total = magnitude.sum()
+    return {"step": np.arange(horizon), "running": (lengths[:, None] > np.arange(horizon)).sum(0),
+            "ess": 1.0 / (wbar * wbar).sum(axis=0),
+            "reward_share": magnitude / total if total > 0 else np.zeros(horizon)}
 
 
 def _utility_parts(theta: np.ndarray, T: TrajectorySet) -> tuple[np.ndarray, np.ndarray]:

@@ -10,6 +10,7 @@ from critique.objectives import (
     combined_objective,
     effective_sample_size,
     importance_weights,
+    step_effective_sample_size,
     trajectory_utility,
 )
 from critique.policy import log_probs
@@ -167,3 +168,72 @@ def test_pois_keeps_more_effective_samples_at_its_optimum(rng):
     T = random_trajectories(rng, J=30, behaviour=np.zeros(5))
     paper, pois = (fit(1.0, T, None, l2=1e-3, utility=u).theta for u in ("paper", "pois"))
     assert effective_sample_size(pois, T) > effective_sample_size(paper, T) + 1.0
+
+
+# ---- step_effective_sample_size: the weights of a per-decision estimator ---------------
+
+def _recordings(theta, episodes, rng, temperature=None):
+    import critique.battle as cb
+
+    if temperature is None:
+        return cb.simulate(theta, "map1", episodes, rng)
+    return cb.simulate(np.repeat(theta[None], episodes, axis=0), "map1", episodes, rng,
+                       temperature=temperature)
+
+
+def test_step_ess_is_the_battle_count_on_the_behaviour_policy(rng):
+    theta = rng.normal(size=27) * 0.3
+    rec = _recordings(theta, 6, rng)
+    out = step_effective_sample_size(theta, rec)
+    assert np.allclose(out["ess"], 6, rtol=1e-9)  # every ratio is 1 (to rounding): equal weights
+    assert out["step"].tolist() == list(range(int(rec.lengths.max())))
+    assert out["running"][0] == 6 and out["running"][-1] >= 1
+    assert (np.diff(out["running"]) <= 0).all()
+    assert np.isclose(out["reward_share"].sum(), 1.0)
+
+
+def test_step_ess_follows_the_per_decision_weights_by_hand(rng):
+    behaviour = np.zeros(27)
+    recs = [_recordings(behaviour, 3, rng),
+            _recordings(behaviour, 2, rng, temperature=np.full(2, 3.0))]
+    theta = rng.normal(size=27) * 0.5
+    out = step_effective_sample_size(theta, recs)
+    lengths = np.concatenate([r.lengths for r in recs])
+    rows = []  # (battle, step, log ratio) decision by decision, then summed up by hand
+    j0 = 0
+    for r in recs:
+        T = r.trajectories
+        lp = log_probs(theta, T.features, T.mask)[np.arange(T.n_decisions), T.actions]
+        for n in range(T.n_decisions):
+            ratio = lp[n] - T.behaviour_logp[n]
+            rows.append((j0 + T.trajectory_index[n], r.decision_step[n], ratio))
+        j0 += len(T)
+    H = int(lengths.max())
+    log_w = np.zeros((5, H))
+    for j, t, x in rows:
+        log_w[j, t:] += x
+    for t in (0, H // 3, H - 1):
+        w = np.exp(log_w[:, t] - log_w[:, t].max())
+        w /= w.sum()
+        assert np.isclose(out["ess"][t], 1 / (w @ w), rtol=1e-9)
+    rewards = np.concatenate([r.step_rewards for r in recs])
+    offsets = np.concatenate([[0], np.cumsum(lengths)])
+    step0 = sum(abs(rewards[offsets[j]]) for j in range(5))
+    assert np.isclose(out["reward_share"][0], step0 / np.abs(rewards).sum())
+    # at the last step the weights are the whole trajectories'
+    from critique.data import TrajectorySet
+
+    full = effective_sample_size(theta, TrajectorySet.concat([r.trajectories for r in recs]))
+    assert np.isclose(out["ess"][-1], full, rtol=1e-9)
+
+
+def test_step_ess_needs_recorded_battles(rng):
+    import critique.battle as cb
+
+    plain = cb.simulate(np.zeros(27), "map1", 2, rng, record=False)
+    with pytest.raises(ValueError, match=r"recordings\[0\] holds no trajectories.*record=True"):
+        step_effective_sample_size(np.zeros(27), plain)
+    with pytest.raises(ValueError, match="no recordings"):
+        step_effective_sample_size(np.zeros(27), [])
+    with pytest.raises(ValueError, match="theta"):
+        step_effective_sample_size(np.zeros(5), _recordings(np.zeros(27), 1, rng))
