@@ -72,6 +72,7 @@ __all__ = [
     "SYSTEMS",
     "ConjectureSettings",
     "estimator_study",
+    "pooled_captive",
     "reaction_study",
     "stability_share",
     "table1_options",
@@ -236,6 +237,66 @@ def reaction_study(settings: ConjectureSettings, seed: int = 0, executor=None, c
                 kind="stable", ignore_index=True)
     log = pd.DataFrame(reactions)
     return {**out, "sessions": sessions, "reactions": log, "effect": _effect(sessions, log)}
+
+
+def pooled_captive(reactions: pd.DataFrame, robustness: pd.DataFrame, level: float,
+                   seed: int = 0) -> dict[str, pd.DataFrame]:
+    """Table 2's captive users of two studies of one protocol, together and apart.
+
+    :func:`reaction_study`'s strength-0 sessions (users who do not react) follow the
+    protocol of ``critique.robustness.table2_robustness`` on another seed stream, so
+    their draws and the robustness study's are draws of one experiment. This pools
+    them: the level comparison of ``critique.robustness.level_comparison`` over all
+    the draws (the robustness study's numbered after the reaction study's), and, per
+    system on both maps, each study's participants reaching ``level`` with Fisher's
+    exact test of the two studies against each other (two-sided).
+
+    Args:
+        reactions: ``reaction_study``'s ``"sessions"`` (``strength`` 0 is used; the
+            supervised and combined systems).
+        robustness: ``table2_robustness``'s ``"participants"``.
+        level: the performance level (the studies' ``level``).
+        seed: seeds the bootstrap intervals.
+
+    Returns:
+        ``{"levels", "comparison", "per_draw", "studies"}``: the first three as in
+        ``level_comparison`` (with a ``study`` column in ``per_draw``), and per
+        system the reached and participants of each study, their fractions and
+        Fisher's ``p``.
+
+    Raises:
+        ValueError: if either frame has no captive sessions of both systems.
+    """
+    from scipy.stats import fisher_exact
+
+    captive = reactions[(reactions["strength"] == 0)
+                        & reactions["system"].isin(SYSTEMS[:2])].assign(study="reactions")
+    offset = int(captive["draw"].max()) + 1 if len(captive) else 0
+    other = robustness.assign(study="robustness", draw=robustness["draw"] + offset)
+    for name, frame in (("reactions", captive), ("robustness", other)):
+        missing = set(SYSTEMS[:2]) - set(frame["system"])
+        if missing:
+            raise ValueError(f"pooled_captive: {name} has no captive session of "
+                             f"{sorted(missing)}")
+    keep = ["study", "draw", "user", "map", "system", "best_value"]
+    pooled = pd.concat([captive[keep], other[keep]], ignore_index=True)
+    out = level_comparison(pooled, level, seed, systems=SYSTEMS[:2])
+    out["per_draw"] = out["per_draw"].assign(
+        study=np.where(out["per_draw"]["draw"] < offset, "reactions", "robustness"))
+    rows = []
+    for system in SYSTEMS[:2]:
+        row: dict[str, Any] = {"system": system}
+        table = []
+        for study in ("reactions", "robustness"):
+            sel = pooled[(pooled["study"] == study) & (pooled["system"] == system)]
+            reached = int((sel["best_value"] >= level).sum())
+            row.update({f"{study}_reached": reached, f"{study}_participants": len(sel),
+                        f"{study}_fraction": reached / len(sel)})
+            table.append([reached, len(sel) - reached])
+        row["fisher_p"] = float(fisher_exact(table).pvalue)
+        rows.append(row)
+    out["studies"] = pd.DataFrame(rows).assign(level=level)
+    return out
 
 
 def _effect(sessions: pd.DataFrame, log: pd.DataFrame) -> pd.DataFrame:

@@ -268,6 +268,59 @@ def _conjectures_reactions(d: Path) -> str:
                            "draws: supervised better / worse / same"), rows)
 
 
+def _pooled_settings(d: Path) -> float:
+    """The level of the two studies that ``pooled_captive`` puts together, once their
+    provenance shows that they ran one protocol (the same experiment settings, captive
+    users, the same level)."""
+    import json
+
+    names = ("conjectures_reactions_sessions", "table2_robustness_participants")
+    settings = []
+    for name in names:
+        path = d / f"{name}.provenance.json"
+        if not path.is_file():
+            raise ValueError(f"results_dir: {path} is missing (run `make reproduce`)")
+        settings.append(json.loads(path.read_text())["settings"])
+    (a, b), (fa, fb) = settings, (f"{n}.provenance.json" for n in names)
+    for field in ("experiment", "level"):
+        if a.get(field) != b.get(field):
+            raise ValueError(f"{fa} and {fb}: settings.{field} differ ({a.get(field)!r} and "
+                             f"{b.get(field)!r}); their captive draws are not one protocol")
+    if a["experiment"].get("captive") is not True:
+        raise ValueError(f"{fa}: settings.experiment.captive is "
+                         f"{a['experiment'].get('captive')!r}; the pooled draws need captive users")
+    return float(a["level"])
+
+
+def _conjectures_pooled(d: Path) -> str:
+    from critique.conjectures import pooled_captive
+
+    level = _pooled_settings(d)
+    out = pooled_captive(_read(d, "conjectures_reactions_sessions"),
+                         _read(d, "table2_robustness_participants"), level)
+    levels = out["levels"][out["levels"]["map"] == "both maps"].set_index("system")
+    comp = out["comparison"][out["comparison"]["map"] == "both maps"].set_index("system")
+    rows = []
+    for _, st in out["studies"].iterrows():
+        lv = levels.loc[st.system]
+        row = [st.system, f"{st.reactions_reached} / {st.reactions_participants}",
+               f"{st.robustness_reached} / {st.robustness_participants}", f"{st.fisher_p:.2f}",
+               _cell(lv["mean"], lv.ci_low, lv.ci_high, digits=3)]
+        if st.system in comp.index:
+            c = comp.loc[st.system]
+            row += [_cell(c.minus_baseline, c.ci_low, c.ci_high, digits=3, sign=True),
+                    f"{c.baseline_better} / {c.system_better} / {c.ties}"]
+        else:
+            row += ["", ""]
+        rows.append(row)
+    n = int(levels["n"].iloc[0])
+    return markdown_table(("system", "07 (strength 0): reached", "08: reached",
+                           "Fisher's p, 07 against 08",
+                           f"fraction reaching {level:+.0f}, {n} draws",
+                           "minus supervised (paired by draw)",
+                           "draws: supervised better / worse / same"), rows)
+
+
 def _conjectures_stability(d: Path) -> str:
     s = _read(d, "conjectures_stability_shares")
     rows = [(r.selection, r.user, f"{r.contradicting} of {r.stages}",
@@ -333,6 +386,7 @@ _TABLES: dict[str, Callable[[Path], str]] = {
     "naive_vs_all_battle": _naive_vs_all_battle, "lambda_stability": _lambda_stability,
     "reference_scores": reference_scores_markdown,
     "conjectures_reactions": _conjectures_reactions,
+    "conjectures_pooled": _conjectures_pooled,
     "conjectures_stability": _conjectures_stability,
     "conjectures_estimators": _conjectures_estimators,
     "conjectures_table1": _conjectures_table1,

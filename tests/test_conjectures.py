@@ -15,6 +15,7 @@ from critique.conjectures import (
     SYSTEMS,
     ConjectureSettings,
     estimator_study,
+    pooled_captive,
     reaction_study,
     stability_share,
     table1_options,
@@ -266,3 +267,39 @@ def test_table1_options_pair_every_option_with_table1s_own_runs():
     assert set(out["findings"]["option"]) == set(runs["option"])
     assert out["table"].index.names == ["option", "map", "user", "percent"]
     assert set(out["collection"]["user"]) == {"User 4", "User 1"}
+
+
+def _sessions(draws, reached, system, strength=None):
+    """``draws`` draws of 10 sessions of ``system`` on map1 and map2, ``reached[d]`` of
+    draw ``d`` at +60 and the others at 0."""
+    rows = [{"draw": d, "user": f"P{i:02d}", "map": "map1" if i < 5 else "map2",
+             "system": system, "best_value": 60.0 if i < reached[d] else 0.0}
+            for d in range(draws) for i in range(10)]
+    frame = pd.DataFrame(rows)
+    return frame if strength is None else frame.assign(strength=strength)
+
+
+def test_pooled_captive_puts_both_studies_draws_together():
+    from scipy.stats import fisher_exact
+
+    reactions = pd.concat([_sessions(3, [9, 8, 7], "supervised", 0.0),
+                           _sessions(3, [6, 6, 6], "combined", 0.0),
+                           _sessions(3, [0, 0, 0], "supervised", 1.0),  # reacting: left out
+                           _sessions(3, [0, 0, 0], "combined", 1.0)])
+    robustness = pd.concat([_sessions(2, [10, 10], "supervised"),
+                            _sessions(2, [5, 7], "combined")])
+    out = pooled_captive(reactions, robustness, 50.0)
+    per_draw = out["per_draw"]
+    assert sorted(per_draw["draw"].unique()) == [0, 1, 2, 3, 4]
+    assert set(per_draw.loc[per_draw["draw"] >= 3, "study"]) == {"robustness"}
+    both = out["levels"].set_index(["map", "system"]).loc[("both maps", "supervised")]
+    assert both["n"] == 5 and np.isclose(both["mean"], (0.9 + 0.8 + 0.7 + 1 + 1) / 5)
+    comp = out["comparison"].set_index("map").loc["both maps"]
+    assert (comp.baseline_better, comp.system_better, comp.ties) == (5, 0, 0)
+    studies = out["studies"].set_index("system")
+    sup = studies.loc["supervised"]
+    assert (sup.reactions_reached, sup.reactions_participants) == (24, 30)
+    assert (sup.robustness_reached, sup.robustness_participants) == (20, 20)
+    assert np.isclose(sup.fisher_p, fisher_exact([[24, 6], [20, 0]]).pvalue)
+    with pytest.raises(ValueError, match=r"robustness has no captive session of \['combined'\]"):
+        pooled_captive(reactions, robustness[robustness["system"] == "supervised"], 50.0)

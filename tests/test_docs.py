@@ -147,6 +147,30 @@ def test_report_rejects_bad_input(tmp_path):
         bench_report.write_readme(tmp_path)
 
 
+def test_the_pooled_captive_table_needs_one_protocol_in_both_provenances(tmp_path):
+    import json
+    import shutil
+
+    names = ("conjectures_reactions_sessions", "table2_robustness_participants")
+    for name in names:
+        for ext in (".csv", ".provenance.json"):
+            shutil.copy(ROOT / "data" / "results" / f"{name}{ext}", tmp_path / f"{name}{ext}")
+    assert report._conjectures_pooled(tmp_path) == report.result_tables(
+        ROOT / "data" / "results")["conjectures_pooled"]
+    path = tmp_path / f"{names[1]}.provenance.json"
+    prov = json.loads(path.read_text())
+    prov["settings"]["experiment"]["combined_minutes"] = 45.0
+    path.write_text(json.dumps(prov))
+    with pytest.raises(ValueError, match=r"settings.experiment differ.*not one protocol"):
+        report._conjectures_pooled(tmp_path)
+    for name in names:
+        prov = json.loads((ROOT / "data" / "results" / f"{name}.provenance.json").read_text())
+        prov["settings"]["experiment"]["captive"] = False
+        (tmp_path / f"{name}.provenance.json").write_text(json.dumps(prov))
+    with pytest.raises(ValueError, match=r"captive is False; the pooled draws need captive"):
+        report._conjectures_pooled(tmp_path)
+
+
 def test_markdown_cells_escape_the_pipe():
     assert report.markdown_table(("x",), [("|T|",)]).splitlines()[-1] == r"| \|T\| |"
 
