@@ -24,6 +24,11 @@ This module turns both explanations into four studies (notebook 07):
    ``|T|`` and the effective sample size of each stage's weights, ``rl_runs`` runs
    of 100 episodes, the first ``rl_long_runs`` of them (by default all) continued to
    500.
+   :func:`step_weights_study`: whether weighting per decision would help: in
+   ``rl_runs`` pure-RL runs of 100 episodes per map, after every stage, the effective
+   sample size of the per-decision weights of all the practice so far, step by step,
+   and the share of the reward in each step
+   (``critique.objectives.step_effective_sample_size``).
 4. :func:`table1_options` (``critique.options``, re-exported here): Table 1
    (``critique.experiments.table1``) once with each option of the practice stages
    (the paper's system, the stable selection, every other utility), from the same
@@ -35,10 +40,12 @@ or the estimator it runs with: draw ``d`` of participant ``i`` with the supervis
 system has the key ``(c, d, i, 0)`` and with the combined one, either selection,
 ``(c, d, i, 1)``, at every strength, ``c = stream("conjectures reactions")``; run
 ``r`` of pure RL on map ``m`` the key ``(e, m, r)`` with every estimator, ``e =
-stream("conjectures estimators")``. A comparison across strengths, selections or
-estimators is then paired: the sessions of one participant, draw and system start
-from the same battle and the same labelling draws, and at strength 0 a reacting user
-labels exactly as the captive one. The 100-episode value of a run continued to 500
+stream("conjectures estimators")`` (the step-weights study has a stream of its own,
+``"conjectures step weights"``: its runs keep every battle's recording). A
+comparison across strengths, selections or estimators is then paired: the sessions
+of one participant, draw and system start from the same battle and the same
+labelling draws, and at strength 0 a reacting user labels exactly as the captive
+one. The 100-episode value of a run continued to 500
 episodes is the 100-episode run itself. The Table 1 study runs with Table 1's own
 seed keys (streams ``table1 collect``, ``table1 rl`` and ``table1 practice``), and
 the stability study with notebook 06's (``lambda_stability``), on purpose: their
@@ -58,23 +65,28 @@ from critique.experiments import ExperimentSettings, participant_task, practice_
 from critique.fielddoc import documented
 from critique.findings import contradicting
 from critique.importance import UTILITIES, check_utility
+from critique.objectives import step_effective_sample_size
 from critique.options import table1_options
 from critique.profiles import PARTICIPANTS, TABLE1_USERS
 from critique.robustness import check_counts, level_comparison
 from critique.runner import Task, run_tasks, stream
 from critique.stats import group_means, proportion_ci
 from critique.studies import stability_study
-from critique.teach import SELECTIONS
+from critique.teach import SELECTIONS, TeachingSession
 
 __all__ = [
     "ESTIMATORS_KEY",
     "REACTIONS_KEY",
+    "STEP_ESS_FLOOR",
+    "STEP_WEIGHTS_KEY",
     "SYSTEMS",
     "ConjectureSettings",
     "estimator_study",
     "pooled_captive",
     "reaction_study",
     "stability_share",
+    "step_weights_study",
+    "step_weights_task",
     "table1_options",
 ]
 
@@ -82,6 +94,11 @@ REACTIONS_KEY = stream("conjectures reactions")
 """First element of every reaction-study task's seed key."""
 ESTIMATORS_KEY = stream("conjectures estimators")
 """First element of every estimator-study task's seed key."""
+STEP_WEIGHTS_KEY = stream("conjectures step weights")
+"""First element of every step-weights task's seed key."""
+STEP_ESS_FLOOR = 5.0
+"""Step-weights study: the weights of a step count as collapsed below this effective
+sample size (fixed before the study's first run)."""
 SYSTEMS = ("supervised", "combined", "combined, stable")
 """The systems of the reaction study (the third only at ``stable_strengths``)."""
 
@@ -402,3 +419,62 @@ def estimator_study(settings: ConjectureSettings, seed: int = 0, executor=None, 
         runs.groupby(keys, as_index=False)["ess"].median().rename(columns={"ess": "ess_median"}),
         on=keys)
     return {"runs": runs, "cells": cells}
+
+
+def step_weights_task(map: str, stages: int, settings: ExperimentSettings, *,
+                      rng: np.random.Generator) -> pd.DataFrame:
+    """Pure RL on ``map`` for ``stages`` stages, keeping every practice battle's
+    recording; after each stage, ``step_effective_sample_size`` of all the practice so
+    far at the stage's ``theta``: one row per stage and step (``stage``, ``episodes``,
+    ``step``, ``running``, ``ess``, ``reward_share``)."""
+    session = TeachingSession(settings.teach("rl", map), None, rng=rng, practice_recordings=[])
+    frames = []
+    for _ in range(stages):
+        row = session.run_stage()
+        assert session.practice_recordings is not None, "set above"
+        per_step = step_effective_sample_size(session.theta, session.practice_recordings)
+        frames.append(pd.DataFrame(per_step).assign(stage=row["stage"],
+                                                    episodes=row["episodes"]))
+    return pd.concat(frames, ignore_index=True)[
+        ["stage", "episodes", "step", "running", "ess", "reward_share"]]
+
+
+def step_weights_study(settings: ConjectureSettings, seed: int = 0, executor=None,
+                       cache_dir=None, progress: bool = True) -> dict[str, pd.DataFrame]:
+    """Would weighting each step's reward by the decisions up to it keep the weights
+    spread? ``rl_runs`` pure-RL runs of ``experiment.stages`` stages per map
+    (:func:`step_weights_task`, the paper's utility).
+
+    Returns:
+        ``{"steps", "runs", "summary"}``: every run's rows (with ``map`` and ``run``);
+        per run and stage, ``reward_weighted_ess`` (``sum_t ess_t reward_share_t``),
+        ``collapse_step`` (the first step whose ESS is below :data:`STEP_ESS_FLOOR`;
+        the horizon if none), ``reward_before_collapse`` (the share of the reward in the
+        steps before it), ``trajectory_ess`` (the ESS at the last step: the whole
+        trajectories' weights) and ``practice`` (the battles so far); and per map and
+        stage the median, minimum and maximum of those over the runs.
+    """
+    s, exp = settings, settings.experiment
+    maps = sorted({p.map for p in TABLE1_USERS.values()})
+    tasks = [Task(step_weights_task, (m, exp.stages, exp), (STEP_WEIGHTS_KEY, mi, r), seed)
+             for mi, m in enumerate(maps) for r in range(s.rl_runs)]
+    done = run_tasks(tasks, executor, cache_dir, "step-weights study", progress)
+    steps = pd.concat([f.assign(map=t.args[0], run=t.key[2])
+                       for t, f in zip(tasks, done, strict=True)], ignore_index=True)
+    rows = []
+    for (map, run, stage), g in steps.groupby(["map", "run", "stage"], sort=True):
+        ess, share = g["ess"].to_numpy(), g["reward_share"].to_numpy()
+        below = np.flatnonzero(ess < STEP_ESS_FLOOR)
+        collapse = int(below[0]) if below.size else len(ess)
+        rows.append({"map": map, "run": run, "stage": stage,
+                     "practice": int(g["episodes"].iloc[0]),
+                     "reward_weighted_ess": float(ess @ share), "collapse_step": collapse,
+                     "reward_before_collapse": float(share[:collapse].sum()),
+                     "trajectory_ess": float(ess[-1])})
+    runs = pd.DataFrame(rows)
+    measures = ["reward_weighted_ess", "collapse_step", "reward_before_collapse",
+                "trajectory_ess"]
+    summary = runs.groupby(["map", "stage", "practice"])[measures].agg(
+        ["median", "min", "max"])
+    summary.columns = [f"{m}_{a}" for m, a in summary.columns]
+    return {"steps": steps, "runs": runs, "summary": summary.reset_index()}

@@ -20,7 +20,7 @@ __all__ = ["FIGURES", "OPTION_COLOURS", "SYSTEM_COLOURS", "UTILITY_COLOURS", "Sa
            "plot_estimators", "plot_forest", "plot_lambda_choice", "plot_learning_curves",
            "plot_levels", "plot_mass_curves", "plot_option_differences", "plot_reaction_effect",
            "plot_reaction_grid", "plot_reference_scores", "plot_score_grid", "plot_set_sizes",
-           "plot_stability", "plot_tolerance_sweep", "save_figure"]
+           "plot_stability", "plot_step_weights", "plot_tolerance_sweep", "save_figure"]
 
 SYSTEM_COLOURS = {"supervised": "tab:orange", "combined": "tab:blue",
                   "combined, stable": "tab:green"}
@@ -253,6 +253,42 @@ def plot_estimators(cells: pd.DataFrame, runs: pd.DataFrame, history: pd.DataFra
     axes[2].set(xlabel="practice episodes |T|", ylabel="effective sample size (median)",
                 yscale="log", title="how many trajectories carry the weight")
     axes[2].legend(frameon=False, fontsize=7)
+
+
+def plot_step_weights(steps: pd.DataFrame, floor: float, axes) -> None:
+    """The weights of a per-decision estimator step by step, a map per axis: the median
+    over the runs of the effective sample size at every step after the first stage and
+    after the last (log scale, with ``floor``, where the weights count as collapsed),
+    and on a second axis the median cumulative share of the reward by that step after
+    the last stage.
+
+    Args:
+        steps: ``step_weights_study(...)["steps"]``.
+        floor: ``critique.conjectures.STEP_ESS_FLOOR``.
+        axes: one axis per map of ``steps``, in sorted order.
+    """
+    maps = sorted(steps["map"].unique())
+    for ax, map in zip(axes, maps, strict=True):
+        g = steps[steps["map"] == map]
+        first, last = g["stage"].min(), g["stage"].max()
+        for stage, style in ((first, ":"), (last, "-")):
+            m = g[g["stage"] == stage].groupby("step")["ess"].median()
+            practice = int(g.loc[g["stage"] == stage, "episodes"].iloc[0])
+            ax.plot(m.index, m.to_numpy(), ls=style, color="tab:blue",
+                    label=f"ESS after {practice} battles")
+        ax.axhline(floor, color="grey", lw=1, ls="--", label=f"ESS {floor:g}")
+        ax.set(xlabel="decision step t", ylabel="effective sample size (median over runs)",
+               yscale="log", title=map)
+        share = g[g["stage"] == last].assign(
+            cumulative=lambda f: f.groupby("run")["reward_share"].cumsum())
+        c = share.groupby("step")["cumulative"].median()
+        twin = ax.twinx()
+        twin.plot(c.index, c.to_numpy(), color="tab:red", label="reward by step t (share)")
+        twin.set(ylim=(0, 1.02), ylabel="share of the reward by step t")
+        lines = ax.get_legend_handles_labels()
+        more = twin.get_legend_handles_labels()
+        ax.legend(lines[0] + more[0], lines[1] + more[1], frameon=False, fontsize=7,
+                  loc="center right")
 
 
 def plot_option_differences(comparison: pd.DataFrame, axes) -> None:

@@ -29,7 +29,8 @@ prefix experiment                task keys
 12     table2_robustness         Table 2 over fresh draws (``robustness``)
 13     conjectures reactions     ``(13, draw, participant, system)`` (``conjectures``)
 14     conjectures estimators    ``(14, map, run)`` (``conjectures``)
-15-19  (reserved)                free for new experiments: add them to ``SEED_STREAMS``
+15     conjectures step weights  ``(15, map, run)`` (``conjectures``)
+16-19  (reserved)                free for new experiments: add them to ``SEED_STREAMS``
 ====== ========================= =================================================
 
 A finished task is written to ``cache_dir/<name>-<hash>.npz`` (``critique.cache``:
@@ -87,7 +88,8 @@ SEED_STREAMS: dict[str, int] = {
     "table1 collect": 1, "table1 rl": 2, "table1 rl_long": 3, "table1 practice": 4,
     "table2": 5, "user_model_variants": 6, "misspecification": 7, "naive_vs_all_battle": 8,
     "naive_vs_all_synthetic": 9, "lambda_stability": 10, "table1_robustness": 11,
-    "table2_robustness": 12, "conjectures reactions": 13, "conjectures estimators": 14}
+    "table2_robustness": 12, "conjectures reactions": 13, "conjectures estimators": 14,
+    "conjectures step weights": 15}
 """The first key element of every experiment's tasks (the table in the module docstring)."""
 
 _DEFAULT_STREAM = {"user_model_task": "user_model_variants", "loss_task": "naive_vs_all_battle"}

@@ -196,6 +196,10 @@ class TeachingSession:
         critique_battles, practice_battles, validation_battles: the battles played so
             far, counted where they are simulated (recorded for a critic, practice
             trajectories, validation of candidates and of ``baseline``).
+        practice_recordings: ``None`` (the default), or a list to which every practice
+            stage appends its batch's whole recording (the ``SimulationResult``, with
+            each step's reward and each decision's step), for diagnostics such as
+            ``critique.objectives.step_effective_sample_size``.
     """
 
     settings: TeachSettings
@@ -213,6 +217,7 @@ class TeachingSession:
     critique_battles: int = 0
     practice_battles: int = 0
     validation_battles: int = 0
+    practice_recordings: list[SimulationResult] | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.rng, np.random.Generator):
@@ -254,9 +259,11 @@ class TeachingSession:
         temperature = np.ones(s.practice_episodes)
         temperature[explore] = self.rng.uniform(*s.explore_divisor, size=int(explore.sum()))
         thetas = np.repeat(self.theta[None], s.practice_episodes, axis=0)
-        batch = simulate(thetas, s.map, s.practice_episodes, self.rng,
-                         temperature=temperature).trajectories
+        played = simulate(thetas, s.map, s.practice_episodes, self.rng, temperature=temperature)
+        batch = played.trajectories
         assert batch is not None, "simulate records by default"
+        if self.practice_recordings is not None:
+            self.practice_recordings.append(played)
         self.practice_battles += s.practice_episodes
         self.trajectories = TrajectorySet.concat([self.trajectories, batch])
         return batch

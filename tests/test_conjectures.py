@@ -303,3 +303,28 @@ def test_pooled_captive_puts_both_studies_draws_together():
     assert np.isclose(sup.fisher_p, fisher_exact([[24, 6], [20, 0]]).pvalue)
     with pytest.raises(ValueError, match=r"robustness has no captive session of \['combined'\]"):
         pooled_captive(reactions, robustness[robustness["system"] == "supervised"], 50.0)
+
+
+def test_the_step_weights_study_weighs_all_the_practice_so_far_step_by_step():
+    s = ConjectureSettings(rl_runs=2, rl_long_runs=0, experiment=TINY)
+    out = conjectures.step_weights_study(s, seed=3, progress=False)
+    steps, runs = out["steps"], out["runs"]
+    assert sorted(runs[["map", "run", "stage"]].itertuples(index=False, name=None)) == [
+        (m, r, st) for m in ("map1", "map2") for r in (0, 1) for st in (1, 2)]
+    for (_, _, stage), g in steps.groupby(["map", "run", "stage"]):
+        assert g["running"].iloc[0] == TINY.practice_episodes * stage  # every batch so far
+        assert g["step"].tolist() == list(range(len(g)))
+        assert np.isclose(g["reward_share"].sum(), 1.0)
+        assert (g["ess"] >= 1 - 1e-9).all() and (g["ess"] <= g["running"].iloc[0] + 1e-9).all()
+    row = runs.iloc[0]
+    g = steps[(steps["map"] == row["map"]) & (steps["run"] == row["run"])
+              & (steps["stage"] == row["stage"])]
+    below = np.flatnonzero(g["ess"].to_numpy() < conjectures.STEP_ESS_FLOOR)
+    assert row.collapse_step == (below[0] if below.size else len(g))
+    assert np.isclose(row.reward_before_collapse, g["reward_share"].iloc[:row.collapse_step].sum())
+    assert np.isclose(row.trajectory_ess, g["ess"].iloc[-1])
+    again = conjectures.step_weights_study(s, seed=3, progress=False)
+    pd.testing.assert_frame_equal(again["steps"], steps)
+    med = out["summary"].set_index(["map", "stage"]).loc[("map1", 1), "trajectory_ess_median"]
+    assert np.isclose(med, runs[(runs["map"] == "map1") & (runs["stage"] == 1)][
+        "trajectory_ess"].median())

@@ -122,7 +122,7 @@ def test_quick_figures_written(quick_runs):
             "naive_vs_all_synthetic", "naive_vs_all_battle", "user_model_variants",
             "table1_learning_curves", "table2_levels",
             "lambda_choice", "stability", "conjectures_reaction_grid",
-            "conjectures_reaction_effect", "conjectures_estimators",
+            "conjectures_reaction_effect", "conjectures_estimators", "conjectures_step_weights",
             "conjectures_table1_options", "table1_robustness_findings",
             "table2_robustness_levels"} <= names
     for p in (out / "figures").glob("*.png"):
@@ -151,6 +151,13 @@ def test_quick_conjectures_tables_follow_from_their_sessions(quick_runs):
     defined = cells["ci_method"] != "none"
     assert (cells.ci_low[defined] <= cells.ci_high[defined]).all()
     assert cells.ci_low[~defined].isna().all() and (cells.n[~defined] == 1).all()
+    steps = pd.read_csv(results / "conjectures_quick_step_weights_steps.csv")
+    shares = steps.groupby(["map", "run", "stage"])["reward_share"].sum()
+    assert np.allclose(shares, 1.0) and (steps["ess"] >= 1 - 1e-9).all()
+    first = steps[steps["step"] == 0]
+    assert (first["running"] == first["episodes"]).all()  # every practice battle counts
+    weights = pd.read_csv(results / "conjectures_quick_step_weights_runs.csv")
+    assert len(weights) == len(shares) and (weights["reward_before_collapse"] <= 1 + 1e-9).all()
 
 
 @pytest.mark.slow

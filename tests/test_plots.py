@@ -226,3 +226,24 @@ def test_the_premise_plots_draw_a_series_per_map():
     assert flat == [-7.0]  # the premise's limit
     assert len(axes[0].containers) == 2  # the gap with its error bars, per map
     plt.close("all")
+
+
+def test_the_step_weights_plot_draws_both_stages_and_the_reward_share():
+    import pandas as pd
+
+    from critique.plots import plot_step_weights
+
+    rows = [{"map": m, "run": r, "stage": st, "episodes": 10 * st, "step": t,
+             "ess": 10.0 / (t + 1) / st, "reward_share": 0.25}
+            for m in ("map1", "map2") for r in (0, 1) for st in (1, 2) for t in range(4)]
+    _, axes = plt.subplots(1, 2)
+    with warnings.catch_warnings():  # a notebook cell must not write to stderr
+        warnings.simplefilter("error")
+        plot_step_weights(pd.DataFrame(rows), 5.0, axes)
+    lines = axes[0].get_lines()
+    assert [list(line.get_ydata()) for line in lines[:2]] == [
+        [10.0, 5.0, 10 / 3, 2.5], [5.0, 2.5, 5 / 3, 1.25]]
+    assert list(lines[2].get_ydata()) == [5.0, 5.0]  # the floor
+    twin = next(a for a in axes[0].figure.axes if a not in axes)
+    assert list(twin.get_lines()[0].get_ydata()) == [0.25, 0.5, 0.75, 1.0]
+    plt.close("all")
