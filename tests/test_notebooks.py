@@ -7,6 +7,7 @@ The QUICK executions take minutes, so the tests that use them are in the slow ti
 (``make test-slow``); the checks of the committed notebooks are fast."""
 
 import nbformat
+import numpy as np
 import pandas as pd
 import pytest
 
