@@ -45,10 +45,11 @@ def _rl_500() -> dict:
 
 
 def _collection(user: str = "User 3") -> dict:
-    """``collect_task`` of ``user`` (Table 1's collection) on one core, with the time spent
-    in the stages' phases: the critique stage (a recorded battle and the simulated
-    user's labels), the practice battles, and ``select`` (the fits of every lambda and
-    the validation battles, ``evaluate``, which is also given alone)."""
+    """``collect_task`` of ``user`` (a Table 1 collection, seeded with 0 rather than
+    Table 1's seed stream) on one core, with the time spent in the stages' phases: the
+    critique stage (a recorded battle and the simulated user's labels), the practice
+    battles, and ``select`` (the fits of every lambda, the critique losses of the
+    chosen policy and the validation battles, ``evaluate``, also given alone)."""
     import numba
 
     from critique.experiments import ExperimentSettings, collect_task
@@ -67,10 +68,10 @@ def _collection(user: str = "User 3") -> dict:
         return wrapper
 
     threads = numba.get_num_threads()
-    numba.set_num_threads(1)
-    for name in spent:
-        setattr(TeachingSession, name, timed(name))
     try:
+        numba.set_num_threads(1)
+        for name in spent:
+            setattr(TeachingSession, name, timed(name))
         start = time.perf_counter()
         out = collect_task(user, ExperimentSettings(), rng=np.random.default_rng(0))
         seconds = time.perf_counter() - start

@@ -198,20 +198,20 @@ def _experiments(e: dict[str, Any]) -> str:
             rows.append((label, f"{r['wall_s']:.1f} s{minutes}",
                          f"{r['fits']:,}", f"{r['fits_per_s']:.1f}",
                          _verdict(r["wall_s"], target, " s")))
-    if "table1_full" not in e:
-        rows.append(("full Table 1", "not run (`make bench-full` runs it)", "", "", ""))
     c = e.get("collection_one_core")
     if c:
         rows.append((f"{c['user']}'s critique collection ({c['labels']} labels, {c['stages']} "
                      "stages, one core)", f"{c['wall_s']:.1f} s", f"{c['fits']:,}",
                      f"{c['fits_per_s']:.1f}",
                      _verdict(c["wall_s"], t.get("collection_s"), " s")))
+    if "table1_full" not in e:
+        rows.append(("full Table 1", "not run (`make bench-full` runs it)", "", "", ""))
     table = markdown_table(("measurement", "wall time", "fits", "fits/s", "target"), rows)
     if not c:
         return table + "\n\n(The critique collection was not measured in this run.)"
     fits = c["select_s"] - c["evaluate_s"]
-    phases = (f"The collection's time by phase: select {c['select_s']:.1f} s (fits "
-              f"{fits:.1f} s, validation battles {c['evaluate_s']:.1f} s), practice battles "
+    phases = (f"The collection's time by phase: select {c['select_s']:.1f} s (fits and critique "
+              f"losses {fits:.1f} s, validation battles {c['evaluate_s']:.1f} s), practice battles "
               f"{c['practice_stage_s']:.1f} s, critique stages (a recorded battle and the "
               f"simulated user's labels) {c['critique_stage_s']:.1f} s.")
     return table + "\n\n" + phases

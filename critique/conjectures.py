@@ -98,7 +98,8 @@ STEP_WEIGHTS_KEY = stream("conjectures step weights")
 """First element of every step-weights task's seed key."""
 STEP_ESS_FLOOR = 5.0
 """Step-weights study: the weights of a step count as collapsed below this effective
-sample size (fixed before the study's first run)."""
+sample size (the value of the first exploration in ``docs/learning.md``, fixed before
+the study's first run)."""
 SYSTEMS = ("supervised", "combined", "combined, stable")
 """The systems of the reaction study (the third only at ``stable_strengths``)."""
 
@@ -300,17 +301,18 @@ def pooled_captive(reactions: pd.DataFrame, robustness: pd.DataFrame, level: flo
     out = level_comparison(pooled, level, seed, systems=SYSTEMS[:2])
     out["per_draw"] = out["per_draw"].assign(
         study=np.where(out["per_draw"]["draw"] < offset, "reactions", "robustness"))
+    both = out["per_draw"][out["per_draw"]["map"] == "both maps"]
+    counts = both.groupby(["system", "study"])[["reached", "participants"]].sum()
     rows = []
     for system in SYSTEMS[:2]:
         row: dict[str, Any] = {"system": system}
-        table = []
         for study in ("reactions", "robustness"):
-            sel = pooled[(pooled["study"] == study) & (pooled["system"] == system)]
-            reached = int((sel["best_value"] >= level).sum())
-            row.update({f"{study}_reached": reached, f"{study}_participants": len(sel),
-                        f"{study}_fraction": reached / len(sel)})
-            table.append([reached, len(sel) - reached])
-        row["fisher_p"] = float(fisher_exact(table).pvalue)
+            reached, n = (int(x) for x in counts.loc[(system, study)])
+            row.update({f"{study}_reached": reached, f"{study}_participants": n,
+                        f"{study}_fraction": reached / n})
+        row["fisher_p"] = float(fisher_exact(
+            [[row[f"{study}_reached"], row[f"{study}_participants"] - row[f"{study}_reached"]]
+             for study in ("reactions", "robustness")]).pvalue)
         rows.append(row)
     out["studies"] = pd.DataFrame(rows).assign(level=level)
     return out

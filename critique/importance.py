@@ -57,8 +57,9 @@ Not here: weighted per-decision importance sampling (Precup, Sutton and Singh 20
 step ``t`` by the ratios of the decisions up to ``t`` only. It needs the reward of
 every step and the step of every decision, which a ``TrajectorySet`` does not store
 (it keeps one return per trajectory). ``critique.objectives.step_effective_sample_size``
-measures what it would gain: the per-step weights collapse within the first steps of a
-battle, before most of the reward comes (``docs/learning.md`` gives the numbers).
+measures its weights at a given ``theta``: at the policies the paper's estimator fits,
+they collapse within the first steps of a battle, before most of the reward comes
+(``docs/learning.md`` gives the numbers, and what they do not settle).
 """
 
 from __future__ import annotations

@@ -10,12 +10,12 @@
   importance-sampling estimate with ``w_j = p_theta(T_j) / p_theta_j(T_j)``; the
   weights are normalised in log space, so a trajectory of 10,000 decisions is fine.
   ``importance_weights`` gives ``log wbar`` and ``effective_sample_size``
-  ``1 / sum_j wbar_j^2``; ``step_effective_sample_size`` the same step by step (the
-  weights of a per-decision estimator), with the share of the reward at each step.
-  With ``utility="truncated"`` the three use truncated importance sampling (Ionides
-  2008) instead, and with ``utility="pois"`` the utility is POIS's penalised bound
-  (Metelli et al. 2018): the estimators and their gradients are described in
-  ``critique.importance``.
+  ``1 / sum_j wbar_j^2``. With ``utility="truncated"`` these three use truncated
+  importance sampling (Ionides 2008) instead, and with ``utility="pois"`` the
+  utility is POIS's penalised bound (Metelli et al. 2018): the estimators and their
+  gradients are described in ``critique.importance``. ``step_effective_sample_size``
+  gives the effective sample size step by step of the weights a per-decision
+  estimator would use, with the share of the reward at each step.
 * ``combined_objective``: ``J_lambda = lambda U - (1 - lambda) L`` (Equation 1).
 
 Regularisation: every function takes ``l2 >= 0`` (default 0, off). A loss gets
@@ -276,11 +276,20 @@ def step_effective_sample_size(theta: np.ndarray, recordings: Any) -> dict[str, 
         every reward is 0).
 
     Raises:
+        TypeError: if ``recordings`` is not a ``SimulationResult`` or a list or tuple
+            of them.
         ValueError: if a recording lacks its trajectories, steps or rewards (played
             without ``record=True``), if there are none, or as
             :func:`importance_weights`.
     """
-    results = [recordings] if hasattr(recordings, "trajectories") else list(recordings)
+    from critique.battle import SimulationResult
+
+    results = [recordings] if isinstance(recordings, SimulationResult) else (
+        list(recordings) if isinstance(recordings, list | tuple) else None)
+    if results is None or not all(isinstance(r, SimulationResult) for r in results):
+        raise TypeError("recordings must be a SimulationResult or a list of them; got "
+                        f"{type(recordings).__name__}" + ("" if results is None else " holding "
+                        + ", ".join(sorted({type(r).__name__ for r in results}))))
     if not results:
         raise ValueError("step_effective_sample_size: no recordings")
     for i, r in enumerate(results):
@@ -301,13 +310,14 @@ def step_effective_sample_size(theta: np.ndarray, recordings: Any) -> dict[str, 
     log_w = np.zeros((J, horizon))
     np.add.at(log_w, (T.trajectory_index, steps), ratio)
     log_w = np.cumsum(log_w, axis=1)  # an ended battle keeps its last weight
-    if np.isneginf(log_w[:, -1]).all():
-        raise ValueError("step_effective_sample_size: log p_theta is -inf in every "
-                         "trajectory (no weight is defined)")
+    if np.isneginf(log_w[:, -1]).all():  # no weight is defined at the last step
+        _name_overflow(theta, T)
     wbar = np.exp(log_w - log_w.max(axis=0))
     wbar /= wbar.sum(axis=0)
-    R = np.zeros((J, horizon))
-    R[np.repeat(np.arange(J), lengths), np.concatenate([np.arange(n) for n in lengths])] = rewards
+    R = np.zeros((J, horizon))  # step t of battle j: step_rewards[offset_j + t]
+    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+    R[np.repeat(np.arange(J), lengths), np.arange(len(rewards)) - np.repeat(starts, lengths)] = (
+        rewards)
     magnitude = np.abs(R).sum(axis=0)
     total = magnitude.sum()
     return {"step": np.arange(horizon), "running": (lengths[:, None] > np.arange(horizon)).sum(0),

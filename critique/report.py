@@ -12,6 +12,7 @@ files equal what these functions render from the committed CSVs.
 
 from __future__ import annotations
 
+import json
 import re
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -272,15 +273,18 @@ def _pooled_settings(d: Path) -> float:
     """The level of the two studies that ``pooled_captive`` puts together, once their
     provenance shows that they ran one protocol (the same experiment settings, captive
     users, the same level)."""
-    import json
-
     names = ("conjectures_reactions_sessions", "table2_robustness_participants")
     settings = []
     for name in names:
         path = d / f"{name}.provenance.json"
         if not path.is_file():
             raise ValueError(f"results_dir: {path} is missing (run `make reproduce`)")
-        settings.append(json.loads(path.read_text())["settings"])
+        prov = json.loads(path.read_text())
+        found = prov.get("settings") if isinstance(prov, dict) else None
+        if not isinstance(found, dict) or not isinstance(found.get("experiment"), dict) \
+                or "level" not in found:
+            raise ValueError(f"{path}: needs settings.experiment and settings.level")
+        settings.append(found)
     (a, b), (fa, fb) = settings, (f"{n}.provenance.json" for n in names)
     for field in ("experiment", "level"):
         if a.get(field) != b.get(field):
@@ -349,6 +353,26 @@ def _conjectures_estimators(d: Path) -> str:
     return markdown_table(("map", "utility", "pure RL at |T|: mean [95% CI] (runs)",
                            "ESS, median over stages and runs", "ESS, 90th percentile",
                            "the paper, 500 episodes"), rows)
+
+
+def _conjectures_step_weights(d: Path) -> str:
+    from critique.conjectures import STEP_ESS_FLOOR
+
+    summary = _read(d, "conjectures_step_weights_summary")
+    rows = []
+    for map, g in summary.groupby("map", sort=True):
+        for _, r in g[g["stage"].isin([g["stage"].min(), g["stage"].max()])].iterrows():
+            weighted = (f"{_f(r.reward_weighted_ess_median, 2)} "
+                        f"({_f(r.reward_weighted_ess_min, 2)}-{_f(r.reward_weighted_ess_max, 2)})")
+            rows.append((map, int(r.practice), _f(r.trajectory_ess_median, 2), weighted,
+                         f"{r.collapse_step_median:g} ({r.collapse_step_min:g}-"
+                         f"{r.collapse_step_max:g})",
+                         f"{_f(100 * r.reward_before_collapse_median, 1)}% "
+                         f"({_f(100 * r.reward_before_collapse_max, 1)}%)"))
+    return markdown_table(("map", "practice battles", "ESS of the whole trajectories",
+                           "ESS weighted by the reward (range over runs)",
+                           f"first step with ESS < {STEP_ESS_FLOOR:g} (range)",
+                           "reward before it, median (largest)"), rows)
 
 
 def _conjectures_table1(d: Path) -> str:

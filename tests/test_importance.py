@@ -198,28 +198,28 @@ def test_step_ess_follows_the_per_decision_weights_by_hand(rng):
             _recordings(behaviour, 2, rng, temperature=np.full(2, 3.0))]
     theta = rng.normal(size=27) * 0.5
     out = step_effective_sample_size(theta, recs)
-    lengths = np.concatenate([r.lengths for r in recs])
-    rows = []  # (battle, step, log ratio) decision by decision, then summed up by hand
-    j0 = 0
+    battles = []  # per battle: its steps' log ratios and rewards, by hand, decision by decision
     for r in recs:
         T = r.trajectories
         lp = log_probs(theta, T.features, T.mask)[np.arange(T.n_decisions), T.actions]
-        for n in range(T.n_decisions):
-            ratio = lp[n] - T.behaviour_logp[n]
-            rows.append((j0 + T.trajectory_index[n], r.decision_step[n], ratio))
-        j0 += len(T)
-    H = int(lengths.max())
-    log_w = np.zeros((5, H))
-    for j, t, x in rows:
-        log_w[j, t:] += x
-    for t in (0, H // 3, H - 1):
-        w = np.exp(log_w[:, t] - log_w[:, t].max())
+        for j in range(len(T)):
+            steps = int(r.lengths[j])
+            ratios = np.zeros(steps)
+            for n in range(T.offsets[j], T.offsets[j + 1]):
+                ratios[r.decision_step[n]] += lp[n] - T.behaviour_logp[n]
+            rewards = r.step_rewards[r.state_offsets[j]:r.state_offsets[j + 1]]
+            battles.append((ratios, rewards))
+    H = max(len(ratios) for ratios, _ in battles)
+    assert len(out["ess"]) == H
+    for t in range(H):
+        log_w = np.array([ratios[:t + 1].sum() for ratios, _ in battles])  # ended: its last
+        w = np.exp(log_w - log_w.max())
         w /= w.sum()
-        assert np.isclose(out["ess"][t], 1 / (w @ w), rtol=1e-9)
-    rewards = np.concatenate([r.step_rewards for r in recs])
-    offsets = np.concatenate([[0], np.cumsum(lengths)])
-    step0 = sum(abs(rewards[offsets[j]]) for j in range(5))
-    assert np.isclose(out["reward_share"][0], step0 / np.abs(rewards).sum())
+        assert np.isclose(out["ess"][t], 1 / (w @ w), rtol=1e-9), t
+        assert out["running"][t] == sum(len(ratios) > t for ratios, _ in battles), t
+        magnitude = sum(abs(rewards[t]) for _, rewards in battles if len(rewards) > t)
+        total = sum(np.abs(rewards).sum() for _, rewards in battles)
+        assert np.isclose(out["reward_share"][t], magnitude / total, rtol=1e-12, atol=0), t
     # at the last step the weights are the whole trajectories'
     from critique.data import TrajectorySet
 
@@ -235,5 +235,10 @@ def test_step_ess_needs_recorded_battles(rng):
         step_effective_sample_size(np.zeros(27), plain)
     with pytest.raises(ValueError, match="no recordings"):
         step_effective_sample_size(np.zeros(27), [])
+    recorded = _recordings(np.zeros(27), 1, rng)
+    with pytest.raises(TypeError, match=r"recordings must be a SimulationResult.*TrajectorySet"):
+        step_effective_sample_size(np.zeros(27), recorded.trajectories)
+    with pytest.raises(TypeError, match="holding NoneType, SimulationResult"):
+        step_effective_sample_size(np.zeros(27), [plain, None])
     with pytest.raises(ValueError, match="theta"):
-        step_effective_sample_size(np.zeros(5), _recordings(np.zeros(27), 1, rng))
+        step_effective_sample_size(np.zeros(5), recorded)
