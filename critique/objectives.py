@@ -292,11 +292,13 @@ def step_effective_sample_size(theta: np.ndarray, recordings: Any) -> dict[str, 
                         + ", ".join(sorted({type(r).__name__ for r in results}))))
     if not results:
         raise ValueError("step_effective_sample_size: no recordings")
+    sets = []
     for i, r in enumerate(results):
         if r.trajectories is None or r.decision_step is None or r.step_rewards is None:
             raise ValueError(f"recordings[{i}] holds no trajectories, decision_step or "
                              f"step_rewards: simulate it with record=True")
-    T = TrajectorySet.concat([r.trajectories for r in results])
+        sets.append(r.trajectories)
+    T = TrajectorySet.concat(sets)
     theta = _theta(theta, T.features.shape[2])
     steps = np.concatenate([r.decision_step for r in results]).astype(np.int64)
     lengths = np.concatenate([r.lengths for r in results]).astype(np.int64)
