@@ -413,6 +413,7 @@ _TABLES: dict[str, Callable[[Path], str]] = {
     "conjectures_pooled": _conjectures_pooled,
     "conjectures_stability": _conjectures_stability,
     "conjectures_estimators": _conjectures_estimators,
+    "conjectures_step_weights": _conjectures_step_weights,
     "conjectures_table1": _conjectures_table1,
     "conjectures_table1_findings": _conjectures_table1_findings,
 }
