@@ -2,7 +2,9 @@
 
 Workload (fixed seed): 100 trajectories x 200 decisions (N = 20,000, A = 10,
 d = 27, about 20% of actions masked) and 115 critique states. Returns depend
-on the actions taken, so the fits have something to find.
+on the actions taken, so the fits have something to find; the decisions come in
+steps of 5, each step's reward being its decisions' part of the return, for the
+per-decision estimator.
 
 ``value_and_grad_s`` is measured at ``theta = 0``, the behaviour policy, where
 every importance weight is equal; ``value_and_grad_at_cold_fit_optimum_s`` where
@@ -59,8 +61,15 @@ def workload(seed: int = 0) -> tuple[TrajectorySet, CritiqueSet]:
     a = sample(np.zeros(d), X, mask, rng=rng)
     logp = log_probs(np.zeros(d), X, mask)[np.arange(N), a]
     good = X[np.arange(N), a] @ rng.normal(size=d)
-    returns = good.reshape(J, L).sum(axis=1) + rng.normal(size=J)
-    T = TrajectorySet(X, mask, a, logp, np.arange(0, N + 1, L), returns)
+    noise = rng.normal(size=J)
+    returns = good.reshape(J, L).sum(axis=1) + noise
+    # steps of 5 decisions, as 5 units decide together; each step's reward is its
+    # decisions' share of the return, on its last decision (the noise on the last step)
+    step = np.tile(np.arange(L) // 5, J)
+    reward = np.zeros((J, L))
+    reward[:, 4::5] = good.reshape(J, L // 5, 5).sum(axis=2)
+    reward[:, -1] += noise
+    T = TrajectorySet(X, mask, a, logp, np.arange(0, N + 1, L), returns, step, reward.ravel())
     Xc = rng.random((M, A, d))
     mc = rng.random((M, A)) > 0.2
     mc[:, 0] = True

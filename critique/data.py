@@ -26,6 +26,24 @@ offsets        (J+1,) i8    trajectory ``j`` is decisions ``offsets[j]:offsets[j
 returns        (J,) f8      total reward ``R_j`` of each trajectory
 ============== ============ ==================================================
 
+Two optional fields, given together or not at all (``None``), say when each reward
+came, for the per-decision estimator (``critique.importance``, ``"pdis"``):
+
+=============== ============ =================================================
+field           shape, dtype meaning
+=============== ============ =================================================
+decision_step   (N,) i8      the step ``t`` of each decision within its trajectory:
+                             0 at the first decision, rising by 0 or 1 (every
+                             step of a battle has a decision)
+decision_reward (N,) f8      the reward of the step, on the step's last decision,
+                             0 on its other decisions; a trajectory's rewards sum
+                             to its return
+=============== ============ =================================================
+
+``simulate`` records both; a set built without them is valid for every estimator
+but ``"pdis"``. ``concat`` keeps them when every set has them, and drops them
+otherwise (``has_steps`` says which).
+
 ``save``/``load`` write and read one ``.npz`` file per set, atomically and
 with a schema version (the format: ``critique.datafile``).
 """
@@ -36,13 +54,13 @@ import os
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
-from typing import Any, ClassVar, Self
+from typing import Any, ClassVar, NamedTuple, Self
 
 import numpy as np
 
 from critique.datafile import SCHEMA_VERSION, read_arrays, write_arrays
 
-__all__ = ["SCHEMA_VERSION", "CritiqueSet", "TrajectorySet"]
+__all__ = ["SCHEMA_VERSION", "CritiqueSet", "StepSegments", "TrajectorySet"]
 
 
 def _bool_field(name: str, value: Any) -> np.ndarray:
@@ -101,15 +119,37 @@ def _check_features(kind: str, row: str, X: np.ndarray, mask: np.ndarray) -> Non
         raise ValueError(f"{kind}: {row} {int(np.argmax(empty))} has no legal action")
 
 
+class StepSegments(NamedTuple):
+    """The steps of a ``TrajectorySet``'s trajectories (``TrajectorySet.step_segments``):
+    segment ``g`` is decisions ``offsets[g]:offsets[g+1]``, step ``step[g]`` of
+    trajectory ``trajectory[g]``."""
+
+    offsets: np.ndarray
+    """``(G+1,)`` where each segment's decisions begin, then ``N``."""
+    trajectory: np.ndarray
+    """``(G,)`` the trajectory of each segment."""
+    step: np.ndarray
+    """``(G,)`` its step within the trajectory."""
+    behaviour_logp: np.ndarray
+    """``(G,)`` the behaviour log-probability of its decisions."""
+    reward: np.ndarray
+    """``(G,)`` the step's reward."""
+
+
 class _Saveable:
     """Atomic ``save``/``load`` shared by both data sets."""
 
     _fields: ClassVar[tuple[str, ...]]
+    _optional: ClassVar[tuple[str, ...]] = ()  # fields that may be None (all or none)
+
+    def _arrays(self) -> dict[str, np.ndarray]:
+        """The set's arrays by name, optional ones only when present."""
+        return {name: getattr(self, name) for name in (*self._fields, *self._optional)
+                if getattr(self, name) is not None}
 
     def save(self, path: str | os.PathLike) -> Path:
         """Write this set to ``path`` (``.npz``) atomically; returns the path."""
-        return write_arrays(path, type(self).__name__,
-                            {name: getattr(self, name) for name in self._fields})
+        return write_arrays(path, type(self).__name__, self._arrays())
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> Self:
@@ -126,7 +166,8 @@ class _Saveable:
         if missing:
             raise ValueError(f"{path}: missing field(s) {sorted(missing)}")
         try:
-            return cls(**{name: arrays[name] for name in cls._fields})
+            return cls(**{name: arrays[name] for name in (*cls._fields, *cls._optional)
+                          if name in arrays})
         except ValueError as exc:
             raise ValueError(f"{path}: {exc}") from exc
 
@@ -134,7 +175,9 @@ class _Saveable:
     def _trusted(cls, **arrays: np.ndarray) -> Self:
         """Build from arrays derived from valid sets (concatenations, prefixes), unchecked."""
         obj = object.__new__(cls)
-        for name in cls._fields:
+        for name in cls._optional:
+            object.__setattr__(obj, name, None)
+        for name in (*cls._fields, *(n for n in cls._optional if arrays.get(n) is not None)):
             arr = np.ascontiguousarray(arrays[name])
             if arr.flags.writeable:
                 arr.setflags(write=False)  # fresh arrays from concatenate or a read-only view
@@ -144,7 +187,9 @@ class _Saveable:
     def __eq__(self, other: object) -> bool:
         if type(other) is not type(self):
             return NotImplemented
-        return all(np.array_equal(getattr(self, n), getattr(other, n)) for n in self._fields)
+        mine, theirs = self._arrays(), other._arrays()
+        return mine.keys() == theirs.keys() and all(
+            np.array_equal(mine[n], theirs[n]) for n in mine)
 
     __hash__ = None  # type: ignore[assignment]
 
@@ -241,9 +286,12 @@ class TrajectorySet(_Saveable):
     behaviour_logp: np.ndarray
     offsets: np.ndarray
     returns: np.ndarray
+    decision_step: np.ndarray | None = None
+    decision_reward: np.ndarray | None = None
 
     _fields: ClassVar[tuple[str, ...]] = (
         "features", "mask", "actions", "behaviour_logp", "offsets", "returns")
+    _optional: ClassVar[tuple[str, ...]] = ("decision_step", "decision_reward")
 
     def __post_init__(self) -> None:
         X = _float_field("features", self.features)
@@ -296,12 +344,57 @@ class TrajectorySet(_Saveable):
             j = int(np.argmax(~np.isfinite(total)))
             raise ValueError(f"TrajectorySet: trajectory {j}: the sum of field 'behaviour_logp' "
                              f"over its decisions overflows ({total[j]})")
+        if self.decision_step is None and self.decision_reward is None:
+            return
+        if self.decision_step is None or self.decision_reward is None:
+            given, missing = (("decision_step", "decision_reward") if self.decision_reward is None
+                              else ("decision_reward", "decision_step"))
+            raise ValueError(f"TrajectorySet: field {given!r} is given without {missing!r}; "
+                             "give both or neither")
+        step = np.asarray(self.decision_step)
+        if step.size and not np.issubdtype(step.dtype, np.integer):
+            raise ValueError(f"TrajectorySet: field 'decision_step' must be integer; "
+                             f"got dtype {step.dtype}")
+        step = step.astype(np.int64)
+        reward = _float_field("decision_reward", self.decision_reward)
+        for name, arr in (("decision_step", step), ("decision_reward", reward)):
+            if arr.shape != (N,):
+                raise ValueError(f"TrajectorySet: field {name!r} has shape {arr.shape}; "
+                                 f"expected ({N},)")
+        if not np.isfinite(reward).all():
+            i = int(np.argmax(~np.isfinite(reward)))
+            raise ValueError(f"TrajectorySet: field 'decision_reward' is not finite at row {i}")
+        first = np.zeros(N, bool)
+        first[offsets[:-1][np.diff(offsets) > 0]] = True
+        rise = np.diff(step, prepend=0)
+        bad = np.flatnonzero((first & (step != 0)) | (~first & (rise != 0) & (rise != 1)))
+        if bad.size:
+            i = int(bad[0])
+            raise ValueError(f"TrajectorySet: decision {i}: field 'decision_step' is {step[i]}"
+                             + (" at the first decision of its trajectory (must be 0)" if first[i]
+                                else f" after {step[i - 1]} (must rise by 0 or 1)"))
+        last = np.ones(N, bool)  # the last decision of its step
+        last[:-1] = first[1:] | (rise[1:] != 0)
+        stray = np.flatnonzero(~last & (reward != 0))
+        if stray.size:
+            i = int(stray[0])
+            raise ValueError(f"TrajectorySet: decision {i}: field 'decision_reward' is "
+                             f"{reward[i]} but the decision is not the last of its step "
+                             f"({step[i]}); a step's reward goes on its last decision")
+        sums = np.bincount(self.trajectory_index, reward, minlength=len(self))
+        off = ~np.isclose(sums, returns, rtol=1e-9, atol=1e-9)
+        if off.any():
+            j = int(np.argmax(off))
+            raise ValueError(f"TrajectorySet: trajectory {j}: field 'decision_reward' sums to "
+                             f"{sums[j]}, not to its return {returns[j]}")
+        _freeze(self, decision_step=step, decision_reward=reward)
 
     @classmethod
     def empty(cls, n_actions: int, n_features: int) -> TrajectorySet:
         """A set with no trajectories."""
         return cls(np.zeros((0, n_actions, n_features)), np.zeros((0, n_actions), bool),
-                   np.zeros(0, np.int64), np.zeros(0), np.zeros(1, np.int64), np.zeros(0))
+                   np.zeros(0, np.int64), np.zeros(0), np.zeros(1, np.int64), np.zeros(0),
+                   np.zeros(0, np.int64), np.zeros(0))
 
     def __len__(self) -> int:
         return self.returns.shape[0]
@@ -317,6 +410,11 @@ class TrajectorySet(_Saveable):
         return self.features.shape[0]
 
     @property
+    def has_steps(self) -> bool:
+        """Whether the set holds ``decision_step`` and ``decision_reward``."""
+        return self.decision_step is not None
+
+    @property
     def lengths(self) -> np.ndarray:
         """``(J,)`` number of decisions of each trajectory."""
         return np.diff(self.offsets)
@@ -325,6 +423,28 @@ class TrajectorySet(_Saveable):
     def trajectory_index(self) -> np.ndarray:
         """``(N,)`` the trajectory each decision belongs to."""
         return np.repeat(np.arange(len(self)), self.lengths)
+
+    @cached_property
+    def step_segments(self) -> StepSegments:
+        """Every step of every trajectory, in order, as a segment of its decisions.
+
+        Raises:
+            ValueError: if the set has no ``decision_step`` (``has_steps`` is False).
+        """
+        if self.decision_step is None or self.decision_reward is None:
+            raise ValueError("this TrajectorySet has no decision_step and decision_reward "
+                             "(record its battles with simulate, which stores both)")
+        N = self.n_decisions
+        starts = np.ones(N, bool)
+        starts[1:] = (np.diff(self.decision_step) != 0) | (np.diff(self.trajectory_index) != 0)
+        begin = np.flatnonzero(starts)
+        sums = (np.add.reduceat(self.behaviour_logp, begin), np.add.reduceat(
+            self.decision_reward, begin)) if N else (np.zeros(0), np.zeros(0))
+        parts = StepSegments(np.append(begin, N).astype(np.int64), self.trajectory_index[begin],
+                             self.decision_step[begin], *sums)
+        for arr in parts:
+            arr.setflags(write=False)
+        return parts
 
     @cached_property
     def behaviour_logp_total(self) -> np.ndarray:
@@ -339,19 +459,33 @@ class TrajectorySet(_Saveable):
     def prefix(self, k: int) -> TrajectorySet:
         """The first ``k`` trajectories."""
         k = min(max(int(k), 0), len(self))
-        n = int(self.offsets[k])
-        return TrajectorySet(self.features[:n], self.mask[:n], self.actions[:n],
-                             self.behaviour_logp[:n], self.offsets[: k + 1], self.returns[:k])
+        return self._decisions(0, int(self.offsets[k]), self.offsets[: k + 1],
+                               self.returns[:k])
+
+    def suffix(self, k: int) -> TrajectorySet:
+        """The trajectories after the first ``k`` (the set itself for ``k = 0``)."""
+        k = min(max(int(k), 0), len(self))
+        if k == 0:
+            return self
+        lo = int(self.offsets[k])
+        return self._decisions(lo, self.n_decisions, self.offsets[k:] - lo, self.returns[k:])
 
     def _one(self, j: int) -> TrajectorySet:
-        lo, hi = self.offsets[j], self.offsets[j + 1]
+        lo, hi = int(self.offsets[j]), int(self.offsets[j + 1])
+        return self._decisions(lo, hi, np.array([0, hi - lo]), self.returns[j: j + 1])
+
+    def _decisions(self, lo: int, hi: int, offsets: np.ndarray,
+                   returns: np.ndarray) -> TrajectorySet:
+        """Decisions ``lo:hi`` as whole trajectories with ``offsets`` and ``returns``."""
+        steps = {n: getattr(self, n)[lo:hi] for n in self._optional
+                 if getattr(self, n) is not None}
         return TrajectorySet(self.features[lo:hi], self.mask[lo:hi], self.actions[lo:hi],
-                             self.behaviour_logp[lo:hi], np.array([0, hi - lo]),
-                             self.returns[j: j + 1])
+                             self.behaviour_logp[lo:hi], offsets, returns, **steps)
 
     @staticmethod
     def concat(sets: list[TrajectorySet], like: TrajectorySet | None = None) -> TrajectorySet:
-        """Trajectories of all ``sets`` back to back.
+        """Trajectories of all ``sets`` back to back, with ``decision_step`` and
+        ``decision_reward`` if every set has them (``None`` otherwise).
 
         Args:
             sets: the sets, all with equal ``A`` and ``d``.
@@ -365,8 +499,10 @@ class TrajectorySet(_Saveable):
         _same_shape(sets)
         shifted = [s.offsets[1:] + st for s, st in zip(sets, starts, strict=True)]
         offsets = np.concatenate([np.zeros(1, np.int64), *shifted])
-        cat = {n: np.concatenate([getattr(s, n) for s in sets])
-               for n in ("features", "mask", "actions", "behaviour_logp", "returns")}
+        names = ["features", "mask", "actions", "behaviour_logp", "returns"]
+        if all(s.has_steps for s in sets):
+            names += TrajectorySet._optional
+        cat = {n: np.concatenate([getattr(s, n) for s in sets]) for n in names}
         return TrajectorySet._trusted(offsets=offsets, **cat)
 
 

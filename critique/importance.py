@@ -52,23 +52,34 @@ The gradient of ``"pois"``'s penalty follows from
 At least one trajectory is never truncated (the ``wbar_j`` sum to 1, so not all of
 them exceed ``J^-1/2``), and with no truncation active the estimate is the paper's.
 
-Not here: weighted per-decision importance sampling (Precup, Sutton and Singh 2000,
-"Eligibility traces for off-policy policy evaluation", ICML) weights the reward of
-step ``t`` by the ratios of the decisions up to ``t`` only. It needs the reward of
-every step and the step of every decision, which a ``TrajectorySet`` does not store
-(it keeps one return per trajectory). ``critique.objectives.step_effective_sample_size``
-measures its weights at a given ``theta``: at the policies the paper's estimator fits,
-they collapse within the first steps of a battle, before most of the reward comes
-(``docs/learning.md`` gives the numbers, and what they do not settle).
+* ``"pdis"``: weighted per-decision importance sampling (Precup, Sutton and Singh
+  2000, "Eligibility traces for off-policy policy evaluation", ICML): the reward
+  ``r_jt`` of step ``t`` of trajectory ``j`` is weighted by the ratios of the
+  decisions of steps ``0..t`` only, ``w_jt = prod_{t' <= t} pi_theta / pi_j``,
+  normalised over the trajectories at each step, ``wbar_jt = w_jt / sum_k w_kt``
+  (a trajectory that has ended keeps its last weight and adds no reward):
+  ``U = sum_t sum_j wbar_jt r_jt``. A decision then weighs only on the rewards
+  after it, and an early reward is not made noisy by the decisions that follow.
+  It needs every step's reward and every decision's step (the ``decision_step``
+  and ``decision_reward`` of a ``TrajectorySet``, which ``simulate`` records);
+  with one step per trajectory, or every reward on the last step of trajectories of
+  equal length, it is the paper's estimate. Its gradient, with ``U_t = sum_k
+  wbar_kt r_kt``, ``c_jt = wbar_jt (r_jt - U_t)`` and ``S_jt`` the score of the
+  decisions of ``j`` up to step ``t``, is ``sum_t sum_j c_jt S_jt``: each step's
+  decisions of ``j`` get the coefficient ``sum_{t' >= t} c_jt'``. Its effective
+  sample size is that of each step's weights, averaged with the share of the
+  absolute reward in the step as weights (``critique.objectives``).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["POIS_LAMBDA", "UTILITIES", "check_utility", "estimator_log_weights", "estimator_terms"]
+__all__ = ["POIS_LAMBDA", "UTILITIES", "check_trajectory_utility", "check_utility",
+           "estimator_log_weights", "estimator_terms",
+           "per_decision_terms"]
 
-UTILITIES: tuple[str, ...] = ("paper", "truncated", "pois")
+UTILITIES: tuple[str, ...] = ("paper", "truncated", "pois", "pdis")
 """The utility estimators, by name; ``"paper"`` is the default everywhere."""
 
 POIS_LAMBDA = 1.0
@@ -89,6 +100,19 @@ def check_utility(utility: object, name: str = "utility") -> str:
     return utility
 
 
+def check_trajectory_utility(utility: object) -> str:
+    """``utility`` if it names an estimator that weights whole trajectories (not ``"pdis"``).
+
+    Raises:
+        TypeError, ValueError: as :func:`check_utility`; a ``ValueError`` for ``"pdis"``.
+    """
+    name = check_utility(utility)
+    if name == "pdis":
+        raise ValueError("utility 'pdis' has a weight per step and trajectory, not per "
+                         "trajectory: see per_decision_terms")
+    return name
+
+
 def _log_truncated(log_wbar: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``log vbar`` of truncated IS and which trajectories are truncated, from ``log wbar``."""
     level = -0.5 * np.log(len(log_wbar))  # log(J^-1/2): tau = mean(w) sqrt(J), normalised
@@ -106,9 +130,10 @@ def estimator_log_weights(log_wbar: np.ndarray, utility: str) -> np.ndarray:
         utility: one of ``UTILITIES``.
 
     Raises:
-        TypeError, ValueError: as :func:`check_utility`.
+        TypeError, ValueError: as :func:`check_utility`; a ``ValueError`` for
+            ``"pdis"``, whose weights are per step (:func:`per_decision_terms`).
     """
-    if check_utility(utility) == "truncated":
+    if check_trajectory_utility(utility) == "truncated":
         return _log_truncated(log_wbar)[0]
     return log_wbar  # "paper" and "pois" weight by wbar
 
@@ -127,10 +152,10 @@ def estimator_terms(
         ``(U, c)``, ``S_j`` being the score ``grad log p_theta(T_j)`` of trajectory ``j``.
 
     Raises:
-        TypeError, ValueError: as :func:`check_utility`.
+        TypeError, ValueError: as :func:`estimator_log_weights`.
     """
     wbar = np.exp(log_wbar)
-    if check_utility(utility) == "paper":
+    if check_trajectory_utility(utility) == "paper":
         U = float(wbar @ returns)
         return U, wbar * (returns - U)
     if utility == "pois":
@@ -144,3 +169,26 @@ def estimator_terms(
     U = float(vbar @ returns)
     a = np.where(truncated, 0.0, vbar * (returns - U))
     return U, a - wbar * a.sum()
+
+
+def per_decision_terms(
+    log_w: np.ndarray, rewards: np.ndarray
+) -> tuple[float, np.ndarray, np.ndarray]:
+    """``"pdis"``'s ``U``, the coefficients of its gradient and its normalised weights.
+
+    Args:
+        log_w: ``(J, H)`` ``log w_jt``, the log-ratio of the decisions of steps ``0..t``
+            of trajectory ``j`` (constant after it ends), with a finite entry in every
+            column.
+        rewards: ``(J, H)`` ``r_jt``, 0 after a trajectory ends.
+
+    Returns:
+        ``(U, C, wbar)``: ``C (J, H)`` with ``C_jt = sum_{t' >= t} c_jt'``, so that
+        ``grad U = sum_j sum_t C_jt s_jt`` for ``s_jt`` the score of the decisions of
+        step ``t`` of ``j``; ``wbar (J, H)`` the normalised weights of every step.
+    """
+    wbar = np.exp(log_w - log_w.max(axis=0))
+    wbar /= wbar.sum(axis=0)
+    per_step = (wbar * rewards).sum(axis=0)  # U_t
+    c = wbar * (rewards - per_step)
+    return float(per_step.sum()), np.cumsum(c[:, ::-1], axis=1)[:, ::-1], wbar

@@ -12,10 +12,11 @@
   ``importance_weights`` gives ``log wbar`` and ``effective_sample_size``
   ``1 / sum_j wbar_j^2``. With ``utility="truncated"`` these three use truncated
   importance sampling (Ionides 2008) instead, and with ``utility="pois"`` the
-  utility is POIS's penalised bound (Metelli et al. 2018): the estimators and their
-  gradients are described in ``critique.importance``. ``step_effective_sample_size``
-  gives the effective sample size step by step of the weights a per-decision
-  estimator would use, with the share of the reward at each step.
+  utility is POIS's penalised bound (Metelli et al. 2018), and with
+  ``utility="pdis"`` weighted per-decision importance sampling (Precup et al. 2000):
+  the estimators and their gradients are described in ``critique.importance``.
+  ``step_effective_sample_size`` gives the effective sample size step by step of the
+  weights of ``"pdis"``, with the share of the reward at each step.
 * ``combined_objective``: ``J_lambda = lambda U - (1 - lambda) L`` (Equation 1).
 
 Regularisation: every function takes ``l2 >= 0`` (default 0, off). A loss gets
@@ -47,7 +48,13 @@ import numpy as np
 
 from critique.checks import instance, nonnegative, real
 from critique.data import CritiqueSet, TrajectorySet
-from critique.importance import check_utility, estimator_log_weights, estimator_terms
+from critique.importance import (
+    check_trajectory_utility,
+    check_utility,
+    estimator_log_weights,
+    estimator_terms,
+    per_decision_terms,
+)
 from critique.kernels import trajectory_scores, weighted_row_sum
 from critique.softmax import log_softmax, masked_logits, row_dots
 from critique.usermodel import PAPER_USER_MODEL, UserModel
@@ -219,17 +226,18 @@ def importance_weights(
         trajectories: practice trajectories with their behaviour log-probabilities.
         utility: the estimator whose weights these are (``critique.importance``):
             ``"paper"`` and ``"pois"`` give ``log wbar``, ``"truncated"`` the
-            truncated weights.
+            truncated weights; ``"pdis"``, whose weights are per step, is an error
+            (see :func:`step_effective_sample_size`).
 
     Raises:
         TypeError: if ``utility`` is not a string.
-        ValueError: if ``utility`` is not one of ``critique.importance.UTILITIES``;
-            if a logit overflows, or ``log p_theta(T_j)`` is ``-inf`` in every
+        ValueError: if ``utility`` is not one of ``critique.importance.UTILITIES``
+            or is ``"pdis"``; if a logit overflows, or ``log p_theta(T_j)`` is ``-inf`` in every
             trajectory (no weight is defined), naming the trajectory, decision and
             action.
     """
     T = instance("trajectories", trajectories, TrajectorySet)
-    check_utility(utility)
+    check_trajectory_utility(utility)
     theta = _theta(theta, T.features.shape[2])
     if not len(T):
         return np.zeros(0)
@@ -242,9 +250,21 @@ def effective_sample_size(
     """``1 / sum_j vbar_j^2`` of the weights of ``utility``: between 1 and ``J``; 0 for
     an empty set.
 
+    For ``"pdis"``, whose weights are per step, the mean over the steps of each
+    step's ``1 / sum_j wbar_jt^2`` (:func:`step_effective_sample_size`), weighted by
+    the step's share of the absolute reward; with no reward at all, the last step's
+    (the whole trajectories' weights, as ``"paper"``).
+
     Raises:
-        TypeError, ValueError: as :func:`importance_weights`.
+        TypeError, ValueError: as :func:`importance_weights`; for ``"pdis"``, as
+            :func:`step_effective_sample_size`.
     """
+    if utility == "pdis":
+        if not len(instance("trajectories", trajectories, TrajectorySet)):
+            return 0.0
+        per_step = step_effective_sample_size(theta, trajectories)
+        share = per_step["reward_share"]
+        return float(per_step["ess"] @ share) if share.any() else float(per_step["ess"][-1])
     wbar = np.exp(importance_weights(theta, trajectories, utility=utility))
     return float(1.0 / (wbar @ wbar)) if len(wbar) else 0.0
 
@@ -252,23 +272,23 @@ def effective_sample_size(
 def step_effective_sample_size(theta: np.ndarray, recordings: Any) -> dict[str, np.ndarray]:
     """Kong's effective sample size step by step: how long the weights stay spread.
 
-    A per-decision estimator (weighted per-decision importance sampling, Precup,
-    Sutton and Singh 2000) weights the reward of step ``t`` of battle ``j`` by
-    ``w_jt = prod`` of ``pi_theta(a|s) / pi_j(a|s)`` over the decisions of steps
-    ``0..t`` only, normalised over the battles at each step (a battle that has ended
-    keeps its last weight and adds no reward). This gives, for each step, the
-    effective sample size ``1 / sum_j wbar_jt^2`` of those weights and the share of
-    the total absolute reward ``sum_j |r_jt|`` that falls in it: where the reward
-    comes after the weights have collapsed, weighting per decision cannot help. At
-    the last step the weights are the whole trajectories', so the ESS is
-    :func:`effective_sample_size`'s (``utility="paper"``) to rounding.
+    The per-decision estimator (``utility="pdis"``, weighted per-decision importance
+    sampling, Precup, Sutton and Singh 2000) weights the reward of step ``t`` of
+    battle ``j`` by ``w_jt = prod`` of ``pi_theta(a|s) / pi_j(a|s)`` over the
+    decisions of steps ``0..t`` only, normalised over the battles at each step (a
+    battle that has ended keeps its last weight and adds no reward). This gives, for
+    each step, the effective sample size ``1 / sum_j wbar_jt^2`` of those weights and
+    the share of the total absolute reward ``sum_j |r_jt|`` that falls in it: where
+    the reward comes after the weights have collapsed, weighting per decision cannot
+    help. At the last step the weights are the whole trajectories', so the ESS is
+    :func:`effective_sample_size`'s with ``utility="paper"`` (to rounding).
 
     Args:
         theta: ``(d,)`` the policy whose weights these are.
-        recordings: one ``SimulationResult`` of ``simulate(..., record=True)`` or a
-            sequence of them (say, the practice batches of a session): their
-            trajectories (with the behaviour log-probabilities they were played
-            with), ``decision_step`` and ``step_rewards``.
+        recordings: a ``TrajectorySet`` with ``decision_step`` and ``decision_reward``
+            (``has_steps``), or one ``SimulationResult`` of ``simulate(...,
+            record=True)`` or a list or tuple of them (say, the practice batches of a
+            session), whose trajectories are taken.
 
     Returns:
         A dict of ``(T_max,)`` arrays: ``step``, ``running`` (battles not yet ended
@@ -276,55 +296,73 @@ def step_effective_sample_size(theta: np.ndarray, recordings: Any) -> dict[str, 
         every reward is 0).
 
     Raises:
-        TypeError: if ``recordings`` is not a ``SimulationResult`` or a list or tuple
-            of them.
-        ValueError: if a recording lacks its trajectories, steps or rewards (played
-            without ``record=True``), if there are none, or as
-            :func:`importance_weights`.
+        TypeError: if ``recordings`` is none of those.
+        ValueError: if there are no trajectories, if they have no steps (a recording
+            played without ``record=True``, a set built without ``decision_step``),
+            or as :func:`importance_weights`.
     """
     from critique.battle import SimulationResult
 
-    results = [recordings] if isinstance(recordings, SimulationResult) else (
-        list(recordings) if isinstance(recordings, list | tuple) else None)
-    if results is None or not all(isinstance(r, SimulationResult) for r in results):
-        raise TypeError("recordings must be a SimulationResult or a list of them; got "
-                        f"{type(recordings).__name__}" + ("" if results is None else " holding "
-                        + ", ".join(sorted({type(r).__name__ for r in results}))))
-    if not results:
-        raise ValueError("step_effective_sample_size: no recordings")
-    sets = []
-    for i, r in enumerate(results):
-        if r.trajectories is None or r.decision_step is None or r.step_rewards is None:
-            raise ValueError(f"recordings[{i}] holds no trajectories, decision_step or "
-                             f"step_rewards: simulate it with record=True")
-        sets.append(r.trajectories)
-    T = TrajectorySet.concat(sets)
+    if isinstance(recordings, TrajectorySet):
+        T = recordings
+    else:
+        results = [recordings] if isinstance(recordings, SimulationResult) else (
+            list(recordings) if isinstance(recordings, list | tuple) else None)
+        if results is None or not all(isinstance(r, SimulationResult) for r in results):
+            raise TypeError(
+                "recordings must be a TrajectorySet, a SimulationResult or a list of them; got "
+                f"{type(recordings).__name__}" + ("" if results is None else " holding "
+                + ", ".join(sorted({type(r).__name__ for r in results}))))
+        sets = []
+        for i, r in enumerate(results):
+            if r.trajectories is None or not r.trajectories.has_steps:
+                raise ValueError(f"recordings[{i}] holds no trajectories with their steps: "
+                                 "simulate it with record=True")
+            sets.append(r.trajectories)
+        if not sets:
+            raise ValueError("step_effective_sample_size: no recordings")
+        T = TrajectorySet.concat(sets)
+    if not len(T):
+        raise ValueError("step_effective_sample_size: no trajectories")
     theta = _theta(theta, T.features.shape[2])
-    steps = np.concatenate([r.decision_step for r in results]).astype(np.int64)
-    lengths = np.concatenate([r.lengths for r in results]).astype(np.int64)
-    rewards = np.concatenate([r.step_rewards for r in results])
-    J, N, horizon = len(T), len(T.actions), int(lengths.max())
-    each = np.arange(N + 1, dtype=np.int64)  # every decision its own segment
-    logp = trajectory_scores(T.features, theta, T.mask, T.actions, each)[0]
-    if np.isnan(logp).any():
-        _name_overflow(theta, T)
-    ratio = logp - T.behaviour_logp
-    log_w = np.zeros((J, horizon))
-    np.add.at(log_w, (T.trajectory_index, steps), ratio)
-    log_w = np.cumsum(log_w, axis=1)  # an ended battle keeps its last weight
-    if np.isneginf(log_w[:, -1]).all():  # no weight is defined at the last step
-        _name_overflow(theta, T)
-    wbar = np.exp(log_w - log_w.max(axis=0))
-    wbar /= wbar.sum(axis=0)
-    R = np.zeros((J, horizon))  # step t of battle j: step_rewards[offset_j + t]
-    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
-    R[np.repeat(np.arange(J), lengths), np.arange(len(rewards)) - np.repeat(starts, lengths)] = (
-        rewards)
+    log_w, R, _, _ = _step_parts(theta, T)
+    wbar = per_decision_terms(log_w, R)[2]
+    steps = np.zeros(len(T), np.int64)  # steps of each battle
+    np.maximum.at(steps, T.step_segments.trajectory, T.step_segments.step + 1)
     magnitude = np.abs(R).sum(axis=0)
     total = magnitude.sum()
-    return {"step": np.arange(horizon), "running": (lengths[:, None] > np.arange(horizon)).sum(0),
+    horizon = log_w.shape[1]
+    return {"step": np.arange(horizon), "running": (steps[:, None] > np.arange(horizon)).sum(0),
             "ess": 1.0 / (wbar * wbar).sum(axis=0),
             "reward_share": magnitude / total if total > 0 else np.zeros(horizon)}
+
+
+def _step_parts(
+    theta: np.ndarray, T: TrajectorySet
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``"pdis"``'s ``log w (J, H)`` and rewards ``r (J, H)``, the score of every step's
+    decisions ``s (G, d)`` and, per step segment, its cell ``(j, t)`` as a flat index.
+
+    Raises:
+        ValueError: if ``T`` has no steps, or as :func:`importance_weights`.
+    """
+    if not T.has_steps:
+        raise ValueError("utility 'pdis' needs each step's reward: the trajectories have no "
+                         "decision_step and decision_reward (simulate records both)")
+    seg = T.step_segments
+    J, horizon = len(T), int(seg.step.max()) + 1 if len(seg.step) else 1
+    logp, score = trajectory_scores(T.features, theta, T.mask, T.actions, seg.offsets)
+    if np.isnan(logp).any():
+        _name_overflow(theta, T)
+    cell = seg.trajectory * horizon + seg.step
+    log_w = np.zeros(J * horizon)
+    R = np.zeros(J * horizon)
+    log_w[cell] = logp - seg.behaviour_logp
+    R[cell] = seg.reward
+    log_w = np.cumsum(log_w.reshape(J, horizon), axis=1)  # an ended battle keeps its weight
+    if np.isneginf(log_w[:, -1]).all():  # no weight is defined at the last step
+        _name_overflow(theta, T)
+    return log_w, R.reshape(J, horizon), score, cell
 
 
 def _utility_parts(theta: np.ndarray, T: TrajectorySet) -> tuple[np.ndarray, np.ndarray]:
@@ -367,14 +405,17 @@ def trajectory_utility(
         trajectories: practice trajectories with their behaviour log-probabilities.
         l2: weight of ``l2/2 ||theta||^2`` subtracted from ``U``.
         utility: the estimator (``critique.importance.UTILITIES``): ``"paper"``
-            (self-normalised importance sampling), ``"truncated"`` (Ionides 2008) or
-            ``"pois"`` (the bound of Metelli et al. 2018).
+            (self-normalised importance sampling), ``"truncated"`` (Ionides 2008),
+            ``"pois"`` (the bound of Metelli et al. 2018) or ``"pdis"`` (weighted
+            per-decision importance sampling, Precup et al. 2000, which needs the
+            trajectories' steps: ``TrajectorySet.has_steps``).
 
     Returns:
         ``(U, dU/dtheta)``; ``U = 0`` for an empty set.
 
     Raises:
-        TypeError, ValueError: as :func:`importance_weights`.
+        TypeError, ValueError: as :func:`importance_weights`, but ``"pdis"`` is
+            accepted: a ``ValueError`` if it is given trajectories without their steps.
     """
     T = instance("trajectories", trajectories, TrajectorySet)
     check_utility(utility)
@@ -382,8 +423,13 @@ def trajectory_utility(
     value, grad = -0.5 * l2 * theta @ theta, -l2 * theta
     if len(T) == 0:
         return float(value), grad
-    log_wbar, score = _utility_parts(theta, T)
-    U, c = estimator_terms(log_wbar, T.returns, utility)
+    if utility == "pdis":
+        log_w, R, score, cell = _step_parts(theta, T)
+        U, C, _ = per_decision_terms(log_w, R)
+        c = C.reshape(-1)[cell]  # each step's decisions: sum_{t' >= t} c_jt'
+    else:
+        log_wbar, score = _utility_parts(theta, T)
+        U, c = estimator_terms(log_wbar, T.returns, utility)
     value = value + U
     grad = grad + weighted_row_sum(c, score)  # sum_j c_j S_j, in order
     return float(value), grad

@@ -25,10 +25,12 @@ __all__ = ["FIGURES", "OPTION_COLOURS", "SYSTEM_COLOURS", "UTILITY_COLOURS", "Sa
 SYSTEM_COLOURS = {"supervised": "tab:orange", "combined": "tab:blue",
                   "combined, stable": "tab:green"}
 """A colour per system of the reaction study (``critique.conjectures.SYSTEMS``)."""
-UTILITY_COLOURS = {"paper": "tab:blue", "truncated": "tab:green", "pois": "tab:orange"}
+UTILITY_COLOURS = {"paper": "tab:blue", "truncated": "tab:green", "pois": "tab:orange",
+                   "pdis": "tab:red"}
 """A colour per practice utility (``critique.importance.UTILITIES``)."""
 OPTION_COLOURS = {"paper": "tab:blue", "selection=stable": "tab:green",
-                  "utility=truncated": "tab:purple", "utility=pois": "tab:orange"}
+                  "utility=truncated": "tab:purple", "utility=pois": "tab:orange",
+                  "utility=pdis": "tab:red"}
 """A colour per option of ``critique.options.table1_options``, the same in every figure."""
 
 FIGURES = Path(__file__).resolve().parent.parent / "figures"

@@ -213,16 +213,6 @@ def _extends(longer: TrajectorySet, shorter: TrajectorySet) -> bool:
                 for name in ("actions", "behaviour_logp", "mask", "features")))
 
 
-def _tail(trajectories: TrajectorySet, k: int) -> TrajectorySet:
-    """The trajectories after the first ``k`` (``trajectories`` itself for ``k = 0``)."""
-    if k == 0:
-        return trajectories
-    lo = int(trajectories.offsets[k])
-    return TrajectorySet(trajectories.features[lo:], trajectories.mask[lo:],
-                         trajectories.actions[lo:], trajectories.behaviour_logp[lo:],
-                         trajectories.offsets[k:] - lo, trajectories.returns[k:])
-
-
 def _link(source: Path, target: Path) -> None:
     """``target`` as a hard link of ``source`` (a copy where links are not supported)."""
     try:
@@ -310,7 +300,7 @@ class SessionFolder:
             saved.append((new / _chunk(i), entry))
         if len(trajectories) > done:
             path = new / _chunk(len(old) + 1)
-            saved.append((path, _write(_tail(trajectories, done), path)))
+            saved.append((path, _write(trajectories.suffix(done), path)))
         return saved
 
     def load(self) -> SessionRecord:

@@ -53,9 +53,14 @@ def consistent_critiques(
 
 def random_trajectories(
     rng: np.random.Generator, J: int = 8, A: int = 6, d: int = 5, max_len: int = 7,
-    behaviour: np.ndarray | None = None, p_mask: float = 0.25,
+    behaviour: np.ndarray | None = None, p_mask: float = 0.25, steps: bool = False,
 ) -> TrajectorySet:
-    """Random ragged trajectories whose actions are drawn from ``behaviour`` (default theta = 0)."""
+    """Random ragged trajectories whose actions are drawn from ``behaviour`` (default theta = 0).
+
+    With ``steps``, the decisions are grouped into steps at random (each decision
+    starts a new step with probability 1/2) with a random reward per step, on the
+    step's last decision; the returns are their sums.
+    """
     lengths = rng.integers(1, max_len + 1, J)
     N = int(lengths.sum())
     X = rng.normal(size=(N, A, d))
@@ -65,7 +70,16 @@ def random_trajectories(
     actions = sample(theta_b, X, mask, rng=rng)
     logp = log_probs(theta_b, X, mask)[np.arange(N), actions]
     offsets = np.concatenate([[0], np.cumsum(lengths)])
-    return TrajectorySet(X, mask, actions, logp, offsets, rng.normal(size=J) * 10)
+    if not steps:
+        return TrajectorySet(X, mask, actions, logp, offsets, rng.normal(size=J) * 10)
+    step, reward = np.zeros(N, np.int64), np.zeros(N)
+    for j in range(J):
+        lo, hi = offsets[j], offsets[j + 1]
+        step[lo:hi] = np.cumsum(np.r_[0, rng.random(hi - lo - 1) < 0.5])
+        last = np.r_[np.diff(step[lo:hi]) != 0, True]
+        reward[lo:hi][last] = rng.normal(size=int(last.sum())) * 10
+    returns = np.bincount(np.repeat(np.arange(J), lengths), reward, minlength=J)
+    return TrajectorySet(X, mask, actions, logp, offsets, returns, step, reward)
 
 
 def check_gradient(f, theta: np.ndarray, h: float = 1e-6, rtol: float = 1e-5) -> None:

@@ -226,7 +226,7 @@ def test_table1_options_pair_every_option_with_table1s_own_runs():
     out = table1_options(settings, seed=3, progress=False)
     runs = out["runs"]
     assert list(runs["option"].unique()) == ["paper", "selection=stable", "utility=truncated",
-                                             "utility=pois"]
+                                             "utility=pois", "utility=pdis"]
     # the paper's option is Table 1 itself: the same collections, cuts, keys and values
     order = ["map", "user", "percent", "run", "episodes"]
     full = table1(tiny, seed=3, progress=False)["runs"]
@@ -248,7 +248,7 @@ def test_table1_options_pair_every_option_with_table1s_own_runs():
     start = runs[(runs["episodes"] == 0) & (runs["user"] != "RL")]
     assert start.groupby(["user", "percent", "run"])["value"].nunique().eq(1).all()
     assert set(out["comparison"]["option"]) == {"selection=stable", "utility=truncated",
-                                                "utility=pois"}
+                                                "utility=pois", "utility=pdis"}
     assert set(out["comparison"]["map"]) == {"map1", "map2", "both maps"}
     cmp = out["comparison"]
     cells = out["cells"]

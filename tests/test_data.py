@@ -234,3 +234,85 @@ def test_save_removes_stale_temporaries_of_dead_writers(rng, tmp_path):
         live.unlink()
         assert type(data).load(path) == data
     assert sorted(os.listdir(tmp_path)) == ["CritiqueSet.npz", "TrajectorySet.npz"]
+
+
+# ---- the optional steps of a TrajectorySet: decision_step, decision_reward --------------
+
+def _stepped_fields(rng):
+    T = random_trajectories(rng, J=4, max_len=6, steps=True)
+    names = (*TrajectorySet._fields, "decision_step", "decision_reward")
+    return {n: np.array(getattr(T, n)) for n in names}
+
+
+def test_steps_roundtrip_and_follow_every_operation(rng, tmp_path):
+    T = random_trajectories(rng, J=7, steps=True)
+    assert T.has_steps and not random_trajectories(rng).has_steps
+    back = TrajectorySet.load(T.save(tmp_path / "T.npz"))
+    assert back == T and back.has_steps
+    assert TrajectorySet.concat([T.prefix(3), T.suffix(3)]) == T
+    assert T.suffix(0) is T and len(T.suffix(7)) == 0
+    sub = T.subset([5, 2])
+    np.testing.assert_array_equal(sub.decision_reward,
+                                  np.concatenate([T._one(5).decision_reward,
+                                                  T._one(2).decision_reward]))
+    plain = TrajectorySet(*(getattr(T, n) for n in TrajectorySet._fields))
+    assert plain != T  # the steps are part of the set
+    mixed = TrajectorySet.concat([T, plain])  # kept only if every set has them
+    assert not mixed.has_steps and len(mixed) == 14
+    assert TrajectorySet.concat([TrajectorySet.empty(6, 5), T]) == T
+    seg = T.step_segments
+    assert seg.offsets[0] == 0 and seg.offsets[-1] == T.n_decisions
+    np.testing.assert_allclose(np.bincount(seg.trajectory, seg.reward), T.returns)
+    np.testing.assert_allclose(np.bincount(seg.trajectory, seg.behaviour_logp),
+                               T.behaviour_logp_total)
+    with pytest.raises(ValueError, match="no decision_step and decision_reward"):
+        _ = plain.step_segments
+
+
+def test_step_validation_names_the_decision(rng):
+    f = _stepped_fields(rng)
+    del f["decision_reward"]
+    with pytest.raises(ValueError, match="'decision_step' is given without 'decision_reward'"):
+        TrajectorySet(**f)
+    f = _stepped_fields(rng)
+    f["decision_step"] = f["decision_step"].astype(float)
+    with pytest.raises(ValueError, match="'decision_step' must be integer"):
+        TrajectorySet(**f)
+    f = _stepped_fields(rng)
+    f["decision_reward"] = f["decision_reward"][:-1]
+    with pytest.raises(ValueError, match="'decision_reward' has shape"):
+        TrajectorySet(**f)
+    f = _stepped_fields(rng)
+    j = int(np.argmax(np.diff(f["offsets"]) > 1))
+    n = int(f["offsets"][j]) + 1  # the second decision of a trajectory
+    f["decision_step"][n:f["offsets"][j + 1]] += 2
+    with pytest.raises(ValueError, match=rf"decision {n}: .*must rise by 0 or 1"):
+        TrajectorySet(**f)
+    f = _stepped_fields(rng)
+    f["decision_step"][f["offsets"][1]:f["offsets"][2]] += 1
+    with pytest.raises(ValueError, match=rf"decision {f['offsets'][1]}: .*must be 0"):
+        TrajectorySet(**f)
+    f = _stepped_fields(rng)
+    f["decision_step"][:] = 0  # one step each: its reward must be on its last decision
+    f["decision_reward"] = np.zeros(len(f["actions"]))
+    f["decision_reward"][f["offsets"][1:] - 1] = f["returns"]
+    TrajectorySet(**f)
+    n = int(f["offsets"][j])
+    f["decision_reward"][n], f["decision_reward"][f["offsets"][j + 1] - 1] = f["returns"][j], 0
+    with pytest.raises(ValueError, match=rf"decision {n}: .*not the last of its step"):
+        TrajectorySet(**f)
+    f = _stepped_fields(rng)
+    f["returns"][1] += 1.0
+    with pytest.raises(ValueError, match="trajectory 1: field 'decision_reward' sums to"):
+        TrajectorySet(**f)
+    f = _stepped_fields(rng)
+    f["decision_reward"][0] = np.nan
+    with pytest.raises(ValueError, match="'decision_reward' is not finite at row 0"):
+        TrajectorySet(**f)
+
+
+def test_a_file_without_steps_still_loads(rng, tmp_path):
+    T = random_trajectories(rng)
+    path = T.save(tmp_path / "old.npz")  # as a set without steps is, and every older file was
+    assert set(np.load(path).files) == {"__schema__", *TrajectorySet._fields}
+    assert TrajectorySet.load(path) == T

@@ -16,7 +16,7 @@ from critique.objectives import (
 from critique.policy import log_probs
 from tests.helpers import check_gradient, random_critiques, random_trajectories
 
-CHOICES = r"utility must be one of \('paper', 'truncated', 'pois'\)"
+CHOICES = r"utility must be one of \('paper', 'truncated', 'pois', 'pdis'\)"
 
 
 def _raw_log_weights(theta, T):
@@ -123,7 +123,7 @@ def test_without_active_truncation_the_estimators_agree(rng):
 
 def test_an_unknown_utility_lists_the_choices(rng):
     T, theta = random_trajectories(rng), np.zeros(5)
-    assert UTILITIES == ("paper", "truncated", "pois")
+    assert UTILITIES == ("paper", "truncated", "pois", "pdis")
     calls = [lambda u: trajectory_utility(theta, T, utility=u),
              lambda u: importance_weights(theta, T, utility=u),
              lambda u: effective_sample_size(theta, T, utility=u),
@@ -132,8 +132,8 @@ def test_an_unknown_utility_lists_the_choices(rng):
              check_utility]
     for call in calls:
         with pytest.raises(ValueError, match=CHOICES + r"; "
-                                             r"got 'pdis'"):
-            call("pdis")
+                                             r"got 'PDIS'"):
+            call("PDIS")
         with pytest.raises(TypeError, match=r"utility must be a str.*got NoneType"):
             call(None)
 
@@ -223,8 +223,11 @@ def test_step_ess_follows_the_per_decision_weights_by_hand(rng):
     # at the last step the weights are the whole trajectories'
     from critique.data import TrajectorySet
 
-    full = effective_sample_size(theta, TrajectorySet.concat([r.trajectories for r in recs]))
-    assert np.isclose(out["ess"][-1], full, rtol=1e-9)
+    T = TrajectorySet.concat([r.trajectories for r in recs])
+    assert np.isclose(out["ess"][-1], effective_sample_size(theta, T), rtol=1e-9)
+    same = step_effective_sample_size(theta, T)  # the trajectories themselves: the same
+    for name in out:
+        np.testing.assert_array_equal(same[name], out[name])
 
 
 def test_step_ess_needs_recorded_battles(rng):
@@ -236,9 +239,99 @@ def test_step_ess_needs_recorded_battles(rng):
     with pytest.raises(ValueError, match="no recordings"):
         step_effective_sample_size(np.zeros(27), [])
     recorded = _recordings(np.zeros(27), 1, rng)
-    with pytest.raises(TypeError, match=r"recordings must be a SimulationResult.*TrajectorySet"):
-        step_effective_sample_size(np.zeros(27), recorded.trajectories)
+    with pytest.raises(TypeError, match=r"recordings must be a TrajectorySet.*got CritiqueSet"):
+        step_effective_sample_size(np.zeros(27), random_critiques(rng))
+    with pytest.raises(ValueError, match="no decision_step and decision_reward"):
+        step_effective_sample_size(np.zeros(5), random_trajectories(rng))
     with pytest.raises(TypeError, match="holding NoneType, SimulationResult"):
         step_effective_sample_size(np.zeros(27), [plain, None])
     with pytest.raises(ValueError, match="theta"):
         step_effective_sample_size(np.zeros(5), recorded)
+
+
+# ---- "pdis": weighted per-decision importance sampling ---------------------------------
+
+def _pdis_by_hand(theta, T):
+    """``sum_t sum_j wbar_jt r_jt`` and the per-step ESS, decision by decision."""
+    lp = log_probs(theta, T.features, T.mask)[np.arange(T.n_decisions), T.actions]
+    H = int(T.decision_step.max()) + 1
+    log_w, R = np.zeros((len(T), H)), np.zeros((len(T), H))
+    for j in range(len(T)):
+        for n in range(T.offsets[j], T.offsets[j + 1]):
+            log_w[j, T.decision_step[n]:] += lp[n] - T.behaviour_logp[n]  # later steps too
+            R[j, T.decision_step[n]] += T.decision_reward[n]
+    U, ess = 0.0, []
+    for t in range(H):
+        w = np.exp(log_w[:, t] - log_w[:, t].max())
+        w /= w.sum()
+        U += w @ R[:, t]
+        ess.append(1 / (w @ w))
+    share = np.abs(R).sum(0) / np.abs(R).sum()
+    return U, np.array(ess), share
+
+
+def test_pdis_weights_each_reward_by_the_decisions_before_it(rng):
+    T = random_trajectories(rng, J=12, max_len=9, behaviour=rng.normal(size=5) * 0.5, steps=True)
+    theta = rng.normal(size=5)
+    U, ess, share = _pdis_by_hand(theta, T)
+    value, _ = trajectory_utility(theta, T, utility="pdis")
+    np.testing.assert_allclose(value, U, rtol=1e-10)
+    out = step_effective_sample_size(theta, T)
+    np.testing.assert_allclose(out["ess"], ess, rtol=1e-10)
+    np.testing.assert_allclose(effective_sample_size(theta, T, utility="pdis"), ess @ share,
+                               rtol=1e-10)
+    assert abs(value - trajectory_utility(theta, T)[0]) > 1e-3  # not the paper's estimate
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_pdis_gradient_is_exact(seed):
+    rng = np.random.default_rng(seed)
+    T = random_trajectories(rng, J=15, max_len=9, behaviour=rng.normal(size=5) * 0.5, steps=True)
+    theta = rng.normal(size=5)
+    check_gradient(lambda t: trajectory_utility(t, T, utility="pdis"), theta)
+    check_gradient(lambda t: trajectory_utility(t, T, l2=0.2, utility="pdis"), theta)
+    C = random_critiques(rng)
+    check_gradient(lambda t: combined_objective(t, 0.6, T, C, UserModel(0.1, 0.2, 0.3),
+                                                utility="pdis"), theta)
+
+
+def test_pdis_is_the_paper_estimate_when_every_reward_comes_at_the_end(rng):
+    # Equal numbers of steps and every reward on the last one: each reward's weight is
+    # its whole trajectory's, normalised over all of them, as in the paper's estimate.
+    T = random_trajectories(rng, J=10, max_len=6, behaviour=rng.normal(size=5) * 0.5)
+    step = np.concatenate([np.minimum(np.arange(n), 1) for n in T.lengths])  # steps 0, 1, 1..
+    reward = np.zeros(T.n_decisions)
+    reward[T.offsets[1:] - 1] = T.returns  # on the last decision
+    T = type(T)(T.features, T.mask, T.actions, T.behaviour_logp, T.offsets, T.returns, step,
+                reward)
+    multi = T.subset(np.flatnonzero(T.lengths > 1))  # all with two steps
+    assert len(multi) >= 5
+    theta = rng.normal(size=5)
+    for got, want in zip(trajectory_utility(theta, multi, utility="pdis"),
+                         trajectory_utility(theta, multi), strict=True):
+        np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(effective_sample_size(theta, multi, utility="pdis"),
+                               effective_sample_size(theta, multi), rtol=1e-10)
+
+
+def test_pdis_on_policy_is_the_mean_return(rng):
+    theta = rng.normal(size=5)
+    T = random_trajectories(rng, J=20, behaviour=theta, steps=True)
+    np.testing.assert_allclose(trajectory_utility(theta, T, utility="pdis")[0], T.returns.mean(),
+                               rtol=1e-10)
+    np.testing.assert_allclose(effective_sample_size(theta, T, utility="pdis"), 20, rtol=1e-9)
+    assert trajectory_utility(theta, T.prefix(0), utility="pdis")[0] == 0.0
+    assert effective_sample_size(theta, T.prefix(0), utility="pdis") == 0.0
+
+
+def test_pdis_needs_the_steps_and_has_no_trajectory_weights(rng):
+    T, theta = random_trajectories(rng), np.zeros(5)
+    for call in (lambda: trajectory_utility(theta, T, utility="pdis"),
+                 lambda: effective_sample_size(theta, T, utility="pdis"),
+                 lambda: combined_objective(theta, 0.5, T, None, utility="pdis")):
+        with pytest.raises(ValueError, match=r"'pdis' needs each step's reward|no decision_step"):
+            call()
+    stepped = random_trajectories(rng, steps=True)
+    with pytest.raises(ValueError, match="'pdis' has a weight per step"):
+        importance_weights(theta, stepped, utility="pdis")
+    assert combined_objective(theta, 0.0, T, None, utility="pdis")[0] == 0.0  # U not needed

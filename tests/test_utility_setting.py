@@ -15,7 +15,7 @@ from tests.helpers import edit_saved_state, random_trajectories
 
 TINY = dict(practice_episodes=4, n_eval=2, fit_max_iter=15)
 
-CHOICES = r"utility must be one of \('paper', 'truncated', 'pois'\)"
+CHOICES = r"utility must be one of \('paper', 'truncated', 'pois', 'pdis'\)"
 
 
 def test_fit_maximises_the_chosen_estimator(rng):
@@ -32,6 +32,14 @@ def test_fit_maximises_the_chosen_estimator(rng):
     np.testing.assert_array_equal(fit(1.0, T, None, l2=0.01, utility="paper").theta, paper.theta)
     with pytest.raises(ValueError, match=CHOICES):
         fit(1.0, T, None, utility="per_decision")
+    stepped = random_trajectories(rng, J=20, behaviour=rng.normal(size=5) * 0.5, steps=True)
+    pdis = fit(1.0, stepped, None, l2=0.01, utility="pdis")
+    value = combined_objective(pdis.theta, 1.0, stepped, None, l2=0.01, utility="pdis")[0]
+    assert pdis.value == pytest.approx(value, rel=1e-12)
+    assert value > combined_objective(np.zeros(5), 1.0, stepped, None, utility="pdis")[0]
+    assert not np.array_equal(pdis.theta, fit(1.0, stepped, None, l2=0.01).theta)
+    with pytest.raises(ValueError, match="'pdis' needs each step's reward"):
+        fit(1.0, T, None, utility="pdis")  # a set without its steps
 
 
 def test_teach_settings_check_the_utility_name():
@@ -59,7 +67,7 @@ def test_select_fits_with_the_sessions_utility(utility):
 
 
 
-@pytest.mark.parametrize("utility", ["paper", "truncated"])
+@pytest.mark.parametrize("utility", ["paper", "truncated", "pdis"])
 def test_sessions_save_the_utility_and_load_folders_saved_before_it(tmp_path, utility):
     session = TeachingSession(TeachSettings(system="rl", utility=utility, **TINY), None,
                               rng=np.random.default_rng(0))
@@ -70,11 +78,13 @@ def test_sessions_save_the_utility_and_load_folders_saved_before_it(tmp_path, ut
         trajectories=session.trajectories, rng_state=session.rng.bit_generator.state)
     version = save_session(tmp_path / "s", record)
     assert json.loads((version / "session.json").read_text())["settings"]["utility"] == utility
-    assert load_session(tmp_path / "s").settings == record.settings
+    back = load_session(tmp_path / "s")
+    assert back.settings == record.settings
+    assert back.trajectories == session.trajectories and back.trajectories.has_steps
     # a folder written before the field existed has no "utility": it is the paper's
     edit_saved_state(version, lambda state: state["settings"].pop("utility"))
     old = load_session(tmp_path / "s").settings
     assert old == dataclasses.replace(record.settings, utility="paper")
-    edit_saved_state(version, lambda state: state["settings"].update(utility="pdis"))
+    edit_saved_state(version, lambda state: state["settings"].update(utility="PDIS"))
     with pytest.raises(ValueError, match="utility must be one of"):
         load_session(tmp_path / "s")

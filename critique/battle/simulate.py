@@ -316,7 +316,13 @@ def _recording(plays: list[dict[str, Any]], lengths: np.ndarray, returns: np.nda
         lo = hi
     for arr in (X, rec["mask"]):
         arr.flags.writeable = False  # TrajectorySet keeps read-only arrays without a copy
-    trajectories = TrajectorySet(X, rec["mask"], rec["actions"], rec["logp"], offsets, returns)
+    # each step's reward on its last decision (every step has one): global step of a decision
+    step_id = np.repeat(state_offsets[:-1], decisions) + rec["step"]
+    last = np.flatnonzero(np.diff(step_id, append=S))
+    decision_reward = np.zeros(N)
+    decision_reward[last] = rewards[step_id[last]]
+    trajectories = TrajectorySet(X, rec["mask"], rec["actions"], rec["logp"], offsets, returns,
+                                 rec["step"], decision_reward)
     return {"trajectories": trajectories, "decision_step": rec["step"],
             "decision_unit": rec["unit"],
             "states": BattleState(**states, width=s0.width, height=s0.height,

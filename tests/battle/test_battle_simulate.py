@@ -168,3 +168,18 @@ def test_bad_counts_and_episodes_name_the_argument():
             r.state(episode, 0)
     with pytest.raises(ValueError, match=r"a \.json path, a dict or a BattleMap"):
         cb.simulate(np.zeros(27), "map3", 1, np.random.default_rng(0))
+
+
+@pytest.mark.parametrize("map_name", ["map1", "random"])
+def test_recorded_trajectories_carry_each_decisions_step_and_each_steps_reward(map_name):
+    r = cb.simulate(some_theta(3), map_name, 9, np.random.default_rng(4), batch_size=4)
+    T = r.trajectories
+    assert T.has_steps
+    np.testing.assert_array_equal(T.decision_step, r.decision_step)
+    for j in range(len(T)):
+        steps = T.decision_step[T.offsets[j]:T.offsets[j + 1]]
+        rewards = T.decision_reward[T.offsets[j]:T.offsets[j + 1]]
+        assert steps[-1] == r.lengths[j] - 1  # every step of the battle has a decision
+        for t, want in enumerate(r.step_rewards[r.state_offsets[j]:r.state_offsets[j + 1]]):
+            at = np.flatnonzero(steps == t)
+            assert rewards[at[-1]] == want and not rewards[at[:-1]].any(), (j, t)
