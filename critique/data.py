@@ -277,7 +277,10 @@ class TrajectorySet(_Saveable):
             ``A = 0``), non-finite values, bad offsets, a decision with no legal
             action, a masked action taken, or a trajectory whose behaviour
             log-probability ``log p_theta_j(T_j)`` (the sum over its decisions)
-            overflows; the message names the decision, trajectory or field.
+            overflows; for the steps, one of the two fields without the other, a
+            step that does not start at 0 or rises by more than 1, a reward on a
+            decision that is not its step's last, or rewards that do not sum to the
+            return; the message names the decision, trajectory or field.
     """
 
     features: np.ndarray
@@ -390,11 +393,13 @@ class TrajectorySet(_Saveable):
         _freeze(self, decision_step=step, decision_reward=reward)
 
     @classmethod
-    def empty(cls, n_actions: int, n_features: int) -> TrajectorySet:
-        """A set with no trajectories."""
+    def empty(cls, n_actions: int, n_features: int, steps: bool = True) -> TrajectorySet:
+        """A set with no trajectories (with empty ``decision_step`` and
+        ``decision_reward`` if ``steps``, so that a concatenation keeps the steps)."""
+        step_fields = (np.zeros(0, np.int64), np.zeros(0)) if steps else ()
         return cls(np.zeros((0, n_actions, n_features)), np.zeros((0, n_actions), bool),
                    np.zeros(0, np.int64), np.zeros(0), np.zeros(1, np.int64), np.zeros(0),
-                   np.zeros(0, np.int64), np.zeros(0))
+                   *step_fields)
 
     def __len__(self) -> int:
         return self.returns.shape[0]
@@ -489,12 +494,13 @@ class TrajectorySet(_Saveable):
 
         Args:
             sets: the sets, all with equal ``A`` and ``d``.
-            like: gives ``A`` and ``d`` when ``sets`` is empty.
+            like: gives ``A``, ``d`` and whether there are steps when ``sets`` is empty.
         """
         if not sets:
             if like is None:
                 raise ValueError("concat needs at least one TrajectorySet (or like=)")
-            return TrajectorySet.empty(like.features.shape[1], like.features.shape[2])
+            return TrajectorySet.empty(like.features.shape[1], like.features.shape[2],
+                                       like.has_steps)
         starts = np.cumsum([0] + [s.n_decisions for s in sets[:-1]])
         _same_shape(sets)
         shifted = [s.offsets[1:] + st for s, st in zip(sets, starts, strict=True)]

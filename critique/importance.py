@@ -1,10 +1,10 @@
 """Importance-sampling estimators of the practice utility ``U(theta, T)``.
 
-Every estimator is a self-normalised weighted average of the returns,
-``U = sum_j vbar_j R_j`` with ``vbar_j >= 0`` summing to 1, built from the paper's
-self-normalised trajectory weights ``wbar_j = w_j / sum_k w_k``,
+Every estimator but ``"pdis"`` is a self-normalised weighted average of the
+returns, ``U = sum_j vbar_j R_j`` with ``vbar_j >= 0`` summing to 1, built from the
+paper's self-normalised trajectory weights ``wbar_j = w_j / sum_k w_k``,
 ``w_j = p_theta(T_j) / p_theta_j(T_j)`` (``critique.objectives.importance_weights``
-with ``utility="paper"``). The names, for ``TeachSettings(utility=...)``,
+with ``utility="paper"``); ``"pdis"`` weights each step's reward instead. The names, for ``TeachSettings(utility=...)``,
 ``critique.optimize.fit(utility=...)`` and the functions of ``critique.objectives``:
 
 * ``"paper"`` (the default): ``vbar = wbar``, the likelihood-weighting estimate of
@@ -109,7 +109,7 @@ def check_trajectory_utility(utility: object) -> str:
     name = check_utility(utility)
     if name == "pdis":
         raise ValueError("utility 'pdis' has a weight per step and trajectory, not per "
-                         "trajectory: see per_decision_terms")
+                         "trajectory: see critique.objectives.step_effective_sample_size")
     return name
 
 

@@ -260,9 +260,11 @@ def effective_sample_size(
             :func:`step_effective_sample_size`.
     """
     if utility == "pdis":
-        if not len(instance("trajectories", trajectories, TrajectorySet)):
+        T = instance("trajectories", trajectories, TrajectorySet)
+        _theta(theta, T.features.shape[2])
+        if not len(T):
             return 0.0
-        per_step = step_effective_sample_size(theta, trajectories)
+        per_step = step_effective_sample_size(theta, T)
         share = per_step["reward_share"]
         return float(per_step["ess"] @ share) if share.any() else float(per_step["ess"][-1])
     wbar = np.exp(importance_weights(theta, trajectories, utility=utility))
@@ -347,8 +349,9 @@ def _step_parts(
         ValueError: if ``T`` has no steps, or as :func:`importance_weights`.
     """
     if not T.has_steps:
-        raise ValueError("utility 'pdis' needs each step's reward: the trajectories have no "
-                         "decision_step and decision_reward (simulate records both)")
+        raise ValueError("the trajectories have no decision_step and decision_reward: utility "
+                         "'pdis' and the step-by-step weights need each step's reward "
+                         "(simulate records both)")
     seg = T.step_segments
     J, horizon = len(T), int(seg.step.max()) + 1 if len(seg.step) else 1
     logp, score = trajectory_scores(T.features, theta, T.mask, T.actions, seg.offsets)

@@ -96,7 +96,8 @@ def fit(
         ftol: stop when the relative decrease of ``-J`` falls below this.
         gtol: stop when the largest gradient component falls below this.
         utility: the estimator of ``U``, one of ``critique.importance.UTILITIES``
-            (``"paper"``, the default, ``"truncated"`` or ``"pois"``).
+            (``"paper"``, the default, ``"truncated"``, ``"pois"`` or ``"pdis"``, which
+            needs ``trajectories.has_steps``).
 
     Returns:
         A ``FitResult`` with ``value = J_lambda(theta)``.

@@ -209,8 +209,10 @@ def _extends(longer: TrajectorySet, shorter: TrajectorySet) -> bool:
         len(longer) >= k and longer.features.shape[1:] == shorter.features.shape[1:]
         and np.array_equal(longer.offsets[: k + 1], shorter.offsets)
         and np.array_equal(longer.returns[:k], shorter.returns)
+        and longer.has_steps == shorter.has_steps
         and all(np.array_equal(getattr(longer, name)[:n], getattr(shorter, name))
-                for name in ("actions", "behaviour_logp", "mask", "features")))
+                for name in ("actions", "behaviour_logp", "mask", "features", "decision_step",
+                             "decision_reward") if getattr(shorter, name) is not None))
 
 
 def _link(source: Path, target: Path) -> None:

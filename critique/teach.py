@@ -126,8 +126,9 @@ class TeachSettings:
     utility: str = "paper"
     """The estimator of the practice utility ``U`` (``critique.importance.UTILITIES``):
     ``"paper"`` (self-normalised importance sampling, as in the paper), ``"truncated"``
-    (truncated importance sampling, Ionides 2008) or ``"pois"`` (the penalised bound of
-    POIS, Metelli et al. 2018)."""
+    (truncated importance sampling, Ionides 2008), ``"pois"`` (the penalised bound of
+    POIS, Metelli et al. 2018) or ``"pdis"`` (weighted per-decision importance
+    sampling, Precup et al. 2000)."""
     selection: str = "best"
     """How line 11 picks the new policy among the validated candidates: ``"best"`` (the
     paper) takes the best validated; ``"stable"`` first keeps the candidates whose critique

@@ -252,14 +252,16 @@ def test_steps_roundtrip_and_follow_every_operation(rng, tmp_path):
     assert TrajectorySet.concat([T.prefix(3), T.suffix(3)]) == T
     assert T.suffix(0) is T and len(T.suffix(7)) == 0
     sub = T.subset([5, 2])
-    np.testing.assert_array_equal(sub.decision_reward,
-                                  np.concatenate([T._one(5).decision_reward,
-                                                  T._one(2).decision_reward]))
+    rows = np.r_[T.offsets[5]:T.offsets[6], T.offsets[2]:T.offsets[3]]
+    np.testing.assert_array_equal(sub.decision_reward, T.decision_reward[rows])
+    np.testing.assert_array_equal(sub.decision_step, T.decision_step[rows])
     plain = TrajectorySet(*(getattr(T, n) for n in TrajectorySet._fields))
     assert plain != T  # the steps are part of the set
     mixed = TrajectorySet.concat([T, plain])  # kept only if every set has them
     assert not mixed.has_steps and len(mixed) == 14
     assert TrajectorySet.concat([TrajectorySet.empty(6, 5), T]) == T
+    assert not TrajectorySet.concat([], like=plain).has_steps
+    assert plain.subset([]) == plain.prefix(0) and T.subset([]) == T.prefix(0)
     seg = T.step_segments
     assert seg.offsets[0] == 0 and seg.offsets[-1] == T.n_decisions
     np.testing.assert_allclose(np.bincount(seg.trajectory, seg.reward), T.returns)
@@ -316,3 +318,27 @@ def test_a_file_without_steps_still_loads(rng, tmp_path):
     path = T.save(tmp_path / "old.npz")  # as a set without steps is, and every older file was
     assert set(np.load(path).files) == {"__schema__", *TrajectorySet._fields}
     assert TrajectorySet.load(path) == T
+
+
+def test_a_trajectory_without_decisions_has_no_steps_and_no_reward(rng):
+    f = _stepped_fields(rng)
+    f["offsets"] = np.insert(f["offsets"], 1, 0)  # trajectory 0: no decision
+    f["returns"] = np.insert(f["returns"], 0, 0.0)
+    T = TrajectorySet(**f)
+    assert T.lengths[0] == 0 and len(T.step_segments.trajectory) == len(
+        set(zip(T.trajectory_index, T.decision_step, strict=True)))
+    f["returns"][0] = 1.0
+    with pytest.raises(ValueError, match="trajectory 0: field 'decision_reward' sums to 0"):
+        TrajectorySet(**f)
+
+
+def test_a_file_with_one_step_field_is_named(rng, tmp_path):
+    T = random_trajectories(rng, steps=True)
+    arrays = {n: getattr(T, n) for n in TrajectorySet._fields}
+    from critique.datafile import write_arrays
+
+    path = write_arrays(tmp_path / "half.npz", "TrajectorySet",
+                        {**arrays, "decision_step": T.decision_step})
+    with pytest.raises(ValueError, match=r"half\.npz: .*'decision_step' is given without "
+                                         r"'decision_reward'"):
+        TrajectorySet.load(path)

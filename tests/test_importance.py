@@ -329,9 +329,35 @@ def test_pdis_needs_the_steps_and_has_no_trajectory_weights(rng):
     for call in (lambda: trajectory_utility(theta, T, utility="pdis"),
                  lambda: effective_sample_size(theta, T, utility="pdis"),
                  lambda: combined_objective(theta, 0.5, T, None, utility="pdis")):
-        with pytest.raises(ValueError, match=r"'pdis' needs each step's reward|no decision_step"):
+        with pytest.raises(ValueError, match="no decision_step and decision_reward"):
             call()
     stepped = random_trajectories(rng, steps=True)
     with pytest.raises(ValueError, match="'pdis' has a weight per step"):
         importance_weights(theta, stepped, utility="pdis")
     assert combined_objective(theta, 0.0, T, None, utility="pdis")[0] == 0.0  # U not needed
+
+
+def test_pdis_with_trajectories_that_are_impossible_or_empty(rng):
+    T = random_trajectories(rng, J=10, steps=True)
+    theta = rng.normal(size=5)
+    # a decision whose action is impossible under theta (a logit of -inf is out of reach,
+    # so a huge one elsewhere): that trajectory's later weights are 0, the others remain
+    X = np.array(T.features)
+    X[T.offsets[3], :, 0] = np.where(np.arange(X.shape[1]) == T.actions[T.offsets[3]], 0, 1e3)
+    big = type(T)(X, T.mask, T.actions, T.behaviour_logp, T.offsets, T.returns,
+                  T.decision_step, T.decision_reward)
+    theta = np.r_[1.0, np.zeros(4)]
+    U, ess, _ = _pdis_by_hand(theta, big)
+    np.testing.assert_allclose(trajectory_utility(theta, big, utility="pdis")[0], U, rtol=1e-9)
+    out = step_effective_sample_size(theta, big)
+    np.testing.assert_allclose(out["ess"], ess, rtol=1e-9)
+    # no reward at all: the effective sample size is the last step's
+    quiet = type(T)(T.features, T.mask, T.actions, T.behaviour_logp, T.offsets,
+                    np.zeros(len(T)), T.decision_step, np.zeros(T.n_decisions))
+    theta = rng.normal(size=5)
+    out = step_effective_sample_size(theta, quiet)
+    assert not out["reward_share"].any()
+    assert effective_sample_size(theta, quiet, utility="pdis") == out["ess"][-1]
+    assert trajectory_utility(theta, quiet, utility="pdis")[0] == 0.0
+    with pytest.raises(ValueError, match="theta"):
+        effective_sample_size(np.zeros(3), T.prefix(0), utility="pdis")

@@ -148,7 +148,7 @@ def test_quick_conjectures_tables_follow_from_their_sessions(quick_runs):
         assert r.labels == pytest.approx(labels[(r.strength, r.system)])
         assert r.labels_ci_low <= r.labels_ci_high
     cells = pd.read_csv(results / "conjectures_quick_estimators_cells.csv")
-    assert set(cells["utility"]) == {"paper", "truncated", "pois"}
+    assert set(cells["utility"]) == {"paper", "truncated", "pois", "pdis"}
     defined = cells["ci_method"] != "none"
     assert (cells.ci_low[defined] <= cells.ci_high[defined]).all()
     assert cells.ci_low[~defined].isna().all() and (cells.n[~defined] == 1).all()

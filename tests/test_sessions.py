@@ -213,6 +213,7 @@ def test_a_save_after_a_stage_writes_only_the_new_trajectories(tmp_path, traject
     assert os.stat(second / "trajectories-0001.npz").st_ino == inode
     assert TrajectorySet.load(second / "trajectories-0002.npz") == more
     assert load_session(tmp_path / "s").trajectories == record.trajectories
+    assert load_session(tmp_path / "s").trajectories.has_steps  # every chunk keeps them
     inodes = [os.stat(second / name).st_ino for name in _chunks(second)]
     record.labels = []
     third = folder.save(record)  # a label click: no chunk written
@@ -341,3 +342,23 @@ def test_a_session_saved_before_the_selection_fields_still_loads(tmp_path, traje
     edit_saved_state(version, before_the_fields)
     back = load_session(tmp_path / "s")
     assert back.settings == record.settings and back.settings.selection == "best"
+
+
+def test_a_chunk_saved_without_steps_is_not_taken_for_one_with_them(tmp_path, trajectories,
+                                                                    more):
+    # T saved by a release that kept no steps, then a stage adds battles with them: the
+    # whole T is written again (its concatenation has no steps), never linked as a prefix
+    folder = SessionFolder(tmp_path / "s")
+    record = _record(trajectories)
+    plain = TrajectorySet(*(getattr(trajectories, n) for n in TrajectorySet._fields))
+    record.trajectories = plain
+    folder.save(record)
+    record.trajectories = TrajectorySet.concat([trajectories, more])  # with steps throughout
+    version = folder.save(record)
+    assert _chunks(version) == ["trajectories-0001.npz"]
+    back = load_session(tmp_path / "s").trajectories
+    assert back == record.trajectories and back.has_steps
+    record.trajectories = TrajectorySet.concat([plain, more])  # mixed: no steps kept
+    assert not record.trajectories.has_steps
+    folder.save(record)
+    assert load_session(tmp_path / "s").trajectories == record.trajectories

@@ -38,7 +38,7 @@ def test_fit_maximises_the_chosen_estimator(rng):
     assert pdis.value == pytest.approx(value, rel=1e-12)
     assert value > combined_objective(np.zeros(5), 1.0, stepped, None, utility="pdis")[0]
     assert not np.array_equal(pdis.theta, fit(1.0, stepped, None, l2=0.01).theta)
-    with pytest.raises(ValueError, match="'pdis' needs each step's reward"):
+    with pytest.raises(ValueError, match="no decision_step and decision_reward: utility 'pdis'"):
         fit(1.0, T, None, utility="pdis")  # a set without its steps
 
 

@@ -56,7 +56,9 @@ class SimulationResult:
         returns: ``(E,)`` total reward of each battle.
         lengths: ``(E,)`` number of decision steps of each battle.
         trajectories: when recorded, one trajectory per battle: the decisions of
-            the living friendly units, in time order then slot order.
+            the living friendly units, in time order then slot order, with each
+            decision's step and each step's reward (``decision_step`` and
+            ``decision_reward``).
         decision_step: ``(N,)`` decision step ``t`` of each recorded decision.
         decision_unit: ``(N,)`` friendly slot of each recorded decision.
         states: when recorded, the state before every decision step, battle after

@@ -173,9 +173,11 @@ def test_bad_counts_and_episodes_name_the_argument():
 @pytest.mark.parametrize("map_name", ["map1", "random"])
 def test_recorded_trajectories_carry_each_decisions_step_and_each_steps_reward(map_name):
     r = cb.simulate(some_theta(3), map_name, 9, np.random.default_rng(4), batch_size=4)
+    old = ref.simulate(some_theta(3), map_name, 9, np.random.default_rng(4), batch_size=4)
     T = r.trajectories
     assert T.has_steps
-    np.testing.assert_array_equal(T.decision_step, r.decision_step)
+    np.testing.assert_array_equal(T.decision_step, old.decision_step)
+    r = old  # the reference's steps and rewards, kept apart from the TrajectorySet
     for j in range(len(T)):
         steps = T.decision_step[T.offsets[j]:T.offsets[j + 1]]
         rewards = T.decision_reward[T.offsets[j]:T.offsets[j + 1]]
