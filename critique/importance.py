@@ -4,8 +4,9 @@ Every estimator but ``"pdis"`` is a self-normalised weighted average of the
 returns, ``U = sum_j vbar_j R_j`` with ``vbar_j >= 0`` summing to 1, built from the
 paper's self-normalised trajectory weights ``wbar_j = w_j / sum_k w_k``,
 ``w_j = p_theta(T_j) / p_theta_j(T_j)`` (``critique.objectives.importance_weights``
-with ``utility="paper"``); ``"pdis"`` weights each step's reward instead. The names, for ``TeachSettings(utility=...)``,
-``critique.optimize.fit(utility=...)`` and the functions of ``critique.objectives``:
+with ``utility="paper"``); ``"pdis"`` weights each step's reward instead. The names,
+for ``TeachSettings(utility=...)``, ``critique.optimize.fit(utility=...)`` and the
+functions of ``critique.objectives``:
 
 * ``"paper"`` (the default): ``vbar = wbar``, the likelihood-weighting estimate of
   Section 3 of the paper (Peshkin and Shelton 2002, "Learning from scarce
