@@ -41,7 +41,7 @@ system has the key ``(c, d, i, 0)`` and with the combined one, either selection,
 ``(c, d, i, 1)``, at every strength, ``c = stream("conjectures reactions")``; run
 ``r`` of pure RL on map ``m`` the key ``(e, m, r)`` with every estimator, ``e =
 stream("conjectures estimators")`` (the step-weights study has a stream of its own,
-``"conjectures step weights"``: its runs keep every battle's recording). A
+``"conjectures step weights"``). A
 comparison across strengths, selections or estimators is then paired: the sessions
 of one participant, draw and system start from the same battle and the same
 labelling draws, and at strength 0 a reacting user labels exactly as the captive
@@ -425,16 +425,15 @@ def estimator_study(settings: ConjectureSettings, seed: int = 0, executor=None, 
 
 def step_weights_task(map: str, stages: int, settings: ExperimentSettings, *,
                       rng: np.random.Generator) -> pd.DataFrame:
-    """Pure RL on ``map`` for ``stages`` stages, keeping every practice battle's
-    recording; after each stage, ``step_effective_sample_size`` of all the practice so
-    far at the stage's ``theta``: one row per stage and step (``stage``, ``episodes``,
-    ``step``, ``running``, ``ess``, ``reward_share``)."""
-    session = TeachingSession(settings.teach("rl", map), None, rng=rng, practice_recordings=[])
+    """Pure RL on ``map`` for ``stages`` stages; after each stage,
+    ``step_effective_sample_size`` of all the practice so far at the stage's ``theta``:
+    one row per stage and step (``stage``, ``episodes``, ``step``, ``running``, ``ess``,
+    ``reward_share``)."""
+    session = TeachingSession(settings.teach("rl", map), None, rng=rng)
     frames = []
     for _ in range(stages):
-        row = session.run_stage()
-        assert session.practice_recordings is not None, "set above"
-        per_step = step_effective_sample_size(session.theta, session.practice_recordings)
+        row = session.run_stage()  # T holds each decision's step and each step's reward
+        per_step = step_effective_sample_size(session.theta, session.trajectories)
         frames.append(pd.DataFrame(per_step).assign(stage=row["stage"],
                                                     episodes=row["episodes"]))
     return pd.concat(frames, ignore_index=True)[
