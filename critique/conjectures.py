@@ -12,7 +12,9 @@ This module turns both explanations into four studies (notebook 07):
    strength of ``ConjectureSettings.strengths`` and ``draws`` fresh draws of every
    participant's sessions, with the supervised system, the combined one and, at the
    strengths ``stable_strengths``, the combined one with the stable selection
-   (``TeachSettings(selection="stable")``). The level comparison of each strength is
+   (``TeachSettings(selection="stable")``), and, at every strength, the combined one
+   practising with each utility of ``reaction_utilities`` (``TeachSettings(utility=
+   ...)``, system ``"combined, <utility>"``). The level comparison of each strength is
    ``critique.robustness.level_comparison``'s, with the supervised system as baseline.
 2. :func:`stability_share`: notebook 06's combined sessions of Table 1's ``map1``
    users (``critique.studies.stability_study``, same seed stream), once with each
@@ -37,8 +39,9 @@ This module turns both explanations into four studies (notebook 07):
 
 Common random numbers. A task's seed key does not name the strength, the selection
 or the estimator it runs with: draw ``d`` of participant ``i`` with the supervised
-system has the key ``(c, d, i, 0)`` and with the combined one, either selection,
-``(c, d, i, 1)``, at every strength, ``c = stream("conjectures reactions")``; run
+system has the key ``(c, d, i, 0)`` and with the combined one, either selection and
+any utility, ``(c, d, i, 1)``, at every strength, ``c = stream("conjectures
+reactions")``; run
 ``r`` of pure RL on map ``m`` the key ``(e, m, r)`` with every estimator, ``e =
 stream("conjectures estimators")`` (the step-weights study has a stream of its own,
 ``"conjectures step weights"``). A
@@ -100,8 +103,18 @@ STEP_ESS_FLOOR = 5.0
 """Step-weights study: the weights of a step count as collapsed below this effective
 sample size (the value of the first exploration in ``docs/learning.md``, fixed before
 the study's first run)."""
-SYSTEMS = ("supervised", "combined", "combined, stable")
-"""The systems of the reaction study (the third only at ``stable_strengths``)."""
+SYSTEMS = ("supervised", "combined", "combined, stable",
+           *(f"combined, {u}" for u in UTILITIES if u != "paper"))
+"""The systems of the reaction study: the third only at ``stable_strengths``, each
+``"combined, <utility>"`` only with its utility in ``reaction_utilities``."""
+
+
+def _system(system: str, exp: ExperimentSettings) -> str:
+    """The reaction study's name (one of ``SYSTEMS``) of ``participant_task``'s
+    ``system`` run with ``exp``."""
+    if exp.selection == "stable":
+        return SYSTEMS[2]
+    return system if exp.utility == "paper" else f"{system}, {exp.utility}"
 
 
 def _check_strengths(name: str, values: Any, allow_empty: bool) -> None:
@@ -127,6 +140,10 @@ class ConjectureSettings:
     stable_strengths: tuple[float, ...] = (1.0,)
     """Reaction study: the strengths (a subset of ``strengths``) at which the combined
     system also runs with the stable selection."""
+    reaction_utilities: tuple[str, ...] = ()
+    """Reaction study: practice utilities other than the paper's (of
+    ``critique.importance.UTILITIES``) with which the combined system also runs, at
+    every strength (system ``"combined, <utility>"``)."""
     draws: int = 10
     """Reaction study: fresh draws of every participant's sessions per strength."""
     level: float = 50.0
@@ -177,6 +194,12 @@ class ConjectureSettings:
                              f"distinct names of {UTILITIES}; got {self.utilities!r}")
         for u in self.utilities:
             check_utility(u, "ConjectureSettings.utilities")
+        others = tuple(u for u in UTILITIES if u != "paper")
+        if not isinstance(self.reaction_utilities, tuple) \
+                or len(set(self.reaction_utilities)) != len(self.reaction_utilities) \
+                or any(u not in others for u in self.reaction_utilities):
+            raise ValueError(f"ConjectureSettings.reaction_utilities must be a tuple of "
+                             f"distinct names of {others}; got {self.reaction_utilities!r}")
         if not isinstance(self.table1_users, tuple) or not self.table1_users or any(
                 u not in TABLE1_USERS for u in self.table1_users) \
                 or len(set(self.table1_users)) != len(self.table1_users):
@@ -188,13 +211,13 @@ class ConjectureSettings:
 
     @classmethod
     def quick(cls) -> ConjectureSettings:
-        """Smoke settings: strength 1 only (with the stable selection too), 2 draws of
-        sessions of 5 and 10 minutes, 1 stability session of 3 stages, 1 pure-RL run of 4
-        stages continued to 6, Table 1's cells of User 4 only, and otherwise
-        ``ExperimentSettings.quick()``."""
-        return cls(strengths=(1.0,), stable_strengths=(1.0,), draws=2, stability_runs=1,
-                   stability_stages=3, rl_runs=1, rl_long_runs=1, rl_long_stages=6,
-                   table1_users=("User 4",),
+        """Smoke settings: strength 1 only (with the stable selection and the utility
+        ``"pdis"`` too), 2 draws of sessions of 5 and 10 minutes, 1 stability session of
+        3 stages, 1 pure-RL run of 4 stages continued to 6, Table 1's cells of User 4
+        only, and otherwise ``ExperimentSettings.quick()``."""
+        return cls(strengths=(1.0,), stable_strengths=(1.0,), reaction_utilities=("pdis",),
+                   draws=2, stability_runs=1, stability_stages=3, rl_runs=1, rl_long_runs=1,
+                   rl_long_stages=6, table1_users=("User 4",),
                    experiment=replace(ExperimentSettings.quick(), stages=4,
                                       supervised_minutes=5.0, combined_minutes=10.0))
 
@@ -223,36 +246,46 @@ def reaction_study(settings: ConjectureSettings, seed: int = 0, executor=None, c
     """
     s, names = settings, list(PARTICIPANTS)
     stable = replace(s.experiment, selection="stable")
+    practising = [replace(s.experiment, utility=u) for u in s.reaction_utilities]
     tasks = []
     for strength in s.strengths:
-        systems = SYSTEMS if strength in s.stable_strengths else SYSTEMS[:2]
+        systems = [("supervised", s.experiment), ("combined", s.experiment)]
+        systems += [("combined", stable)] if strength in s.stable_strengths else []
+        systems += [("combined", exp) for exp in practising]
         for d in range(s.draws):
             for i, u in enumerate(names):
-                for j, system in enumerate(systems):
-                    exp = stable if system == "combined, stable" else s.experiment
-                    tasks.append(Task(participant_task,
-                                      (u, system.split(",")[0], exp, float(strength)),
-                                      (REACTIONS_KEY, d, i, min(j, 1)), seed))
+                for system, exp in systems:
+                    tasks.append(Task(participant_task, (u, system, exp, float(strength)),
+                                      (REACTIONS_KEY, d, i, int(system == "combined")), seed))
     done = run_tasks(tasks, executor, cache_dir, "reaction study", progress)
     rows, reactions = [], []
     for t, row in zip(tasks, done, strict=True):
         row = dict(row)
         log = row.pop("reactions")
-        row.update(draw=t.key[1], system=SYSTEMS[2] if t.args[2].selection == "stable"
-                   else row["system"])
+        row.update(draw=t.key[1], system=_system(row["system"], t.args[2]))
         rows.append(row)
         reactions += [{"strength": row["strength"], "draw": row["draw"], "user": row["user"],
                        "system": row["system"], **r} for r in log]
     sessions = pd.DataFrame(rows)
+    # the supervised and combined rows come from a comparison of those two alone, so that
+    # they do not depend on which other systems ran (the bootstrap seeds of
+    # level_comparison follow the groups' order); each other system is added from a
+    # comparison of its own sessions with them
     out = level_comparison(sessions, s.level, seed, by=("strength",), systems=SYSTEMS[:2])
-    if s.stable_strengths:
-        with_stable = level_comparison(sessions[sessions["strength"].isin(s.stable_strengths)],
-                                       s.level, seed, by=("strength",), systems=SYSTEMS)
+    added = [(sessions[sessions["strength"].isin(s.stable_strengths)], (SYSTEMS[2],))] \
+        if s.stable_strengths else []
+    if s.reaction_utilities:
+        added.append((sessions, tuple(f"combined, {u}" for u in s.reaction_utilities)))
+    for subset, systems in added:
+        more = level_comparison(subset, s.level, seed, by=("strength",),
+                                systems=(*SYSTEMS[:2], *systems))
         for name in out:
-            stable_rows = with_stable[name][with_stable[name]["system"] == SYSTEMS[2]]
-            out[name] = pd.concat([out[name], stable_rows], ignore_index=True).sort_values(
-                [c for c in ("strength", "draw", "map", "system") if c in out[name]],
-                kind="stable", ignore_index=True)
+            out[name] = pd.concat([out[name], more[name][more[name]["system"].isin(systems)]],
+                                  ignore_index=True)
+    for name in out if added else ():
+        out[name] = out[name].sort_values(
+            [c for c in ("strength", "draw", "map", "system") if c in out[name]],
+            kind="stable", ignore_index=True)
     log = pd.DataFrame(reactions)
     return {**out, "sessions": sessions, "reactions": log, "effect": _effect(sessions, log)}
 

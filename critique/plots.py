@@ -23,7 +23,8 @@ __all__ = ["FIGURES", "OPTION_COLOURS", "SYSTEM_COLOURS", "UTILITY_COLOURS", "Sa
            "plot_stability", "plot_step_weights", "plot_tolerance_sweep", "save_figure"]
 
 SYSTEM_COLOURS = {"supervised": "tab:orange", "combined": "tab:blue",
-                  "combined, stable": "tab:green"}
+                  "combined, stable": "tab:green", "combined, truncated": "tab:purple",
+                  "combined, pois": "tab:brown", "combined, pdis": "tab:red"}
 """A colour per system of the reaction study (``critique.conjectures.SYSTEMS``)."""
 UTILITY_COLOURS = {"paper": "tab:blue", "truncated": "tab:green", "pois": "tab:orange",
                    "pdis": "tab:red"}

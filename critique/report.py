@@ -250,8 +250,11 @@ def _conjectures_reactions(d: Path) -> str:
     levels = levels[levels["map"] == "both maps"].set_index(["strength", "system"])
     comp = comp[comp["map"] == "both maps"].set_index(["strength", "system"])
     rows = []
+    # supervised, combined, then the other systems of the study by name
+    systems = sorted(set(levels.index.get_level_values("system")),
+                     key=lambda x: (x != "supervised", x != "combined", x))
     for strength in sorted(levels.index.get_level_values("strength").unique()):
-        for system in ("supervised", "combined", "combined, stable"):
+        for system in systems:
             if (strength, system) not in levels.index:
                 continue
             lv = levels.loc[(strength, system)]

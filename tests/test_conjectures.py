@@ -49,6 +49,9 @@ TINY = ExperimentSettings(runs=1, stages=2, practice_episodes=2, lambdas=(0.0, 1
     ("table1_users", ("User 9",), r"table1_users must be .* of \('User 1'"),
     ("table1_users", ("User 1", "User 1"), "table1_users must be .*distinct"),
     ("utilities", ("paper", "pois", "pois"), "utilities must be .*distinct"),
+    ("reaction_utilities", ("paper",), r"reaction_utilities must be .* of \('truncated'"),
+    ("reaction_utilities", ("pdis", "pdis"), "reaction_utilities must be .*distinct"),
+    ("reaction_utilities", ["pdis"], "reaction_utilities must be a tuple"),
     ("experiment", replace(TINY, selection="stable"), "experiment must be the paper's system"),
     ("experiment", replace(TINY, utility="pois"), "experiment must be the paper's system"),
 ])
@@ -80,14 +83,16 @@ def test_the_defaults_are_the_papers_system():
 def test_reaction_study_pairs_every_strength_and_system_on_one_key(monkeypatch):
     two = {name: PARTICIPANTS[name] for name in ("P01", "P07")}  # one supervised on each map
     monkeypatch.setattr(conjectures, "PARTICIPANTS", two)
-    s = ConjectureSettings(strengths=(0.0, 1.0), stable_strengths=(1.0,), draws=2,
-                           experiment=TINY)
+    s = ConjectureSettings(strengths=(0.0, 1.0), stable_strengths=(1.0,),
+                           reaction_utilities=("pdis",), draws=2, experiment=TINY)
     out = reaction_study(s, seed=3, progress=False)
     sessions = out["sessions"]
     n = len(two)
-    assert len(sessions) == 2 * n * 2 + 2 * n * 3  # strength 0: two systems, 1: three
-    assert set(sessions[sessions["strength"] == 0.0]["system"]) == set(SYSTEMS[:2])
-    # the first critique stage of a session does not depend on the strength or the selection
+    assert len(sessions) == 2 * n * 3 + 2 * n * 4  # strength 0: three systems, 1: four
+    assert set(sessions[sessions["strength"] == 0.0]["system"]) == {*SYSTEMS[:2],
+                                                                    "combined, pdis"}
+    # the first critique stage of a session does not depend on the strength, the selection
+    # or the utility
     first = out["reactions"][out["reactions"]["stage"] == 1]
     combined = first[first["system"].str.startswith("combined")]
     for _, g in combined.groupby(["draw", "user"]):
@@ -97,6 +102,12 @@ def test_reaction_study_pairs_every_strength_and_system_on_one_key(monkeypatch):
                    ].iloc[3]
     i, d = list(two).index(row["user"]), int(row["draw"])
     again = participant_task(row["user"], "combined", replace(TINY, selection="stable"), 1.0,
+                             rng=task_rng(3, (REACTIONS_KEY, d, i, 1)))
+    assert again["best_value"] == row["best_value"] and again["labels"] == row["labels"]
+    row = sessions[(sessions["strength"] == 0.0) & (sessions["system"] == "combined, pdis")
+                   ].iloc[2]
+    i, d = list(two).index(row["user"]), int(row["draw"])
+    again = participant_task(row["user"], "combined", replace(TINY, utility="pdis"), 0.0,
                              rng=task_rng(3, (REACTIONS_KEY, d, i, 1)))
     assert again["best_value"] == row["best_value"] and again["labels"] == row["labels"]
     # the levels are the sessions' counts
@@ -111,11 +122,20 @@ def test_reaction_study_pairs_every_strength_and_system_on_one_key(monkeypatch):
     for r in comp[comp["map"] == "both maps"].itertuples():
         diff = (frac.loc[r.strength, r.system] - frac.loc[r.strength, "supervised"]).mean()
         assert r.minus_baseline == pytest.approx(diff)
-    assert set(comp[comp["strength"] == 0.0]["system"]) == {"combined"}
-    assert set(comp[comp["strength"] == 1.0]["system"]) == {"combined", "combined, stable"}
+    assert set(comp[comp["strength"] == 0.0]["system"]) == {"combined", "combined, pdis"}
+    assert set(comp[comp["strength"] == 1.0]["system"]) == {"combined", "combined, stable",
+                                                            "combined, pdis"}
+    # the supervised and combined rows do not depend on the other systems that ran
+    alone = level_comparison(sessions[sessions["system"].isin(SYSTEMS[:2])], s.level, 3,
+                             by=("strength",))
+    for name in ("levels", "comparison", "per_draw"):
+        mine = out[name][out[name]["system"].isin(SYSTEMS[:2])]
+        order = [c for c in ("strength", "draw", "map", "system") if c in mine]
+        pd.testing.assert_frame_equal(mine.sort_values(order, ignore_index=True),
+                                      alone[name].sort_values(order, ignore_index=True))
     # what the reactions did: means over the sessions, errors over all the labels given
     effect = out["effect"].set_index(["strength", "system"])
-    assert len(effect) == 5
+    assert len(effect) == 7
     for (strength, system), g in sessions.groupby(["strength", "system"]):
         e = effect.loc[(strength, system)]
         assert e["labels"] == pytest.approx(g["labels"].mean())
