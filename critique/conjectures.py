@@ -272,15 +272,16 @@ def reaction_study(settings: ConjectureSettings, seed: int = 0, executor=None, c
     # level_comparison follow the groups' order); each other system is added from a
     # comparison of its own sessions with them
     out = level_comparison(sessions, s.level, seed, by=("strength",), systems=SYSTEMS[:2])
-    added = [(sessions[sessions["strength"].isin(s.stable_strengths)], (SYSTEMS[2],))] \
-        if s.stable_strengths else []
+    added: list[tuple[pd.DataFrame, tuple[str, ...]]] = []
+    if s.stable_strengths:
+        added.append((sessions[sessions["strength"].isin(s.stable_strengths)], (SYSTEMS[2],)))
     if s.reaction_utilities:
         added.append((sessions, tuple(f"combined, {u}" for u in s.reaction_utilities)))
-    for subset, systems in added:
+    for subset, extra in added:
         more = level_comparison(subset, s.level, seed, by=("strength",),
-                                systems=(*SYSTEMS[:2], *systems))
+                                systems=(*SYSTEMS[:2], *extra))
         for name in out:
-            out[name] = pd.concat([out[name], more[name][more[name]["system"].isin(systems)]],
+            out[name] = pd.concat([out[name], more[name][more[name]["system"].isin(extra)]],
                                   ignore_index=True)
     for name in out if added else ():
         out[name] = out[name].sort_values(
