@@ -15,7 +15,9 @@ This module turns both explanations into four studies (notebook 07):
    (``TeachSettings(selection="stable")``), and, at every strength, the combined one
    practising with each utility of ``reaction_utilities`` (``TeachSettings(utility=
    ...)``, system ``"combined, <utility>"``). The level comparison of each strength is
-   ``critique.robustness.level_comparison``'s, with the supervised system as baseline.
+   ``critique.robustness.level_comparison``'s, with the supervised system as baseline;
+   the stable selection and each utility are compared with the supervised and combined
+   systems apart, so that adding a utility moves no other row.
 2. :func:`stability_share`: notebook 06's combined sessions of Table 1's ``map1``
    users (``critique.studies.stability_study``, same seed stream), once with each
    selection rule: the share of stages whose policy contradicts the critiques more
@@ -40,8 +42,8 @@ This module turns both explanations into four studies (notebook 07):
 Common random numbers. A task's seed key does not name the strength, the selection
 or the estimator it runs with: draw ``d`` of participant ``i`` with the supervised
 system has the key ``(c, d, i, 0)`` and with the combined one, either selection and
-any utility, ``(c, d, i, 1)``, at every strength, ``c = stream("conjectures
-reactions")``; run
+any utility, ``(c, d, i, 1)``, at every strength,
+``c = stream("conjectures reactions")``; run
 ``r`` of pure RL on map ``m`` the key ``(e, m, r)`` with every estimator, ``e =
 stream("conjectures estimators")`` (the step-weights study has a stream of its own,
 ``"conjectures step weights"``). A
@@ -196,10 +198,11 @@ class ConjectureSettings:
             check_utility(u, "ConjectureSettings.utilities")
         others = tuple(u for u in UTILITIES if u != "paper")
         if not isinstance(self.reaction_utilities, tuple) \
-                or len(set(self.reaction_utilities)) != len(self.reaction_utilities) \
-                or any(u not in others for u in self.reaction_utilities):
+                or any(u not in others for u in self.reaction_utilities) \
+                or len(set(self.reaction_utilities)) != len(self.reaction_utilities):
             raise ValueError(f"ConjectureSettings.reaction_utilities must be a tuple of "
-                             f"distinct names of {others}; got {self.reaction_utilities!r}")
+                             f"distinct names of {others} (the paper's utility is the "
+                             f"'combined' system itself); got {self.reaction_utilities!r}")
         if not isinstance(self.table1_users, tuple) or not self.table1_users or any(
                 u not in TABLE1_USERS for u in self.table1_users) \
                 or len(set(self.table1_users)) != len(self.table1_users):
@@ -234,7 +237,10 @@ def reaction_study(settings: ConjectureSettings, seed: int = 0, executor=None, c
     Returns:
         ``{"levels", "comparison", "per_draw", "sessions", "reactions", "effect"}``: the
         three frames of ``critique.robustness.level_comparison`` split by ``strength``
-        (every system against the supervised one); every session's row
+        (every system against the supervised one; the stable selection's rows and each
+        utility's from a comparison of that system with the supervised and combined
+        ones alone, added in order of strength, draw, map and system); every session's
+        row
         (``participant_task``'s with ``strength``, ``draw`` and ``system`` naming one
         of ``SYSTEMS``); every critique stage's reaction (``ReactingUser.log``, with
         the session's ``strength``, ``draw``, ``user`` and ``system``); and what the
@@ -242,7 +248,8 @@ def reaction_study(settings: ConjectureSettings, seed: int = 0, executor=None, c
         fitted labels, the critique stages, the contradicting stages, the final
         frustration and the best value, the share of the given labels that were
         errors (``error_share``, over all the stages' labels), and a bootstrap 95% CI
-        of the mean fitted labels over the sessions (``labels_ci_low``/``_high``).
+        of the mean fitted labels over the sessions (``labels_ci_low``/``_high``; each
+        utility's system bootstrapped apart).
     """
     s, names = settings, list(PARTICIPANTS)
     stable = replace(s.experiment, selection="stable")
@@ -267,28 +274,28 @@ def reaction_study(settings: ConjectureSettings, seed: int = 0, executor=None, c
         reactions += [{"strength": row["strength"], "draw": row["draw"], "user": row["user"],
                        "system": row["system"], **r} for r in log]
     sessions = pd.DataFrame(rows)
-    # the supervised and combined rows come from a comparison of those two alone, so that
-    # they do not depend on which other systems ran (the bootstrap seeds of
-    # level_comparison follow the groups' order); each other system is added from a
-    # comparison of its own sessions with them
+    # a bootstrap seed follows its group's sorted position (critique.stats.group_means),
+    # so the supervised and combined rows come from a comparison of those two alone and
+    # each other system's from a comparison of it with them: no row moves when a
+    # utility is added
+    utility_systems = tuple(f"combined, {u}" for u in s.reaction_utilities)
     out = level_comparison(sessions, s.level, seed, by=("strength",), systems=SYSTEMS[:2])
-    added: list[tuple[pd.DataFrame, tuple[str, ...]]] = []
-    if s.stable_strengths:
-        added.append((sessions[sessions["strength"].isin(s.stable_strengths)], (SYSTEMS[2],)))
-    if s.reaction_utilities:
-        added.append((sessions, tuple(f"combined, {u}" for u in s.reaction_utilities)))
+    added = [(sessions[sessions["strength"].isin(s.stable_strengths)], SYSTEMS[2])] \
+        if s.stable_strengths else []
+    added += [(sessions, system) for system in utility_systems]
     for subset, extra in added:
         more = level_comparison(subset, s.level, seed, by=("strength",),
-                                systems=(*SYSTEMS[:2], *extra))
+                                systems=(*SYSTEMS[:2], extra))
         for name in out:
-            out[name] = pd.concat([out[name], more[name][more[name]["system"].isin(extra)]],
+            out[name] = pd.concat([out[name], more[name][more[name]["system"] == extra]],
                                   ignore_index=True)
     for name in out if added else ():
         out[name] = out[name].sort_values(
             [c for c in ("strength", "draw", "map", "system") if c in out[name]],
             kind="stable", ignore_index=True)
     log = pd.DataFrame(reactions)
-    return {**out, "sessions": sessions, "reactions": log, "effect": _effect(sessions, log)}
+    return {**out, "sessions": sessions, "reactions": log,
+            "effect": _effect(sessions, log, utility_systems)}
 
 
 def pooled_captive(reactions: pd.DataFrame, robustness: pd.DataFrame, level: float,
@@ -352,8 +359,10 @@ def pooled_captive(reactions: pd.DataFrame, robustness: pd.DataFrame, level: flo
     return out
 
 
-def _effect(sessions: pd.DataFrame, log: pd.DataFrame) -> pd.DataFrame:
-    """``reaction_study``'s ``"effect"`` frame (see its Returns)."""
+def _effect(sessions: pd.DataFrame, log: pd.DataFrame, apart: tuple[str, ...]
+            ) -> pd.DataFrame:
+    """``reaction_study``'s ``"effect"`` frame (see its Returns); the label intervals of
+    the systems ``apart`` are bootstrapped each on its own."""
     by = ["strength", "system"]
     effect = sessions.groupby(by, sort=False).agg(
         labels=("labels", "mean"), critique_stages=("critique_battles", "mean"),
@@ -361,7 +370,10 @@ def _effect(sessions: pd.DataFrame, log: pd.DataFrame) -> pd.DataFrame:
         best_value=("best_value", "mean"))
     errors = log.groupby(by, sort=False)[["errors", "labels"]].sum()
     effect["error_share"] = errors["errors"] / errors["labels"]
-    ci = group_means(sessions, by, "labels").set_index(by)[["ci_low", "ci_high"]]
+    parts = [sessions[~sessions["system"].isin(apart)],
+             *(sessions[sessions["system"] == system] for system in apart)]
+    ci = pd.concat([group_means(part, by, "labels") for part in parts if len(part)]
+                   ).set_index(by)[["ci_low", "ci_high"]]
     effect = effect.join(ci.rename(columns={"ci_low": "labels_ci_low",
                                             "ci_high": "labels_ci_high"}))
     return effect.reset_index()

@@ -25,7 +25,8 @@ __all__ = ["FIGURES", "OPTION_COLOURS", "SYSTEM_COLOURS", "UTILITY_COLOURS", "Sa
 SYSTEM_COLOURS = {"supervised": "tab:orange", "combined": "tab:blue",
                   "combined, stable": "tab:green", "combined, truncated": "tab:purple",
                   "combined, pois": "tab:brown", "combined, pdis": "tab:red"}
-"""A colour per system of the reaction study (``critique.conjectures.SYSTEMS``)."""
+"""A colour per system of the reaction study, in the order of
+``critique.conjectures.SYSTEMS`` (the order of the figures' lines and legends)."""
 UTILITY_COLOURS = {"paper": "tab:blue", "truncated": "tab:green", "pois": "tab:orange",
                    "pdis": "tab:red"}
 """A colour per practice utility (``critique.importance.UTILITIES``)."""
@@ -160,6 +161,26 @@ def plot_levels(participants: pd.DataFrame, levels, ax: plt.Axes | None = None) 
     return ax
 
 
+def _systems(frame: pd.DataFrame) -> list[str]:
+    """The reaction study's systems in ``frame``, in the order of ``SYSTEM_COLOURS``.
+
+    Raises:
+        ValueError: naming a system that is not one of the study's.
+    """
+    present = set(frame["system"])
+    unknown = present - set(SYSTEM_COLOURS)
+    if unknown:
+        raise ValueError(f"system: {sorted(unknown)} not among the reaction study's "
+                         f"{tuple(SYSTEM_COLOURS)}")
+    return [s for s in SYSTEM_COLOURS if s in present]
+
+
+def _offset(k: int, n: int) -> float:
+    """The x shift of line ``k`` of ``n`` at one strength, centred, so that their error
+    bars do not hide each other."""
+    return (k - (n - 1) / 2) * 0.01
+
+
 def plot_reaction_grid(levels: pd.DataFrame, map: str = "both maps",
                        ax: plt.Axes | None = None) -> plt.Axes:
     """The fraction of participants reaching the level against the reaction strength,
@@ -172,9 +193,10 @@ def plot_reaction_grid(levels: pd.DataFrame, map: str = "both maps",
     """
     ax = ax or plt.subplots(figsize=(6, 3.5))[1]
     sel = levels[levels["map"] == map]
-    for k, (system, g) in enumerate(sel.groupby("system", sort=False)):
-        g = g.sort_values("strength")
-        x = g["strength"].to_numpy() + (k - 1) * 0.01
+    systems = _systems(sel)
+    for k, system in enumerate(systems):
+        g = sel[sel["system"] == system].sort_values("strength")
+        x = g["strength"].to_numpy() + _offset(k, len(systems))
         mean = g["mean"].to_numpy()
         err = np.vstack([mean - g["ci_low"].to_numpy(), g["ci_high"].to_numpy() - mean])
         ax.errorbar(x, mean, yerr=err, marker="o", capsize=3, label=system,
@@ -204,14 +226,17 @@ def plot_reaction_effect(reactions: pd.DataFrame, effect: pd.DataFrame, strength
     if log.empty:
         raise ValueError(f"strength: no critique stage ran at {strength!r}; the strengths are "
                          f"{sorted(set(reactions['strength']))}")
-    for system, g in log.groupby("system", sort=False):
-        m = g.groupby("stage")["frustration"].mean()
+    for system in _systems(log):
+        m = log[log["system"] == system].groupby("stage")["frustration"].mean()
         axes[0].plot(m.index, m.to_numpy(), marker=".", label=system,
                      color=SYSTEM_COLOURS[system])
     axes[0].set(xlabel="critique stage", ylabel="mean frustration", title=f"strength {strength:g}")
-    for system, g in effect.groupby("system", sort=False):
+    systems = _systems(effect)
+    for k, system in enumerate(systems):
+        g = effect[effect["system"] == system].sort_values("strength")
         mean, low, high = (g[c].to_numpy() for c in ("labels", "labels_ci_low", "labels_ci_high"))
-        axes[1].errorbar(g["strength"].to_numpy(), mean, yerr=[mean - low, high - mean],
+        axes[1].errorbar(g["strength"].to_numpy() + _offset(k, len(systems)), mean,
+                         yerr=[mean - low, high - mean],
                          marker="o", capsize=3, label=system, color=SYSTEM_COLOURS[system])
     axes[1].set(xlabel="reaction strength",
                 ylabel="labels fitted per session (mean, 95% CI)")

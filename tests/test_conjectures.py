@@ -125,14 +125,6 @@ def test_reaction_study_pairs_every_strength_and_system_on_one_key(monkeypatch):
     assert set(comp[comp["strength"] == 0.0]["system"]) == {"combined", "combined, pdis"}
     assert set(comp[comp["strength"] == 1.0]["system"]) == {"combined", "combined, stable",
                                                             "combined, pdis"}
-    # the supervised and combined rows do not depend on the other systems that ran
-    alone = level_comparison(sessions[sessions["system"].isin(SYSTEMS[:2])], s.level, 3,
-                             by=("strength",))
-    for name in ("levels", "comparison", "per_draw"):
-        mine = out[name][out[name]["system"].isin(SYSTEMS[:2])]
-        order = [c for c in ("strength", "draw", "map", "system") if c in mine]
-        pd.testing.assert_frame_equal(mine.sort_values(order, ignore_index=True),
-                                      alone[name].sort_values(order, ignore_index=True))
     # what the reactions did: means over the sessions, errors over all the labels given
     effect = out["effect"].set_index(["strength", "system"])
     assert len(effect) == 7
@@ -146,6 +138,54 @@ def test_reaction_study_pairs_every_strength_and_system_on_one_key(monkeypatch):
                                & (out["reactions"]["system"] == system)]
         assert e["error_share"] == pytest.approx(log["errors"].sum() / log["labels"].sum())
         assert e["labels_ci_low"] <= e["labels"] <= e["labels_ci_high"]
+
+
+def _fake_participant(user, system, exp, strength, *, rng):
+    """A stand-in for participant_task whose numbers depend on its draw, its utility and
+    the strength, so that every comparison and interval of the study is not degenerate."""
+    from critique.profiles import get_profile
+
+    p = get_profile(user)
+    labels = int(rng.integers(10, 60))
+    shift = {"paper": 0.0, "pdis": 25.0, "pois": -25.0}[exp.utility]
+    return {"user": user, "system": system, "map": p.map if system == "supervised"
+            else p.other_map, "labels": labels, "critique_battles": int(rng.integers(2, 9)),
+            "contradicted": int(rng.integers(0, 2)), "frustration": strength * rng.random(),
+            "best_value": float(rng.normal(50.0, 30.0)) + shift, "strength": strength,
+            "reactions": [{"stage": 1, "frustration": 0.0, "errors": int(rng.integers(0, 5)),
+                           "labels": labels}]}
+
+
+def test_adding_a_utility_to_the_reaction_study_moves_no_other_row(monkeypatch):
+    four = {name: PARTICIPANTS[name] for name in ("P01", "P02", "P07", "P08")}
+    monkeypatch.setattr(conjectures, "PARTICIPANTS", four)
+    monkeypatch.setattr(conjectures, "participant_task", _fake_participant)
+    base = ConjectureSettings(strengths=(0.0, 1.0), stable_strengths=(1.0,), draws=8,
+                              experiment=TINY)
+    runs = {u: reaction_study(replace(base, reaction_utilities=u), seed=3, progress=False)
+            for u in [(), ("pdis",), ("pdis", "pois")]}
+    both = runs[("pdis", "pois")]
+    assert set(both["sessions"]["system"]) == {*SYSTEMS[:3], "combined, pdis",
+                                              "combined, pois"}
+    # the utility reaches the sessions: a pdis session is the combined one's draw + 25
+    s = both["sessions"].set_index(["strength", "draw", "user", "system"])["best_value"]
+    combined = s.xs("combined", level="system")
+    assert np.allclose(s.xs("combined, pdis", level="system") - combined, 25.0)
+    for name in ("levels", "comparison", "per_draw", "effect"):
+        frame = both[name]
+        for u, run in runs.items():  # each system's rows as in the runs without the others
+            keep = frame["system"].isin([*SYSTEMS[:3], *(f"combined, {x}" for x in u)])
+            mine = frame[keep].reset_index(drop=True)
+            if name == "effect":  # one row per strength and system, in the sessions' order
+                order = ["strength", "system"]
+                mine = mine.sort_values(order, ignore_index=True)
+                run = {name: run[name].sort_values(order, ignore_index=True)}
+            pd.testing.assert_frame_equal(mine, run[name], obj=f"{name} of {u}")
+    # the intervals are not degenerate, so the equalities above depend on the seeds
+    levels = both["levels"]
+    assert (levels["ci_high"] > levels["ci_low"]).mean() > 0.8
+    effect = both["effect"]
+    assert (effect["labels_ci_high"] > effect["labels_ci_low"]).all()
 
 
 def test_at_strength_0_a_reacting_participant_is_the_captive_one():
@@ -232,7 +272,8 @@ def test_a_missing_system_in_a_group_is_named():
 
 
 def test_every_system_and_option_has_one_colour():
-    assert set(conjectures.SYSTEMS) == set(SYSTEM_COLOURS)
+    assert tuple(SYSTEM_COLOURS) == conjectures.SYSTEMS  # the figures' order
+    assert len(set(SYSTEM_COLOURS.values())) == len(SYSTEM_COLOURS)
     names = {"paper", "selection=stable", *(f"utility={u}" for u in UTILITIES if u != "paper")}
     assert set(OPTION_COLOURS) == names
     assert len(set(OPTION_COLOURS.values())) == len(names)

@@ -102,8 +102,34 @@ def test_the_reaction_effect_plot_draws_each_system_and_names_a_missing_strength
     assert bars == [[(28.0, 33.0), (17.0, 22.0)], [(24.0, 26.0), (14.0, 15.5)], [(12.0, 16.0)]]
     assert [mcolors.to_hex(line.get_color()) for line in right] == [
         mcolors.to_hex(SYSTEM_COLOURS[s]) for s in ("supervised", "combined", "combined, stable")]
+    # the systems' bars side by side at each strength, centred on it
+    assert [list(line.get_xdata()) for line in right] == [
+        [pytest.approx(-0.01), pytest.approx(0.99)], [0.0, 1.0], [pytest.approx(1.01)]]
     with pytest.raises(ValueError, match=r"strength: no critique stage ran at 0.5"):
         plot_reaction_effect(reactions, effect, 0.5, axes)
+    plt.close("all")
+
+
+def test_the_reaction_grid_draws_the_systems_in_one_order_side_by_side():
+    import pandas as pd
+
+    from critique.plots import plot_reaction_grid
+
+    rows = [("combined, pdis", 0.0, 0.9), ("supervised", 0.0, 0.8), ("combined", 0.0, 0.7),
+            ("supervised", 1.0, 0.6), ("combined, pdis", 1.0, 0.5), ("combined", 1.0, 0.4)]
+    levels = pd.DataFrame([{"map": "both maps", "system": system, "strength": strength,
+                            "mean": mean, "ci_low": mean - 0.1, "ci_high": mean + 0.1,
+                            "level": 50.0} for system, strength, mean in rows])
+    ax = plot_reaction_grid(levels)
+    lines = [c.lines[0] for c in ax.containers]
+    assert [c.get_label() for c in ax.containers] == ["supervised", "combined",
+                                                      "combined, pdis"]
+    assert [list(line.get_ydata()) for line in lines] == [[0.8, 0.6], [0.7, 0.4], [0.9, 0.5]]
+    assert [list(line.get_xdata()) for line in lines] == [
+        [pytest.approx(-0.01), pytest.approx(0.99)], [0.0, 1.0],
+        [pytest.approx(0.01), pytest.approx(1.01)]]
+    with pytest.raises(ValueError, match=r"system: \['combined, greedy'\] not among"):
+        plot_reaction_grid(levels.assign(system="combined, greedy"))
     plt.close("all")
 
 
