@@ -98,18 +98,15 @@ def test_reaction_study_pairs_every_strength_and_system_on_one_key(monkeypatch):
     for _, g in combined.groupby(["draw", "user"]):
         assert g["wrong_share"].nunique() == 1 and g["labels"].nunique() == 1
     # a session is participant_task on the documented key
-    row = sessions[(sessions["strength"] == 1.0) & (sessions["system"] == "combined, stable")
-                   ].iloc[3]
-    i, d = list(two).index(row["user"]), int(row["draw"])
-    again = participant_task(row["user"], "combined", replace(TINY, selection="stable"), 1.0,
-                             rng=task_rng(3, (REACTIONS_KEY, d, i, 1)))
-    assert again["best_value"] == row["best_value"] and again["labels"] == row["labels"]
-    row = sessions[(sessions["strength"] == 0.0) & (sessions["system"] == "combined, pdis")
-                   ].iloc[2]
-    i, d = list(two).index(row["user"]), int(row["draw"])
-    again = participant_task(row["user"], "combined", replace(TINY, utility="pdis"), 0.0,
-                             rng=task_rng(3, (REACTIONS_KEY, d, i, 1)))
-    assert again["best_value"] == row["best_value"] and again["labels"] == row["labels"]
+    for strength, system, exp, k in [
+            (1.0, "combined, stable", replace(TINY, selection="stable"), 3),
+            (0.0, "combined, pdis", replace(TINY, utility="pdis"), 2)]:
+        row = sessions[(sessions["strength"] == strength) & (sessions["system"] == system)
+                       ].iloc[k]
+        i, d = list(two).index(row["user"]), int(row["draw"])
+        again = participant_task(row["user"], "combined", exp, strength,
+                                 rng=task_rng(3, (REACTIONS_KEY, d, i, 1)))
+        assert again["best_value"] == row["best_value"] and again["labels"] == row["labels"]
     # the levels are the sessions' counts
     per = out["per_draw"].set_index(["strength", "draw", "map", "system"])
     for (strength, d, system), g in sessions.groupby(["strength", "draw", "system"]):
