@@ -256,8 +256,12 @@ def level_comparison(sessions: pd.DataFrame, level: float, seed: int = 0, *,
         the share in which it does better with a Wilson 95% interval.
 
     Raises:
-        ValueError: naming the group, if a system has no session on a map in a group.
+        ValueError: naming the group, if a system has no session on a map in a group;
+            naming ``systems``, if they do not hold ``baseline`` and another system.
     """
+    if baseline not in systems or len(set(systems)) < 2:
+        raise ValueError(f"level_comparison: systems must hold the baseline {baseline!r} and "
+                         f"at least one other system; got {systems!r}")
     keys = [*by]
     rows = []
     for group, g in sessions.groupby([*keys, "draw"], sort=True):

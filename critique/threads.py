@@ -2,7 +2,8 @@
 
 L-BFGS-B calls BLAS on vectors of 27 numbers. With OpenBLAS's default thread
 pool each call wakes the pool, which costs more than the arithmetic (``make
-bench``: ``bench_core``'s ``cold_fit_blas_threads_*``). :func:`one_blas_thread`
+bench``: ``bench_core``'s ``cold_fit_one_blas_thread_s`` against
+``cold_fit_default_blas_threads_s``). :func:`one_blas_thread`
 limits every loaded BLAS library to one thread for the duration of a ``with``
 block and restores the previous limits on exit, so a person in JupyterLab, the
 CLI with ``--workers 1`` and the pinned process-pool workers all fit on one

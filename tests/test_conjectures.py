@@ -268,6 +268,15 @@ def test_a_missing_system_in_a_group_is_named():
         level_comparison(sessions[sessions["system"] == "supervised"], 50.0)
 
 
+@pytest.mark.parametrize("systems, baseline", [(("combined",), "combined"),
+                                               (("supervised", "combined"), "stable")])
+def test_a_comparison_without_a_baseline_and_another_system_is_refused(systems, baseline):
+    sessions = pd.read_csv(ROOT / "data" / "results" / "table2_robustness_participants.csv")
+    with pytest.raises(ValueError, match=rf"systems must hold the baseline '{baseline}' and at "
+                                         r"least one other system; got \("):
+        level_comparison(sessions, 50.0, systems=systems, baseline=baseline)
+
+
 def test_every_system_and_option_has_one_colour():
     assert tuple(SYSTEM_COLOURS) == conjectures.SYSTEMS  # the figures' order
     assert len(set(SYSTEM_COLOURS.values())) == len(SYSTEM_COLOURS)

@@ -1,4 +1,4 @@
-"""Batched cycle-level engine of a 5-vs-5 footman battle (B battles at once, plain numpy).
+"""Batched cycle-level engine of a 5-vs-5 footman battle (B battles at once, compiled).
 
 Slots 0-4 are the friendly units (the agent's), 5-9 the enemies (the built-in AI).
 One :func:`step` is one agent decision: the orders are applied, then 20 game

@@ -6,8 +6,9 @@
   no order (what ``critique.battle.policies`` gives a dead unit). Orders for dead
   units, and illegal orders (a dead target, the unit itself), are ignored: the
   unit keeps its current behaviour. ``info["action_mask"]`` says which orders are
-  legal. Floats (5.9 is not silently truncated), bools, other shapes and slots
-  outside ``-1..9`` are errors naming the unit.
+  legal. Floats (5.9 is not silently truncated) and bools are a ``TypeError``,
+  other shapes a ``ValueError``, and a slot outside ``-1..9`` a ``ValueError``
+  naming the unit.
 * Observation: ``Box(0, 1, (10, 6), float32)``, one row per slot: ``x / (width - 1)``,
   ``y / (height - 1)``, ``hp / 60``, alive, swinging, ``(target + 1) / 10``
   (0 = no target). Dead units keep their last tile, hp 0 and target 0; empty
