@@ -3,12 +3,13 @@ folders, all-or-nothing table sets, and interrupts that end the workers.
 
 The ``slow`` tests run ``python -m critique table1 --quick`` on notebook 04's QUICK task
 cache (it must compute nothing and write the notebook's tables), and ``table2 --quick``
-(seconds) on two workers, on a dask cluster, and killed part way on two workers then
-resumed on one.
+(seconds) on two workers, on one worker, on a dask cluster, and killed part way on two
+workers then resumed on one.
 """
 
 import errno
 import os
+import re
 import shutil
 import signal
 import socket
@@ -75,6 +76,14 @@ def reference2(tmp_path_factory):
     r = _cli("table2", "--quick", "--workers", "2", "--out", str(out))
     assert r.returncode == 0, r.stderr
     return _tables2(out)
+
+
+@pytest.mark.slow
+def test_one_worker_from_an_empty_cache_gives_identical_csvs(reference2, tmp_path):
+    r = _cli("table2", "--quick", "--workers", "1", "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    assert re.search(r"(?<!\d)0/20", r.stderr)  # every task computed here, none read from a cache
+    assert _tables2(tmp_path) == reference2
 
 
 @pytest.mark.slow
