@@ -147,6 +147,18 @@ def test_quick_conjectures_tables_follow_from_their_sessions(quick_runs):
     for r in effect.itertuples():  # a bootstrap interval need not hold the mean: its ends
         assert r.labels == pytest.approx(labels[(r.strength, r.system)])
         assert r.labels_ci_low <= r.labels_ci_high
+    per_draw = pd.read_csv(results / "conjectures_quick_reactions_per_draw.csv")
+    wide = per_draw.pivot_table(index=["strength", "map", "draw"], columns="system",
+                                values="fraction")
+    versus = pd.read_csv(results / "conjectures_quick_reactions_versus_combined.csv")
+    assert set(versus["system"]) == {"combined, pdis"} and len(versus) == len(
+        wide.groupby(level=["strength", "map"]))
+    for r in versus.itertuples():  # each utility's system minus the paper's combined one
+        g = wide.loc[(r.strength, r.map)]
+        diff = g[r.system] - g["combined"]
+        assert r.minus_baseline == pytest.approx(diff.mean(), abs=1e-5)  # both CSVs rounded
+        assert (r.system_better, r.baseline_better, r.ties) == (
+            (diff > 0).sum(), (diff < 0).sum(), (diff == 0).sum())
     cells = pd.read_csv(results / "conjectures_quick_estimators_cells.csv")
     assert set(cells["utility"]) == {"paper", "truncated", "pois", "pdis"}
     defined = cells["ci_method"] != "none"
