@@ -60,6 +60,7 @@ paper-system rows are those notebooks' runs.
 from __future__ import annotations
 
 import numbers
+from collections.abc import Iterable
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -87,6 +88,7 @@ __all__ = [
     "SYSTEMS",
     "ConjectureSettings",
     "estimator_study",
+    "ordered_systems",
     "pooled_captive",
     "reaction_study",
     "stability_share",
@@ -109,6 +111,20 @@ SYSTEMS = ("supervised", "combined", "combined, stable",
            *(f"combined, {u}" for u in UTILITIES if u != "paper"))
 """The systems of the reaction study: the third only at ``stable_strengths``, each
 ``"combined, <utility>"`` only with its utility in ``reaction_utilities``."""
+
+
+def ordered_systems(present: Iterable[str], source: str) -> list[str]:
+    """The reaction study's systems among ``present``, in the order of ``SYSTEMS`` (the
+    order of its tables' rows and its figures' lines).
+
+    Raises:
+        ValueError: naming ``source`` and every system of ``present`` not in ``SYSTEMS``.
+    """
+    present = set(present)
+    unknown = sorted(present - set(SYSTEMS))
+    if unknown:
+        raise ValueError(f"{source}: {unknown} not among the reaction study's systems {SYSTEMS}")
+    return [system for system in SYSTEMS if system in present]
 
 
 def _system(system: str, exp: ExperimentSettings) -> str:

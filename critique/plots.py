@@ -25,8 +25,8 @@ __all__ = ["FIGURES", "OPTION_COLOURS", "SYSTEM_COLOURS", "UTILITY_COLOURS", "Sa
 SYSTEM_COLOURS = {"supervised": "tab:orange", "combined": "tab:blue",
                   "combined, stable": "tab:green", "combined, truncated": "tab:purple",
                   "combined, pois": "tab:brown", "combined, pdis": "tab:red"}
-"""A colour per system of the reaction study, in the order of
-``critique.conjectures.SYSTEMS`` (the order of the figures' lines and legends)."""
+"""A colour per system of the reaction study (``critique.conjectures.SYSTEMS``, whose
+order the figures' lines and legends follow)."""
 UTILITY_COLOURS = {"paper": "tab:blue", "truncated": "tab:green", "pois": "tab:orange",
                    "pdis": "tab:red"}
 """A colour per practice utility (``critique.importance.UTILITIES``)."""
@@ -162,17 +162,11 @@ def plot_levels(participants: pd.DataFrame, levels, ax: plt.Axes | None = None) 
 
 
 def _systems(frame: pd.DataFrame) -> list[str]:
-    """The reaction study's systems in ``frame``, in the order of ``SYSTEM_COLOURS``.
+    """The reaction study's systems in ``frame``, in its order (a ``ValueError`` names an
+    unknown one)."""
+    from critique.conjectures import ordered_systems
 
-    Raises:
-        ValueError: naming a system that is not one of the study's.
-    """
-    present = set(frame["system"])
-    unknown = present - set(SYSTEM_COLOURS)
-    if unknown:
-        raise ValueError(f"system: {sorted(unknown)} not among the reaction study's "
-                         f"{tuple(SYSTEM_COLOURS)}")
-    return [s for s in SYSTEM_COLOURS if s in present]
+    return ordered_systems(frame["system"], "system")
 
 
 def _offset(k: int, n: int) -> float:

@@ -249,15 +249,11 @@ def _conjectures_reactions(d: Path) -> str:
     comp = _read(d, "conjectures_reactions_comparison")
     levels = levels[levels["map"] == "both maps"].set_index(["strength", "system"])
     comp = comp[comp["map"] == "both maps"].set_index(["strength", "system"])
-    from critique.conjectures import SYSTEMS
+    from critique.conjectures import ordered_systems
 
     rows = []
-    present = set(levels.index.get_level_values("system"))
-    unknown = sorted(present - set(SYSTEMS))
-    if unknown:
-        raise ValueError(f"conjectures_reactions_levels.csv: system {unknown} is not one of "
-                         f"the reaction study's {SYSTEMS}")
-    systems = [system for system in SYSTEMS if system in present]
+    systems = ordered_systems(levels.index.get_level_values("system"),
+                              "conjectures_reactions_levels.csv, system")
     for strength in sorted(levels.index.get_level_values("strength").unique()):
         for system in systems:
             if (strength, system) not in levels.index:

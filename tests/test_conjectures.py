@@ -277,6 +277,14 @@ def test_a_comparison_without_a_baseline_and_another_system_is_refused(systems, 
         level_comparison(sessions, 50.0, systems=systems, baseline=baseline)
 
 
+def test_the_study_systems_come_in_one_order_and_an_unknown_one_is_named():
+    assert conjectures.ordered_systems(["combined, pdis", "supervised", "combined"], "x") == [
+        "supervised", "combined", "combined, pdis"]
+    with pytest.raises(ValueError, match=r"levels.csv, system: \['greedy'\] not among the "
+                                         r"reaction study's systems"):
+        conjectures.ordered_systems(["combined", "greedy"], "levels.csv, system")
+
+
 def test_every_system_and_option_has_one_colour():
     assert tuple(SYSTEM_COLOURS) == conjectures.SYSTEMS  # the figures' order
     assert len(set(SYSTEM_COLOURS.values())) == len(SYSTEM_COLOURS)
