@@ -1,6 +1,6 @@
 """Table 2's modelled clock: what a stage costs the participant, and the session's limit.
 
-A participant's session (``critique.experiments.participant_task``) spends the
+A participant's session (``critique.tasks.participant_task``) spends the
 profile's ``seconds_per_watch`` per watched battle and ``seconds_per_label`` per
 label, ``UPDATE_SECONDS`` per supervised update, and ``PRACTICE_SECONDS`` per
 practice stage for a captive user (the paper: "practice session times ranged from 3

@@ -7,7 +7,7 @@ the quality of their critiques". Separately, the practice utility barely helps
 pure RL, whose self-normalised importance weights collapse onto one trajectory.
 This module turns both explanations into four studies (notebook 07):
 
-1. :func:`reaction_study`: Table 2 (``critique.experiments.participant_task``) with
+1. :func:`reaction_study`: Table 2 (``critique.tasks.participant_task``) with
    users who react to the policy (``critique.reacting``), for every reaction
    strength of ``ConjectureSettings.strengths`` and ``draws`` fresh draws of every
    participant's sessions, with the supervised system, the combined one and, at the
@@ -67,18 +67,22 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from critique.experiments import ExperimentSettings, participant_task, practice_task
 from critique.fielddoc import documented
 from critique.findings import contradicting
 from critique.importance import UTILITIES, check_utility
-from critique.objectives import step_effective_sample_size
 from critique.options import table1_options
 from critique.profiles import PARTICIPANTS, TABLE1_USERS
 from critique.robustness import check_counts, level_comparison
 from critique.runner import Task, run_tasks, stream
 from critique.stats import group_means, proportion_ci
 from critique.studies import stability_study
-from critique.teach import SELECTIONS, TeachingSession
+from critique.tasks import (  # re-exported: the public API
+    ExperimentSettings,
+    participant_task,
+    practice_task,
+    step_weights_task,
+)
+from critique.teach import SELECTIONS
 
 __all__ = [
     "ESTIMATORS_KEY",
@@ -483,23 +487,6 @@ def estimator_study(settings: ConjectureSettings, seed: int = 0, executor=None, 
         runs.groupby(keys, as_index=False)["ess"].median().rename(columns={"ess": "ess_median"}),
         on=keys)
     return {"runs": runs, "cells": cells}
-
-
-def step_weights_task(map: str, stages: int, settings: ExperimentSettings, *,
-                      rng: np.random.Generator) -> pd.DataFrame:
-    """Pure RL on ``map`` for ``stages`` stages; after each stage,
-    ``step_effective_sample_size`` of all the practice so far at the stage's ``theta``:
-    one row per stage and step (``stage``, ``episodes``, ``step``, ``running``, ``ess``,
-    ``reward_share``)."""
-    session = TeachingSession(settings.teach("rl", map), None, rng=rng)
-    frames = []
-    for _ in range(stages):
-        row = session.run_stage()  # T holds each decision's step and each step's reward
-        per_step = step_effective_sample_size(session.theta, session.trajectories)
-        frames.append(pd.DataFrame(per_step).assign(stage=row["stage"],
-                                                    episodes=row["episodes"]))
-    return pd.concat(frames, ignore_index=True)[
-        ["stage", "episodes", "step", "running", "ess", "reward_share"]]
 
 
 def step_weights_study(settings: ConjectureSettings, seed: int = 0, executor=None,

@@ -36,15 +36,23 @@ prefix experiment                task keys
 A finished task is written to ``cache_dir/<name>-<hash>.npz`` (``critique.cache``:
 a format that cannot run code when read), where the hash covers the function, its
 arguments (every array's dtype, shape and bytes), the key, the seed, the package
-version, every file of the package, the versions of Python and of the libraries in
-the provenance records (``critique.tables.versions``), and the machine that rounds
-the numbers (``critique.tables.machine``: the CPU, the one the compiled kernels are
-built for, numpy's SIMD extensions, OpenBLAS's kernels; so no result of other code,
-other libraries or another kind of machine is reused); an interrupted experiment
-run again only computes what is missing. An entry that cannot be used (unreadable,
-damaged, another task's) is reported on stderr with its path and recomputed; an
-entry that cannot be written (a full disk, a folder in its place) is reported with
-its path, once per ``run_tasks`` call, and the run goes on without it.
+version, the package's code that the task can run, the versions of Python and of the
+libraries in the provenance records (``critique.tables.versions``), and the machine
+that rounds the numbers (``critique.tables.machine``: the CPU, the one the compiled
+kernels are built for, numpy's SIMD extensions, OpenBLAS's kernels; so no result of
+other code, other libraries or another kind of machine is reused); an interrupted
+experiment run again only computes what is missing. The package's code that a task
+can run is the import closure of the modules of its function and of its arguments'
+classes (``critique.sources.import_closure``: every package module they can import,
+found statically), with every file of the package that is not Python source (the
+saved expert); for a function defined outside the package, every file of the
+package. The experiments' tasks live in ``critique.tasks``, which imports none of the
+code that summarises results, so a change to ``critique.stats``, the tables'
+assembly, the reports or the figures reuses the cached sessions. An entry that
+cannot be used (unreadable, damaged, another task's) is reported on stderr with its
+path and recomputed; an entry that cannot be written (a full disk, a folder in its
+place) is reported with its path, once per ``run_tasks`` call, and the run goes on
+without it.
 
 Local workers (``make_executor``) are started on demand, so never more than the
 tasks queued; they ignore SIGINT (the main process handles it), are ended when the
@@ -55,6 +63,7 @@ second when their parent process dies (``kill -9`` included).
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import hashlib
 import json
@@ -76,8 +85,8 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-import critique
 from critique.cache import EntryError, fingerprint, read_entry, write_entry
+from critique.sources import PACKAGE_ROOT, import_closure
 
 __all__ = ["MAX_WORKERS", "SEED_STREAMS", "Task", "make_executor", "repeated_study", "run_tasks",
            "stream", "task_rng"]
@@ -118,13 +127,14 @@ class Task:
         return "-".join([self.fn.__name__, *map(str, self.key)])
 
     def digest(self) -> str:
-        """A hash of everything that determines the result.
+        """A hash of everything that determines the result (see the module docstring).
 
         Raises:
             TypeError: if an argument is of a kind whose content cannot be hashed.
         """
         h = hashlib.sha256()
-        for part in (self.fn.__module__, self.fn.__qualname__, _code_digest(),
+        modules = tuple(sorted({self.fn.__module__, *_modules_of(self.args)}))
+        for part in (self.fn.__module__, self.fn.__qualname__, _code_digest(modules),
                      repr(self.key), repr(self.seed)):
             h.update(part.encode())
         for i, arg in enumerate(self.args):
@@ -135,16 +145,46 @@ class Task:
         return h.hexdigest()[:20]
 
 
+def _modules_of(value: Any) -> set[str]:
+    """The package modules that define the classes of ``value`` and of what it holds
+    (tuples, lists, dicts, dataclass fields), so that a task's key covers the code of
+    its arguments' methods as well as of its function. (The libraries' classes are
+    covered by their versions; a class defined outside the package, by its value
+    alone, as before.)"""
+    found: set[str] = set()
+    todo = [value]
+    while todo:
+        v = todo.pop()
+        if type(v).__module__.split(".")[0] == PACKAGE_ROOT.name:
+            found.add(type(v).__module__)
+        if isinstance(v, (tuple, list)):
+            todo += v
+        elif isinstance(v, dict):
+            todo += [*v.keys(), *v.values()]
+        elif dataclasses.is_dataclass(v) and not isinstance(v, type):
+            todo += [getattr(v, f.name) for f in dataclasses.fields(v)]
+    return found
+
+
 @functools.cache
-def _code_digest() -> str:
-    """A hash of every file of the package (source and data, such as the saved expert;
-    not ``__pycache__``), the versions (``critique``'s, Python's, the libraries'), and the
-    machine record of the provenance (CPU, numba's target, numpy's SIMD, BLAS kernels)."""
+def _code_digest(modules: tuple[str, ...], root: Path = PACKAGE_ROOT) -> str:
+    """A hash of the package files that can change the result of a task whose function
+    and arguments come from ``modules``: the import closure of those that are package
+    modules (``critique.sources.import_closure``), every file of the package when one
+    is not (a function defined elsewhere, say in a notebook, may call anything), and
+    every file that is not Python source (data, such as the saved expert); then the
+    versions (``critique``'s, Python's, the libraries') and the machine record of the
+    provenance (CPU, numba's target, numpy's SIMD, BLAS kernels)."""
     from critique.tables import machine, versions
 
-    h, root = hashlib.sha256(), Path(critique.__file__).parent
-    for path in sorted(p for p in root.rglob("*") if p.is_file()
-                       and "__pycache__" not in p.relative_to(root).parts):
+    files = {p for p in root.rglob("*") if p.is_file()
+             and "__pycache__" not in p.relative_to(root).parts}
+    inside = [m for m in modules if m.split(".")[0] == root.name]
+    if len(inside) == len(modules):  # else: every file, as for code outside the package
+        reach = {f for m in inside for f in import_closure(m, root)}
+        files = {p for p in files if p.suffix != ".py" or p in reach}
+    h = hashlib.sha256()
+    for path in sorted(files):
         h.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes())
     h.update(json.dumps(versions(), sort_keys=True).encode())
     h.update(f"{platform.machine()} {json.dumps(machine(), sort_keys=True)}".encode())

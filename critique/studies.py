@@ -23,12 +23,11 @@ from critique.battle import evaluate_policies, reference_scores
 from critique.critics import SimulatedUser
 from critique.data import CritiqueSet
 from critique.findings import contradicting
-from critique.importance import check_utility
-from critique.objectives import effective_sample_size
 from critique.optimize import CRITIQUE_LOSSES, fit_critiques
 from critique.policy import probs
 from critique.runner import Task, run_tasks, stream, task_rng
 from critique.stats import summarize
+from critique.tasks import stability_task  # re-exported: the public API
 from critique.teach import TeachingSession, TeachSettings
 from critique.usermodel import PAPER_USER_MODEL, UserModel
 
@@ -187,39 +186,6 @@ def loss_task(user: SimulatedUser, map: str, stages: int, n_test: int, *,
     matched = UserModel(user.eps_plus_true, user.eps_minus_true, 0.5)
     frame = loss_comparison(critiques, map, n_test, int(rng.integers(2**63)), matched=matched)
     return frame.assign(labels=critiques.n_labels)
-
-
-def stability_task(user: SimulatedUser, stages: int, settings: TeachSettings,
-                   utilities: tuple[str, ...] = (), *, rng: np.random.Generator
-                   ) -> dict[str, pd.DataFrame]:
-    """One combined-system session of ``user``, ``stages`` loops of Algorithm 1.
-
-    Args:
-        user: the critic.
-        stages: loops of Algorithm 1.
-        settings: the session's settings.
-        utilities: estimators (``critique.importance.UTILITIES``) whose effective sample
-            size of the practice trajectories under each stage's policy is added to the
-            history as ``ess[<utility>]`` (none by default).
-        rng: the session's random generator.
-
-    Returns:
-        ``{"history": TeachingSession.frame() (plus the ESS columns) without its
-        ``wall_time_s`` (a clock: the study's tables are the same on every run),
-        "candidates": TeachingSession.candidates_frame()}``.
-    """
-    for u in utilities:
-        check_utility(u, "utilities")
-    session = TeachingSession(settings, user, rng=rng)
-    ess: dict[str, list[float]] = {u: [] for u in utilities}
-    for _ in range(stages):
-        session.run_stage()
-        for u in utilities:
-            ess[u].append(effective_sample_size(session.theta, session.trajectories, utility=u))
-    history = session.frame().drop(columns="wall_time_s")
-    for u in utilities:
-        history[f"ess[{u}]"] = ess[u]
-    return {"history": history, "candidates": session.candidates_frame()}
 
 
 def stability_study(users: Mapping[str, SimulatedUser], stages: int, settings: TeachSettings,

@@ -76,17 +76,18 @@ def _small_collection():
 
 def test_practice_starts_from_the_pure_supervised_fit_and_counts_its_battles(monkeypatch):
     import critique.experiments as experiments
+    import critique.tasks as tasks
     from critique import fit
     from critique.teach import TeachingSession, TeachSettings
 
     played = {"test": 0}
-    evaluate = experiments.evaluate_policies
+    evaluate = tasks.evaluate_policies
 
     def counting(thetas, map, n, seed):
         played["test"] += len(np.atleast_2d(thetas)) * n
         return evaluate(thetas, map, n, seed)
 
-    monkeypatch.setattr(experiments, "evaluate_policies", counting)
+    monkeypatch.setattr(tasks, "evaluate_policies", counting)
     C = _small_collection()
     settings = ExperimentSettings(runs=1, stages=2, practice_episodes=2, lambdas=(0.0, 0.5, 1.0),
                                   n_eval=2, n_test=3, fit_max_iter=5)
@@ -172,7 +173,6 @@ class _Stub:
     records when each stage happened."""
 
     def __init__(self, monkeypatch, labels):
-        import critique.experiments as experiments
         from critique.teach import TeachingSession
 
         self.calls: list[str] = []
@@ -199,7 +199,7 @@ class _Stub:
         monkeypatch.setattr(TeachingSession, "critique_stage", critique_stage)
         monkeypatch.setattr(TeachingSession, "practice_stage", practice_stage)
         monkeypatch.setattr(TeachingSession, "select", select)
-        monkeypatch.setattr(experiments, "evaluate_policies", lambda *a: np.zeros(1))
+        monkeypatch.setattr("critique.tasks.evaluate_policies", lambda *a: np.zeros(1))
 
 
 @pytest.mark.parametrize(("system", "labels", "expect"), [

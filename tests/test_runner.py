@@ -23,7 +23,6 @@ import numpy as np
 import pandas as pd
 import pytest
 
-import critique
 from critique import CritiqueSet, runner
 from critique.runner import Task, make_executor, run_tasks
 
@@ -89,25 +88,20 @@ def test_the_cache_key_covers_library_versions(monkeypatch):
         runner._code_digest.cache_clear()
 
 
-def test_the_cache_key_covers_every_file_of_the_package_but_its_bytecode(tmp_path,
-                                                                         monkeypatch):
+def test_the_cache_key_covers_every_file_of_the_package_but_its_bytecode(tmp_path):
+    """For a task function from outside the package (this test's) every file counts
+    (``tests/test_sources.py``: for the package's own tasks, their import closure)."""
     package = tmp_path / "critique"
     (package / "__pycache__").mkdir(parents=True)
     for name, text in (("__init__.py", ""), ("a.py", "x = 1"), ("expert_theta.json", "[0]"),
                        ("__pycache__/a.cpython-311.pyc", "old")):
         (package / name).write_text(text)
-    monkeypatch.setattr(critique, "__file__", str(package / "__init__.py"))
-    task = Task(_slow_or_failing, (1,), (1,), 0)
     digests = []
-    try:
-        for name, text in ((None, None), ("__pycache__/a.cpython-311.pyc", "new"),
-                           ("expert_theta.json", "[1]"), ("a.py", "x = 2")):
-            if name:
-                (package / name).write_text(text)
-            runner._code_digest.cache_clear()
-            digests.append(task.digest())
-    finally:
-        runner._code_digest.cache_clear()
+    for name, text in ((None, None), ("__pycache__/a.cpython-311.pyc", "new"),
+                       ("expert_theta.json", "[1]"), ("a.py", "x = 2")):
+        if name:
+            (package / name).write_text(text)
+        digests.append(runner._code_digest.__wrapped__((_slow_or_failing.__module__,), package))
     assert digests[0] == digests[1]  # bytecode is not the package
     assert len(set(digests[1:])) == 3  # a data file and a source file are
 
