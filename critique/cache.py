@@ -29,7 +29,8 @@ must match (a flipped bit is caught, beyond the archive's own CRC-32).
 
 ``fingerprint`` feeds a hash with everything that can change a task's result:
 an array's dtype, shape and every byte (``repr`` would truncate it), at any depth
-inside tuples, lists, dicts and dataclasses.
+inside tuples, lists, dicts and dataclasses; the bytes of a file that a string or
+path names (a map given as a JSON file); the object a bound method belongs to.
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ import hashlib
 import importlib
 import json
 import os
+import types
 from pathlib import Path, PurePath
 from typing import Any
 
@@ -66,6 +68,8 @@ def _put(h: Any, tag: str, payload: bytes = b"") -> None:
 def _feed(h: Any, value: Any) -> None:
     if value is None or isinstance(value, (bool, int, float, complex, str, bytes)):
         _put(h, type(value).__name__, repr(value).encode())
+        if isinstance(value, str):
+            _feed_file(h, value)
     elif isinstance(value, (np.ndarray, np.generic)):
         arr = np.asarray(value)
         if arr.dtype.hasobject:
@@ -92,6 +96,11 @@ def _feed(h: Any, value: Any) -> None:
              .encode())
     elif isinstance(value, PurePath):
         _put(h, "path", str(value).encode())
+        _feed_file(h, value)
+    elif isinstance(value, types.MethodType):  # a bound method: its object's content too
+        _put(h, "method", f"{value.__func__.__module__}.{value.__func__.__qualname__}"
+             .encode())
+        _feed(h, value.__self__)
     elif callable(value) and "<" not in getattr(value, "__qualname__", "<"):
         _put(h, "callable", f"{value.__module__}.{value.__qualname__}".encode())
     else:
@@ -100,9 +109,22 @@ def _feed(h: Any, value: Any) -> None:
                         "or dataclasses of those)")
 
 
+def _feed_file(h: Any, name: str | PurePath) -> None:
+    """The bytes of the file that ``name`` names, if it names one (a map given as a JSON
+    file: an edit of the file is a new key)."""
+    if isinstance(name, str) and (len(name) > 4096 or "\0" in name):
+        return
+    try:
+        if os.path.isfile(name):
+            _put(h, "file", Path(name).read_bytes())
+    except OSError:
+        pass
+
+
 def fingerprint(value: Any) -> bytes:
     """A SHA-256 of ``value``'s content: types, numbers, strings, and every array's
-    dtype, shape and bytes, at any depth.
+    dtype, shape and bytes, at any depth; a string or path that names an existing file
+    adds the file's bytes, a bound method the content of its object.
 
     Raises:
         TypeError: for an object of another kind (its ``repr`` could hide content).

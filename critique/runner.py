@@ -42,13 +42,16 @@ that rounds the numbers (``critique.tables.machine``: the CPU, the one the compi
 kernels are built for, numpy's SIMD extensions, OpenBLAS's kernels; so no result of
 other code, other libraries or another kind of machine is reused); an interrupted
 experiment run again only computes what is missing. The package's code that a task
-can run is the import closure of the modules of its function and of its arguments'
-classes (``critique.sources.import_closure``: every package module they can import,
-found statically), with every file of the package that is not Python source (the
-saved expert); for a function defined outside the package, every file of the
-package. The experiments' tasks live in ``critique.tasks``, which imports none of the
-code that summarises results, so a change to ``critique.stats``, the tables'
-assembly, the reports or the figures reuses the cached sessions. An entry that
+can run is the import closure (``critique.sources.import_closure``: every package
+module they can import, found statically) of the modules of its function, of its
+arguments' classes, functions and bound methods, and of this module (which runs
+every task and, through ``critique.cache``, stores its result), with every file of
+the package that is not Python source (the saved expert); when the function or an
+argument comes from code that is neither the package's nor an installed library's
+(a notebook, a local script), every file of the package. The experiments' tasks
+live in ``critique.tasks``, which imports none of the code that summarises results,
+so a change to ``critique.stats``, the tables' assembly, the reports or the figures
+reuses the cached sessions. The hashes of the code are computed once per process. An entry that
 cannot be used (unreadable, damaged, another task's) is reported on stderr with its
 path and recomputed; an entry that cannot be written (a full disk, a folder in its
 place) is reported with its path, once per ``run_tasks`` call, and the run goes on
@@ -72,8 +75,10 @@ import os
 import platform
 import signal
 import sys
+import sysconfig
 import threading
 import time
+import types
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_completed
 from contextlib import contextmanager
@@ -133,7 +138,7 @@ class Task:
             TypeError: if an argument is of a kind whose content cannot be hashed.
         """
         h = hashlib.sha256()
-        modules = tuple(sorted({self.fn.__module__, *_modules_of(self.args)}))
+        modules = _key_modules({self.fn.__module__, *_modules_of(self.args)})
         for part in (self.fn.__module__, self.fn.__qualname__, _code_digest(modules),
                      repr(self.key), repr(self.seed)):
             h.update(part.encode())
@@ -146,18 +151,19 @@ class Task:
 
 
 def _modules_of(value: Any) -> set[str]:
-    """The package modules that define the classes of ``value`` and of what it holds
-    (tuples, lists, dicts, dataclass fields), so that a task's key covers the code of
-    its arguments' methods as well as of its function. (The libraries' classes are
-    covered by their versions; a class defined outside the package, by its value
-    alone, as before.)"""
+    """The modules of the code that ``value`` brings into a task: the classes of it and
+    of what it holds (tuples, lists, dicts, dataclass fields), the functions and
+    classes among them, and the objects that bound methods belong to."""
     found: set[str] = set()
     todo = [value]
     while todo:
         v = todo.pop()
-        if type(v).__module__.split(".")[0] == PACKAGE_ROOT.name:
-            found.add(type(v).__module__)
-        if isinstance(v, (tuple, list)):
+        found.add(type(v).__module__)
+        if isinstance(v, (type, types.FunctionType, types.BuiltinFunctionType)):
+            found.add(getattr(v, "__module__", None) or "builtins")
+        elif isinstance(v, types.MethodType):
+            todo += [v.__func__, v.__self__]
+        elif isinstance(v, (tuple, list)):
             todo += v
         elif isinstance(v, dict):
             todo += [*v.keys(), *v.values()]
@@ -166,15 +172,42 @@ def _modules_of(value: Any) -> set[str]:
     return found
 
 
+_LIBRARY_PATHS = tuple(Path(p).resolve() for p in {
+    sysconfig.get_paths()[k] for k in ("stdlib", "platstdlib", "purelib", "platlib")})
+
+
+def _is_library(module: str) -> bool:
+    """Whether ``module`` is Python's or an installed library's (covered by the versions
+    in the key), not code of the user's (a notebook's ``__main__``, a local script)."""
+    if module == "__main__":
+        return False
+    file = getattr(sys.modules.get(module), "__file__", None)
+    if file is None:  # built into the interpreter
+        return module in sys.builtin_module_names or module == "builtins"
+    path = Path(file).resolve()
+    return any(path.is_relative_to(p) for p in _LIBRARY_PATHS)
+
+
+def _key_modules(modules: set[str]) -> tuple[str, ...]:
+    """The modules ``_code_digest`` covers for a task that runs code from ``modules``:
+    the package's own, and ``critique.runner`` (which runs and stores every task), or
+    ``__main__`` (standing for every file of the package) when one is neither the
+    package's nor a library's."""
+    package = {m for m in modules if m.split(".")[0] == PACKAGE_ROOT.name}
+    outside = {m for m in modules - package if not _is_library(m)}
+    return tuple(sorted(package | {"critique.runner"} | ({"__main__"} if outside else set())))
+
+
 @functools.cache
 def _code_digest(modules: tuple[str, ...], root: Path = PACKAGE_ROOT) -> str:
-    """A hash of the package files that can change the result of a task whose function
-    and arguments come from ``modules``: the import closure of those that are package
-    modules (``critique.sources.import_closure``), every file of the package when one
-    is not (a function defined elsewhere, say in a notebook, may call anything), and
-    every file that is not Python source (data, such as the saved expert); then the
-    versions (``critique``'s, Python's, the libraries') and the machine record of the
-    provenance (CPU, numba's target, numpy's SIMD, BLAS kernels)."""
+    """A hash of the package files that can change the result of a task that runs code
+    of ``modules`` (as ``_key_modules`` gives them): their import closure
+    (``critique.sources.import_closure``) when all are package modules, every file of
+    the package when one is not (code from elsewhere, say a notebook, may call
+    anything), and every file that is not Python source (data, such as the saved
+    expert); then the versions (``critique``'s, Python's, the libraries') and the
+    machine record of the provenance (CPU, numba's target, numpy's SIMD, BLAS kernels).
+    Computed once per process: a package edited while a kernel runs needs a restart."""
     from critique.tables import machine, versions
 
     files = {p for p in root.rglob("*") if p.is_file()

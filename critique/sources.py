@@ -10,8 +10,9 @@ lazy-name table of ``critique/__init__.py``), or one with an attribute after a c
 its packages' ``__init__`` first, so those count as well.
 
 What it cannot see: a module name assembled at run time (no such import exists in
-the package; ``tests/test_sources.py`` runs every task and checks that each package
-module it loaded is in the closure), and code outside the package (the libraries'
+the package; ``tests/test_sources.py`` runs every task function of ``critique.tasks``
+through ``critique.runner.run_tasks`` and checks that each package module it loaded
+is in the closure that keys it), and code outside the package (the libraries'
 versions go into the cache key separately, ``critique.runner``).
 """
 
