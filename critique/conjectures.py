@@ -92,6 +92,7 @@ __all__ = [
     "SYSTEMS",
     "ConjectureSettings",
     "estimator_study",
+    "level_agreement",
     "ordered_systems",
     "pooled_captive",
     "reaction_study",
@@ -377,6 +378,65 @@ def pooled_captive(reactions: pd.DataFrame, robustness: pd.DataFrame, level: flo
         rows.append(row)
     out["studies"] = pd.DataFrame(rows).assign(level=level)
     return out
+
+
+def level_agreement(sessions: pd.DataFrame, level: float, baseline: str = "combined",
+                    by: tuple[str, ...] = ("strength",)) -> pd.DataFrame:
+    """How often one participant's two sessions of one draw agree at ``level``.
+
+    A difference between two systems at a level comes only from the sessions where one
+    reaches it and the other does not; this counts them, for every system against
+    ``baseline``, pairing each participant's session of that system with its session
+    of the baseline in the same draw (and ``by`` group). The supervised system teaches
+    on the participant's map and the combined ones on the other, so a pair with the
+    supervised system spans both maps.
+
+    Args:
+        sessions: ``reaction_study(...)["sessions"]`` (``user``, ``draw``, ``system``,
+            ``best_value`` and the ``by`` columns).
+        level: the performance level.
+        baseline: the system the others are paired with.
+        by: the columns that split the study.
+
+    Returns:
+        Per ``by`` group and system other than ``baseline`` (sorted as ``SYSTEMS``): the
+        paired ``sessions``, those where ``both`` reach the level, ``neither`` does,
+        only the system (``only_system``) or only the baseline (``only_baseline``),
+        and ``agree_share``, the share of pairs where both or neither do.
+
+    Raises:
+        ValueError: if a column is missing, ``baseline`` has no session, or a
+            participant has two sessions of one system in one draw and group.
+    """
+    keys = [*by, "draw", "user"]
+    missing = [c for c in [*keys, "system", "best_value"] if c not in sessions.columns]
+    if missing:
+        raise ValueError(f"level_agreement: no column(s) {missing} in the sessions")
+    if not (sessions["system"] == baseline).any():
+        raise ValueError(f"level_agreement: no session of the baseline {baseline!r}")
+    if sessions.duplicated([*keys, "system"]).any():
+        raise ValueError(f"level_agreement: a participant has two sessions of one system in "
+                         f"one draw of {list(by)}")
+    wide = sessions.assign(reached=sessions["best_value"] >= level).pivot(
+        index=keys, columns="system", values="reached")
+    rows = []
+    for system in ordered_systems(wide.columns, "level_agreement"):
+        if system == baseline:
+            continue
+        pairs = wide[[baseline, system]].dropna().astype(bool)
+        groups = pairs.groupby(level=list(by) if len(by) > 1 else by[0], sort=True) \
+            if by else [((), pairs)]
+        for group, g in groups:
+            group = group if isinstance(group, tuple) else (group,)
+            a, b = g[system], g[baseline]
+            both, neither = int((a & b).sum()), int((~a & ~b).sum())
+            rows.append({**dict(zip(by, group, strict=True)), "system": system,
+                         "sessions": len(g), "both": both, "neither": neither,
+                         "only_system": int((a & ~b).sum()),
+                         "only_baseline": int((~a & b).sum()),
+                         "agree_share": (both + neither) / len(g)})
+    return pd.DataFrame(rows).sort_values([*by], kind="stable", ignore_index=True) \
+        if by else pd.DataFrame(rows)
 
 
 def _effect(sessions: pd.DataFrame, log: pd.DataFrame, apart: tuple[str, ...]

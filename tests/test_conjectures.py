@@ -285,6 +285,37 @@ def test_the_study_systems_come_in_one_order_and_an_unknown_one_is_named():
         conjectures.ordered_systems(["combined", "greedy"], "levels.csv, system")
 
 
+def test_level_agreement_counts_each_participants_paired_sessions():
+    # two strengths, two draws, two participants; best values chosen so each count is known
+    rows = []
+    values = {  # (strength, draw, user): (supervised, combined, combined pdis)
+        (0.0, 0, "P01"): (60, 70, 40), (0.0, 0, "P02"): (10, 20, 80),
+        (0.0, 1, "P01"): (60, 55, 51), (0.0, 1, "P02"): (90, 10, 10),
+        (1.0, 0, "P01"): (40, 30, 20), (1.0, 0, "P02"): (50, 49, 50),
+    }
+    for (strength, draw, user), vals in values.items():
+        for system, v in zip(("supervised", "combined", "combined, pdis"), vals, strict=True):
+            rows.append({"strength": strength, "draw": draw, "user": user, "system": system,
+                         "best_value": float(v)})
+    got = conjectures.level_agreement(pd.DataFrame(rows), 50)
+    assert got[["strength", "system"]].values.tolist() == [
+        [0.0, "supervised"], [0.0, "combined, pdis"], [1.0, "supervised"], [1.0, "combined, pdis"]]
+    counts = got[["sessions", "both", "neither", "only_system", "only_baseline"]].values.tolist()
+    assert counts == [[4, 2, 1, 1, 0], [4, 1, 1, 1, 1], [2, 0, 1, 1, 0], [2, 0, 1, 1, 0]]
+    assert got["agree_share"].tolist() == [0.75, 0.5, 0.5, 0.5]
+    first = pd.DataFrame(rows).query("strength == 0").drop(columns="strength")
+    whole = conjectures.level_agreement(first, 50, baseline="supervised", by=())
+    assert whole["system"].tolist() == ["combined", "combined, pdis"]
+    assert whole[["sessions", "both", "neither", "only_system", "only_baseline"]
+                 ].values.tolist() == [[4, 2, 1, 0, 1], [4, 1, 0, 1, 2]]
+    with pytest.raises(ValueError, match="no session of the baseline 'combined, stable'"):
+        conjectures.level_agreement(pd.DataFrame(rows), 50, baseline="combined, stable")
+    with pytest.raises(ValueError, match=r"no column\(s\) \['strength'\]"):
+        conjectures.level_agreement(pd.DataFrame(rows).drop(columns="strength"), 50)
+    with pytest.raises(ValueError, match=r"two sessions of one system in one draw of \[\]"):
+        conjectures.level_agreement(pd.DataFrame(rows), 50, by=())  # strengths together
+
+
 def test_every_system_and_option_has_one_colour():
     assert tuple(SYSTEM_COLOURS) == conjectures.SYSTEMS  # the figures' order
     assert len(set(SYSTEM_COLOURS.values())) == len(SYSTEM_COLOURS)
