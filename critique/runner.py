@@ -51,11 +51,12 @@ argument comes from code that is neither the package's nor an installed library'
 (a notebook, a local script), every file of the package. The experiments' tasks
 live in ``critique.tasks``, which imports none of the code that summarises results,
 so a change to ``critique.stats``, the tables' assembly, the reports or the figures
-reuses the cached sessions. The hashes of the code are computed once per process. An entry that
-cannot be used (unreadable, damaged, another task's) is reported on stderr with its
-path and recomputed; an entry that cannot be written (a full disk, a folder in its
-place) is reported with its path, once per ``run_tasks`` call, and the run goes on
-without it.
+reuses the cached sessions. The hashes of the code are computed once per process.
+
+An entry that cannot be used (unreadable, damaged, another task's) is reported on
+stderr with its path and recomputed; an entry that cannot be written (a full disk, a
+folder in its place) is reported with its path, once per ``run_tasks`` call, and the
+run goes on without it.
 
 Local workers (``make_executor``) are started on demand, so never more than the
 tasks queued; they ignore SIGINT (the main process handles it), are ended when the

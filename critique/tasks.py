@@ -19,7 +19,7 @@ summarises results (``critique.stats``, the tables' assembly, the reports and
 figures): a task's cache key covers the package modules its function's module can
 import (``critique.runner``), so a change to how results are summarised or shown
 reuses the cached sessions, and a change to anything a session runs does not.
-``ExperimentSettings`` lives here because every task takes it; ``critique.experiments``
+``ExperimentSettings`` lives here because the tasks take it; ``critique.experiments``
 re-exports it and the tasks.
 """
 
