@@ -256,11 +256,15 @@ def reaction_study(settings: ConjectureSettings, seed: int = 0, executor=None, c
         executor, cache_dir, progress: as in :func:`critique.runner.run_tasks`.
 
     Returns:
-        ``{"levels", "comparison", "per_draw", "sessions", "reactions", "effect"}``: the
-        three frames of ``critique.robustness.level_comparison`` split by ``strength``
-        (every system against the supervised one; the stable selection's rows and each
-        utility's from a comparison of that system with the supervised and combined
-        ones alone, added in order of strength, draw, map and system); every session's
+        ``{"levels", "comparison", "per_draw", "versus_combined", "agreement",
+        "sessions", "reactions", "effect"}``: the three frames of
+        ``critique.robustness.level_comparison`` split by ``strength`` (every system
+        against the supervised one; the stable selection's rows and each utility's
+        from a comparison of that system with the supervised and combined ones alone,
+        added in order of strength, draw, map and system); the ``comparison`` of each
+        utility's system with the paper's combined one (each from a comparison of the
+        two alone; no rows without ``reaction_utilities``); :func:`level_agreement` of
+        every system with the paper's combined one at the level; every session's
         row
         (``participant_task``'s with ``strength``, ``draw`` and ``system`` naming one
         of ``SYSTEMS``); every critique stage's reaction (``ReactingUser.log``, with
@@ -314,9 +318,15 @@ def reaction_study(settings: ConjectureSettings, seed: int = 0, executor=None, c
         out[name] = out[name].sort_values(
             [c for c in ("strength", "draw", "map", "system") if c in out[name]],
             kind="stable", ignore_index=True)
+    versus = [level_comparison(sessions, s.level, seed, by=("strength",), baseline="combined",
+                               systems=("combined", system))["comparison"]
+              for system in utility_systems]  # each utility apart, as above
     log = pd.DataFrame(reactions)
-    return {**out, "sessions": sessions, "reactions": log,
-            "effect": _effect(sessions, log, utility_systems)}
+    return {**out, "versus_combined": pd.concat(versus, ignore_index=True).sort_values(
+                ["strength", "map", "system"], kind="stable", ignore_index=True)
+            if versus else pd.DataFrame(columns=out["comparison"].columns),
+            "agreement": level_agreement(sessions, s.level), "sessions": sessions,
+            "reactions": log, "effect": _effect(sessions, log, utility_systems)}
 
 
 def pooled_captive(reactions: pd.DataFrame, robustness: pd.DataFrame, level: float,

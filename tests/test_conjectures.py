@@ -122,6 +122,26 @@ def test_reaction_study_pairs_every_strength_and_system_on_one_key(monkeypatch):
     assert set(comp[comp["strength"] == 0.0]["system"]) == {"combined", "combined, pdis"}
     assert set(comp[comp["strength"] == 1.0]["system"]) == {"combined", "combined, stable",
                                                             "combined, pdis"}
+    # the utility's system minus the paper's combined one, paired by draw
+    versus = out["versus_combined"]
+    assert set(versus["system"]) == {"combined, pdis"} and len(versus) == 2 * 3
+    for r in versus[versus["map"] == "both maps"].itertuples():
+        diff = (frac.loc[r.strength, r.system] - frac.loc[r.strength, "combined"]).mean()
+        assert r.minus_baseline == pytest.approx(diff)
+    # every other system's sessions paired with the combined one's, participant by draw
+    agree = out["agreement"].set_index(["strength", "system"])
+    assert sorted(agree.index) == sorted([(0.0, "supervised"), (0.0, "combined, pdis"),
+                                          (1.0, "supervised"), (1.0, "combined, stable"),
+                                          (1.0, "combined, pdis")])
+    wide = sessions.pivot_table(index=["strength", "draw", "user"], columns="system",
+                                values="best_value") >= s.level
+    for (strength, system), r in agree.iterrows():
+        w = wide.loc[strength]
+        assert r["sessions"] == 2 * n
+        assert r["both"] == (w[system] & w["combined"]).sum()
+        assert r["only_system"] == (w[system] & ~w["combined"]).sum()
+        assert r["only_baseline"] == (~w[system] & w["combined"]).sum()
+        assert r["both"] + r["neither"] + r["only_system"] + r["only_baseline"] == 2 * n
     # what the reactions did: means over the sessions, errors over all the labels given
     effect = out["effect"].set_index(["strength", "system"])
     assert len(effect) == 7
@@ -168,9 +188,13 @@ def test_adding_a_utility_to_the_reaction_study_moves_no_other_row(monkeypatch):
     s = both["sessions"].set_index(["strength", "draw", "user", "system"])["best_value"]
     combined = s.xs("combined", level="system")
     assert np.allclose(s.xs("combined, pdis", level="system") - combined, 25.0)
-    for name in ("levels", "comparison", "per_draw", "effect"):
+    for name in ("levels", "comparison", "per_draw", "effect", "versus_combined",
+                 "agreement"):
         frame = both[name]
         for u, run in runs.items():  # each system's rows as in the runs without the others
+            if name == "versus_combined" and not u:  # no utility: no rows, the columns
+                assert run[name].empty and list(run[name].columns) == list(frame.columns)
+                continue
             keep = frame["system"].isin([*SYSTEMS[:3], *(f"combined, {x}" for x in u)])
             mine = frame[keep].reset_index(drop=True)
             if name == "effect":  # one row per strength and system, in the sessions' order
