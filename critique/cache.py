@@ -101,6 +101,11 @@ def _feed(h: Any, value: Any) -> None:
         _put(h, "method", f"{value.__func__.__module__}.{value.__func__.__qualname__}"
              .encode())
         _feed(h, value.__self__)
+    elif isinstance(value, types.BuiltinMethodType) and not isinstance(
+            value.__self__, (types.ModuleType, type(None))):  # a builtin bound to an object
+        _put(h, "builtin method", f"{type(value.__self__).__qualname__}.{value.__name__}"
+             .encode())
+        _feed(h, value.__self__)
     elif callable(value) and "<" not in getattr(value, "__qualname__", "<"):
         _put(h, "callable", f"{value.__module__}.{value.__qualname__}".encode())
     else:

@@ -19,8 +19,10 @@ summarises results (``critique.stats``, the tables' assembly, the reports and
 figures): a task's cache key covers the package modules its function's module can
 import (``critique.runner``), so a change to how results are summarised or shown
 reuses the cached sessions, and a change to anything a session runs does not.
-``ExperimentSettings`` lives here because the tasks take it; ``critique.experiments``
-re-exports it and the tasks.
+``ExperimentSettings`` lives here because the tasks take it. The modules that run the
+tasks re-export them: ``critique.experiments`` the settings and the first three,
+``critique.studies`` :func:`stability_task`, ``critique.conjectures`` the settings,
+:func:`participant_task`, :func:`practice_task` and :func:`step_weights_task`.
 """
 
 from __future__ import annotations

@@ -167,6 +167,8 @@ def test_code_from_outside_the_package_is_keyed_on_every_file():
 
 
 def test_bound_methods_and_named_files_are_keyed_by_their_content(tmp_path):
+    import numpy as np
+
     from critique.cache import fingerprint
     from critique.critics import SimulatedUser
 
@@ -177,5 +179,7 @@ def test_bound_methods_and_named_files_are_keyed_by_their_content(tmp_path):
     path.write_text('{"name": "m"}')
     first = [fingerprint(str(path)), fingerprint(path)]
     path.write_text('{"name": "n"}')
-    assert [fingerprint(str(path)), fingerprint(path)] != first
-    assert fingerprint("map1") == fingerprint("map1")
+    assert fingerprint(str(path)) != first[0] and fingerprint(path) != first[1]
+    assert fingerprint([1].append) != fingerprint([2].append)  # a builtin bound method
+    with pytest.raises(TypeError, match="Generator object cannot be fingerprinted"):
+        fingerprint(np.random.default_rng(0).random)  # its object has no content to hash
