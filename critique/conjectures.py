@@ -412,11 +412,14 @@ def level_agreement(sessions: pd.DataFrame, level: float, baseline: str = "combi
         Per ``by`` group and system other than ``baseline`` (sorted as ``SYSTEMS``): the
         paired ``sessions``, those where ``both`` reach the level, ``neither`` does,
         only the system (``only_system``) or only the baseline (``only_baseline``),
-        and ``agree_share``, the share of pairs where both or neither do.
+        and ``agree_share``, the share of pairs where both or neither do. A session
+        without a partner (the stable selection's strengths are a subset) is left
+        out; with no pair at all the frame has these columns and no rows.
 
     Raises:
-        ValueError: if a column is missing, ``baseline`` has no session, or a
-            participant has two sessions of one system in one draw and group.
+        ValueError: if a column is missing, ``baseline`` has no session, a system is
+            not one of ``SYSTEMS``, or a participant has two sessions of one system in
+            one draw and group.
     """
     keys = [*by, "draw", "user"]
     missing = [c for c in [*keys, "system", "best_value"] if c not in sessions.columns]
@@ -445,8 +448,9 @@ def level_agreement(sessions: pd.DataFrame, level: float, baseline: str = "combi
                          "only_system": int((a & ~b).sum()),
                          "only_baseline": int((~a & b).sum()),
                          "agree_share": (both + neither) / len(g)})
-    return pd.DataFrame(rows).sort_values([*by], kind="stable", ignore_index=True) \
-        if by else pd.DataFrame(rows)
+    out = pd.DataFrame(rows, columns=[*by, "system", "sessions", "both", "neither",
+                                      "only_system", "only_baseline", "agree_share"])
+    return out.sort_values([*by], kind="stable", ignore_index=True) if by else out
 
 
 def _effect(sessions: pd.DataFrame, log: pd.DataFrame, apart: tuple[str, ...]

@@ -188,6 +188,16 @@ def test_adding_a_utility_to_the_reaction_study_moves_no_other_row(monkeypatch):
     s = both["sessions"].set_index(["strength", "draw", "user", "system"])["best_value"]
     combined = s.xs("combined", level="system")
     assert np.allclose(s.xs("combined, pdis", level="system") - combined, 25.0)
+    reached = s.unstack("system") >= base.level  # agreement with the combined system
+    agree = both["agreement"].set_index(["strength", "system"])
+    ups = agree.xs("combined, pdis", level="system")  # 25 above the combined sessions
+    downs = agree.xs("combined, pois", level="system")  # 25 below
+    assert (ups["only_system"] > 0).all() and (ups["only_baseline"] == 0).all()
+    assert (downs["only_baseline"] > 0).all() and (downs["only_system"] == 0).all()
+    for (strength, system), r in agree.iterrows():
+        w = reached.loc[strength][[system, "combined"]].dropna()
+        assert (r["sessions"], r["only_system"], r["only_baseline"]) == (
+            len(w), (w[system] & ~w["combined"]).sum(), (~w[system] & w["combined"]).sum())
     for name in ("levels", "comparison", "per_draw", "effect", "versus_combined",
                  "agreement"):
         frame = both[name]
@@ -338,6 +348,8 @@ def test_level_agreement_counts_each_participants_paired_sessions():
         conjectures.level_agreement(pd.DataFrame(rows).drop(columns="strength"), 50)
     with pytest.raises(ValueError, match=r"two sessions of one system in one draw of \[\]"):
         conjectures.level_agreement(pd.DataFrame(rows), 50, by=())  # strengths together
+    alone = conjectures.level_agreement(pd.DataFrame(rows).query("system == 'combined'"), 50)
+    assert alone.empty and list(alone.columns) == list(got.columns)  # no pair: no rows
 
 
 def test_every_system_and_option_has_one_colour():
