@@ -36,7 +36,8 @@ def test_closure_follows_every_kind_of_import(tmp_path):
                 from critique.sub import b  # lazy, inside a function
                 return b
             """,
-        "sub/__init__.py": "",
+        "sub/__init__.py": "from .g import z  # relative, inside a package's __init__\n",
+        "sub/g.py": "z = 0\n",
         "sub/b.py": """
             from .c import x  # relative
             from .. import e as _  # relative, two levels up
@@ -51,7 +52,7 @@ def test_closure_follows_every_kind_of_import(tmp_path):
     })
     got = {p.relative_to(root).as_posix() for p in import_closure.__wrapped__("critique.a", root)}
     assert got == {"__init__.py", "a.py", "h.py", "sub/__init__.py", "sub/b.py", "sub/c.py",
-                   "sub/d.py", "e.py", "f.py"}
+                   "sub/d.py", "sub/g.py", "e.py", "f.py"}
     assert module_file("critique.sub", root) == root / "sub" / "__init__.py"
     assert module_file("critique.nothing", root) is None
     assert module_file("numpy", root) is None
