@@ -149,7 +149,11 @@ def group_means(frame: pd.DataFrame, by: list[str], value: str = "value", seed: 
     """Mean, bootstrap 95% CI and count of ``frame[value]`` per group of ``by``.
 
     Groups are visited in sorted order and group ``i`` draws its resamples from
-    ``default_rng([seed, 7, i])``, so the result does not depend on row order.
+    ``default_rng([seed, 7, i])``, so the result does not depend on the order of the
+    groups' rows among each other. It does depend on the order of the rows within a
+    group: the bootstrap resamples positions, so the same values in another order give
+    another draw of the interval (not of the mean). Every caller here builds its frame
+    in a fixed order, so each table is reproducible.
 
     Returns:
         One row per group: the ``by`` columns, ``mean``, ``ci_low``, ``ci_high``, ``n``

@@ -234,11 +234,13 @@ def test_at_strength_0_a_reacting_participant_is_the_captive_one():
 
 def test_the_stable_selection_never_takes_a_policy_beyond_its_tolerance():
     s = ConjectureSettings(stability_runs=1, stability_stages=3, experiment=TINY)
-    out = stability_share(s, seed=1, progress=False)
+    out = stability_share(s, seed=5, progress=False)
     h = out["history"].dropna(subset=["critique_loss_before"])
     stable, best = h[h["selection"] == "stable"], h[h["selection"] == "best"]
     tol = TINY.teach("combined", "map1").stable_tolerance
     assert (stable["critique_loss_after"] <= stable["critique_loss_before"] + tol + 1e-9).all()
+    # on this seed "best" does take such a policy, so the bound above is the filter's doing
+    assert (best["critique_loss_after"] > best["critique_loss_before"] + tol + 1e-9).any()
     assert len(stable) == len(best) > 0
     shares = out["shares"].set_index(["selection", "user"])
     for (selection, user), g in h.groupby(["selection", "user"]):

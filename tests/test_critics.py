@@ -209,6 +209,9 @@ def test_label_probabilities_are_the_probabilities_of_the_known_sets(recordings)
     rows = decision_states(rec)[2]
     np.testing.assert_array_equal(P.rows, rows)
     T = rec.trajectories
+    states, units, _ = decision_states(rec)  # O(s) is the oracle's, inside the legal actions
+    np.testing.assert_array_equal(P.good, user.oracle.good_actions(states, units) & T.mask[rows])
+    assert P.good.any(axis=1).all() and not P.good.all()
     Q = user.probabilities(T.mask[rows], T.actions[rows], P.good)
     np.testing.assert_array_equal(Q.rows, np.arange(len(rows)))
     np.testing.assert_array_equal(Q.plus, P.plus)

@@ -98,6 +98,11 @@ def test_the_paper_estimator_is_unchanged_bit_for_bit(rng):
         assert value == float(-0.05 * theta @ theta + U)
         np.testing.assert_array_equal(g, grad)
     assert effective_sample_size(theta, T) == 1.0 / (wbar @ wbar)
+    raw = _raw_log_weights(theta, T)  # the weights themselves, straight from the policy
+    independent = np.exp(raw - raw.max()) / np.exp(raw - raw.max()).sum()
+    np.testing.assert_allclose(wbar, independent, rtol=1e-10, atol=1e-300)
+    assert effective_sample_size(theta, T) == pytest.approx(1.0 / (independent @ independent),
+                                                            rel=1e-10)
 
 
 def test_truncation_never_lowers_the_effective_sample_size(rng):

@@ -15,14 +15,24 @@ from critique.stats import (
 )
 
 
-def test_group_means_by_hand_and_independent_of_row_order():
+def test_group_means_by_hand_and_independent_of_the_order_of_the_groups():
     frame = pd.DataFrame({"g": ["a", "a", "a", "b", "b"], "v": [1.0, 2.0, 3.0, 10.0, 20.0]})
     out = group_means(frame, ["g"], "v", seed=1)
     assert out["mean"].tolist() == [2.0, 15.0] and out["n"].tolist() == [3, 2]
     assert (out.ci_low <= out["mean"]).all() and (out["mean"] <= out.ci_high).all()
     assert out["ci_method"].tolist() == ["BCa", "percentile"]  # b has two values
-    shuffled = group_means(frame.sample(frac=1, random_state=0), ["g"], "v", seed=1)
-    pd.testing.assert_frame_equal(out, shuffled)
+    rng = np.random.default_rng(0)
+    wide = pd.DataFrame({"g": np.repeat(["a", "b", "c"], 8), "v": rng.normal(size=24)})
+    out = group_means(wide, ["g"], "v", seed=1)
+    interleaved = wide.iloc[np.argsort(np.tile(np.arange(8), 3), kind="stable")]
+    assert interleaved["g"].tolist()[:3] == ["a", "b", "c"]
+    pd.testing.assert_frame_equal(out, group_means(interleaved, ["g"], "v", seed=1))
+    # within a group the order of the values is the order of the resampled positions
+    within = wide.iloc[[*range(7, -1, -1), *range(8, 24)]]
+    moved = group_means(within, ["g"], "v", seed=1).set_index("g")
+    assert moved.loc["a", "ci_low"] != out.set_index("g").loc["a", "ci_low"]
+    assert moved.loc["a", "mean"] == pytest.approx(out.set_index("g").loc["a", "mean"])
+    pd.testing.assert_frame_equal(moved.loc[["b", "c"]], out.set_index("g").loc[["b", "c"]])
     with pytest.raises(ValueError, match="no column"):
         group_means(frame, ["g"], "score")
 

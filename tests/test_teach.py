@@ -50,6 +50,7 @@ def test_the_chosen_theta_is_the_fit_at_the_chosen_lambda():
     s.practice_stage()
     start = s.theta.copy()
     row = s.select()
+    assert row["lambda"] in s.settings.grid
     for lam in s.settings.grid:  # the fits are chained from the current theta
         expect = fit(lam, s.trajectories, s.critiques, s.settings.user_model, theta0=start,
                      l2=s.settings.l2, max_iter=s.settings.fit_max_iter,
@@ -236,6 +237,8 @@ def test_stable_keeps_the_best_validated_of_the_candidates_that_keep_the_critiqu
 
 
 def test_stable_with_a_wide_tolerance_is_best():
+    row = _stable_case("stable", stable_tolerance=1e9).select()  # the tolerance admits lambda = 1
+    assert row["lambda"] == 1.0 and row["critique_loss_after"] > row["critique_loss_before"]
     frames = []
     for selection in ("best", "stable"):
         s = TeachingSession(TeachSettings(system="combined", selection=selection,
