@@ -46,6 +46,9 @@ CELL_TIMEOUT = 6 * 3600
 """Seconds one cell may run (the longest, notebook 07's Table 1 with every practice option,
 takes about 2 hours on 2 cores)."""
 SEPARATE = ("07_paper_conjectures", "08_robustness")
+COMMITTED = {"SCRIPTED": True}
+"""Parameters that a notebook's own parameters cell must keep at these values to be run
+here (notebook 00 with ``SCRIPTED = False`` is a person's session, not a result)."""
 """Notebooks too long for ``make reproduce``: run by ``--only`` (``make conjectures``,
 ``make robustness``)."""
 
@@ -67,6 +70,23 @@ def inject_parameters(nb, parameters: dict) -> None:
     nb.cells.insert(tagged[0] + 1, cell)
 
 
+def check_committed(nb, path: Path) -> None:
+    """Raise if ``nb``'s parameters cell sets a :data:`COMMITTED` parameter otherwise.
+
+    Raises:
+        ValueError: naming the file, the parameter and the value found.
+    """
+    for cell in nb.cells:
+        if "parameters" not in cell.metadata.get("tags", []):
+            continue
+        for name, value in COMMITTED.items():
+            for m in re.finditer(rf"^{name}\s*=\s*([^#\n]*)", cell.source, re.MULTILINE):
+                if m.group(1).strip() != repr(value):
+                    raise ValueError(f"{path}: its parameters cell sets {name} = "
+                                     f"{m.group(1).strip()}; set it back to {value!r} to run "
+                                     "the notebook here (it is not a result otherwise)")
+
+
 def parameter_names(nb) -> set[str]:
     """The names the cell tagged ``parameters`` assigns (``NAME = ...`` lines)."""
     return {m.group(1) for c in nb.cells if "parameters" in c.metadata.get("tags", [])
@@ -86,11 +106,15 @@ def execute_notebook(path: Path, out: Path, parameters: dict, timeout: int = CEL
 
     Returns:
         The wall time in seconds.
+
+    Raises:
+        ValueError: from :func:`check_committed`, before anything runs.
     """
     import nbformat
     from nbclient import NotebookClient
 
     nb = nbformat.read(path, as_version=4)
+    check_committed(nb, path)
     inject_parameters(nb, parameters)
     start = time.perf_counter()
     NotebookClient(nb, timeout=timeout, kernel_name=KERNEL,
@@ -190,6 +214,8 @@ def main(argv: list[str] | None = None) -> int:
                              "compare its tables with the committed ones (exit 1 if any "
                              "differs)")
     args = parser.parse_args(argv)
+    if args.seed < 0:
+        parser.error(f"--seed must be >= 0; got {args.seed}")
     if args.workers is not None and args.workers < 1:
         parser.error(f"--workers must be >= 1; got {args.workers}")
     optional = {k: v for k, v in (("WORKERS", args.workers), ("SCHEDULER", args.scheduler))

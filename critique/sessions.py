@@ -24,7 +24,12 @@ saved before (``TeachingSession`` only appends to it; any other ``T`` is written
 again as one chunk).
 
 Loading reads only: it checks the pointer, the manifest and every checksum; any
-damage raises a ``ValueError`` naming the file. One writer per folder.
+damage raises a ``ValueError`` naming the file. One writer per folder, and a save
+checks it: a ``SessionFolder`` writes into a folder that holds a session only when
+``CURRENT`` still names the version it last read or wrote (so a second widget on the
+same folder, a ``save_session`` over a session, or a save into a folder whose
+``CURRENT`` is lost is a ``ValueError`` and writes nothing, instead of replacing a
+session it has not seen).
 
 The random state saved is the session generator's state *before* the battle on
 screen was recorded: resuming records the same battle again (``simulate`` is
@@ -248,10 +253,49 @@ class SessionFolder:
         self.path = Path(path)
         self._critiques: tuple[CritiqueSet, _Saved] | None = None  # the last written or read
         self._chunks: tuple[TrajectorySet, list[_Saved]] | None = None  # T and its chunks
+        self._current: str | None = None  # the version last read or written
 
     def exists(self) -> bool:
         """Whether the folder holds a session (a ``CURRENT`` pointer)."""
         return (self.path / POINTER).exists()
+
+    def check_writable(self, settings: TeachSettings | None = None) -> None:
+        """Raise unless a ``save`` may write here, and of ``settings`` (nothing is written).
+
+        A save may write into a folder that does not exist, holds no session (no
+        ``CURRENT`` and no complete version folder), or whose ``CURRENT`` names the
+        version this ``SessionFolder`` last read or wrote.
+
+        Raises:
+            ValueError: naming the folder, if it is a file, holds a session this
+                ``SessionFolder`` has not read (``load`` it first), holds complete
+                version folders without ``CURRENT`` (damaged: nothing is replaced), or
+                its ``CURRENT`` has moved since (another writer); or if
+                ``settings.map`` is not a map's name (a folder saves the name).
+        """
+        if settings is not None:
+            _settings_json(settings)
+        if self.path.exists() and not self.path.is_dir():
+            raise ValueError(f"{self.path}: is a file, not a session folder")
+        pointer = self.path / POINTER
+        current = (pointer.read_text(encoding="utf-8", errors="replace").strip()
+                   if pointer.is_file() else None)
+        complete = [p.name for p in self._versions() if (p / MANIFEST).is_file()]
+        if (current is None and not complete) or (current is not None
+                                                  and current == self._current):
+            return  # nothing to replace (an incomplete version, a failed save, is none)
+        if current is None:
+            raise ValueError(f"{self.path}: holds the version folder(s) {complete} but no "
+                             f"{POINTER} pointer (a damaged session); nothing was written: "
+                             "move the folder away to start a new session there")
+        if self._current is None:
+            raise ValueError(f"{self.path}: already holds a session ({POINTER} names "
+                             f"{current!r}); nothing was written: load it first "
+                             "(SessionFolder(path).load(), or resume(path) for the widget) "
+                             "or save to another folder")
+        raise ValueError(f"{self.path}: {POINTER} names {current!r}, not {self._current!r} "
+                         "that this SessionFolder last read or wrote: another writer has "
+                         "saved to the folder since; nothing was written")
 
     def _versions(self) -> list[Path]:
         if not self.path.is_dir():
@@ -259,14 +303,20 @@ class SessionFolder:
         return sorted(p for p in self.path.iterdir() if p.is_dir() and VERSION.fullmatch(p.name))
 
     def save(self, record: SessionRecord) -> Path:
-        """Write ``record`` as a new version and make it current; returns the version folder."""
+        """Write ``record`` as a new version and make it current; returns the version folder.
+
+        Raises:
+            ValueError: as ``check_writable`` (nothing is written), or if
+                ``record.settings.map`` is not a map's name.
+        """
+        self.check_writable()
+        text = _state_json(record)  # before anything is written: it checks the settings
         self.path.mkdir(parents=True, exist_ok=True)
         versions = self._versions()
         last = VERSION.fullmatch(versions[-1].name) if versions else None  # _versions matched
         number = int(last.group(1)) + 1 if last else 1
         new = self.path / f"v{number:06d}"
         new.mkdir()
-        text = _state_json(record)
         write_text(new / STATE, text, fsync=True)
         files = {STATE: {"bytes": len(text.encode()),
                          "sha256": hashlib.sha256(text.encode()).hexdigest()}}
@@ -284,6 +334,7 @@ class SessionFolder:
         _fsync_dir(new)
         write_text(self.path / POINTER, new.name + "\n", fsync=True)
         _fsync_dir(self.path)
+        self._current = new.name
         self._critiques = (record.critiques, (new / CRITIQUES, files[CRITIQUES]))
         self._chunks = (record.trajectories, chunks)
         for old_version in versions:
@@ -358,6 +409,7 @@ class SessionFolder:
             record.rng()
         except (ValueError, KeyError, TypeError) as exc:
             raise ValueError(f"{state_path}: damaged ({exc})") from exc
+        self._current = name
         self._critiques = (critiques, (version / CRITIQUES, files[CRITIQUES]))
         self._chunks = (trajectories, [(path, files[path.name]) for path in kept])
         return record  # the next save links what it read
@@ -383,7 +435,9 @@ def _load_chunks(paths: list[Path], critiques: CritiqueSet
 
 
 def save_session(path: str | os.PathLike, record: SessionRecord) -> Path:
-    """Save ``record`` to the session folder ``path`` (a new current version); returns it."""
+    """Save ``record`` as a new session in ``path``, a folder that holds none yet; returns
+    the version folder. To save a session again, keep the ``SessionFolder`` that loaded
+    or saved it (``SessionFolder.check_writable`` says why a save is refused)."""
     return SessionFolder(path).save(record)
 
 

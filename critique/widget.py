@@ -10,16 +10,25 @@ play), on a clickable map (``critique.widget_view``: the drawing, the map grid,
 the history plot). Beside the map: the decisions of the frame (the living
 friendly units), the picked unit's targets with a *good* and a *bad* button each
 (the rules of a mark are ``HumanCritic.mark``'s), the labels given to this battle
-with undo. A click on a unit on the map marks it good or bad for the picked
-decision, or picks it (*map click*: ``good``, ``bad``, ``pick``), through the same
-``mark`` as the per-target buttons; a click on an illegal target (the unit
-itself, a dead unit) says why. *Learn* runs the rest of one loop of
-Algorithm 1, ``TeachingSession.run_stage(recording)`` (the same code as the
-experiments), in a background thread, then shows the validated value, the
-chosen lambda, the history and the next battle.
+with undo. A click on an enemy on the map marks it good or bad for the picked
+decision (*map click*: ``good`` or ``bad``), through the same ``mark`` as the
+per-target buttons; a click on one of your own units picks its decision (so a
+click meant to pick a unit never labels friendly fire: a friendly target is
+marked with the buttons beside it), and in *map click* ``pick`` every click
+picks. A click on a unit that cannot be marked or picked (the picked unit
+itself, a dead unit, an enemy in ``pick``) says why. *Learn* runs the rest of
+one loop of Algorithm 1, ``TeachingSession.run_stage(recording)`` (the same code
+as the experiments), in a background thread, then shows the validated value,
+the chosen lambda, the history and the next battle; the controls wait while it
+runs. If Learn fails, the widget stops (every later click repeats the error) and
+the folder keeps the session as it was before that Learn, for ``resume``.
 
 After every change the session is saved to its folder (``critique.sessions``),
-with the undo log of the labels on screen: ``resume`` restores them and their undo.
+with the undo log of the labels on screen: ``resume`` restores them and their undo
+(a save that fails is said in red, and the change stays on screen unsaved). Labels
+become part of ``C`` at Learn, and cannot be undone after it; a folder's
+``critiques`` hold those, its ``labels`` the ones on screen. One widget writes to a
+folder at a time: a second one on the same folder is refused at its first save.
 ``teach_scripted`` gives a ``SimulatedUser``'s labels through the same buttons,
 so a notebook runs headless.
 """
@@ -27,6 +36,7 @@ so a notebook runs headless.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import threading
 import time
 from collections.abc import Iterator
@@ -43,6 +53,7 @@ from critique.sessions import SessionFolder, SessionRecord
 from critique.teach import TeachingSession, TeachSettings
 from critique.widget_view import CROP as CROP  # importable from here, as before the split
 from critique.widget_view import (
+    LEGEND,
     MAP_PX,
     MapGrid,
     draw_history,
@@ -86,7 +97,8 @@ class CritiqueWidget(widgets.VBox):
         self.click_mode = widgets.ToggleButtons(
             description="map click", options=[("good", "good"), ("bad", "bad"),
                                               ("pick unit", "pick")],
-            tooltips=["a click on a unit marks it good", "a click on a unit marks it bad",
+            tooltips=["a click on an enemy marks it good; on your unit, picks it",
+                      "a click on an enemy marks it bad; on your unit, picks it",
                       "a click on a friendly unit picks its decision"],
             value="good", style={"button_width": "76px"})
         self.slider = widgets.IntSlider(description="step", min=0, continuous_update=False)
@@ -132,7 +144,8 @@ class CritiqueWidget(widgets.VBox):
                               widgets.HBox([self.undo_button, self.learn_button, self.progress]),
                               self.table])
         learned = widgets.HBox([self.result, self.history_plot])
-        left = widgets.VBox([self.caption, self.map], layout={
+        self.legend = widgets.HTML(LEGEND, layout={"width": f"{MAP_PX}px"})
+        left = widgets.VBox([self.caption, self.map, self.legend], layout={
             "min_width": f"{MAP_PX + 8}px", "flex": "0 0 auto"})
         super().__init__([self.status, scrubber, widgets.HBox([left, right]), learned])
         self.add_class("critique-widget")
@@ -142,8 +155,8 @@ class CritiqueWidget(widgets.VBox):
     # --- what the buttons do -------------------------------------------------------------
     def mark(self, target: int, good: bool) -> None:
         """Mark ``target`` good or bad for the picked decision (the good/bad buttons)."""
-        if self.busy or self.error is not None:
-            return self._say("learning: wait for the next battle", error=True)
+        if self._blocked():
+            return None
         step, unit = self.slider.value, self.decision.value
         if unit is None:
             return self._say(f"no friendly unit decides at step {step}", error=True)
@@ -153,13 +166,18 @@ class CritiqueWidget(widgets.VBox):
             return self._say(str(exc), error=True)
         self._say(f"step {step}, unit {unit} → {target}: {'good' if good else 'bad'} {outcome}")
         self._refresh()
-        self.save()
+        self._save_or_say()
 
     def click_map(self, unit: int) -> None:
-        """A click on ``unit`` on the map: mark it good or bad, or pick it (``click_mode``)."""
-        if self.click_mode.value != "pick":
-            return self.mark(unit, self.click_mode.value == "good")
+        """A click on ``unit`` on the map: mark an enemy good or bad, or pick a friendly
+        unit (module docstring; ``click_mode``)."""
         step = self.slider.value
+        if self.click_mode.value != "pick" and unit >= SIDE:
+            return self.mark(unit, self.click_mode.value == "good")
+        if self.click_mode.value != "pick" and unit == self.decision.value:
+            return self._say(f"unit {unit} cannot attack itself: it is the picked unit (a "
+                             "friendly target is marked with the buttons beside it)",
+                             error=True)
         if unit in self.critic.decisions(step):
             self.decision.value = unit
             return self._say(f"picked unit {unit} at step {step}")
@@ -168,23 +186,35 @@ class CritiqueWidget(widgets.VBox):
         return self._say(f"{why}: it makes no decision to critique", error=True)
 
     def undo(self) -> None:
-        """Undo the last mark (the undo button)."""
-        if self.busy or self.error is not None:
-            return self._say("learning: wait for the next battle", error=True)
+        """Undo the last mark (the undo button), and show the decision it changed."""
+        if self._blocked():
+            return None
+        before = {(lb.step, lb.unit, lb.target): lb.good for lb in self.critic.labels}
         if not self.critic.undo():
             return self._say("nothing to undo", error=True)
-        self._say("undone")
+        after = {(lb.step, lb.unit, lb.target): lb.good for lb in self.critic.labels}
+        changed = [key for key in before.keys() | after.keys()
+                   if before.get(key) != after.get(key)]
+        if changed:  # one label, added, removed or moved
+            step, unit, target = changed[0]
+            self.slider.value = step  # the frame and the decisions of that step
+            if unit in self.critic.decisions(step):
+                self.decision.value = unit
+            name = {True: "good", False: "bad", None: "no mark"}
+            self._say(f"undone: step {step}, unit {unit} → {target} back to "
+                      f"{name[after.get(changed[0])]} (was {name[before.get(changed[0])]})")
+        else:
+            self._say("undone")
         self._refresh()
-        self.save()
+        self._save_or_say()
 
     def learn(self) -> None:
         """Run the rest of one loop of Algorithm 1 in a background thread (the Learn button)."""
-        if self.busy or self.error is not None:
-            return self._say("already learning", error=True)
+        if self._blocked():
+            return None
         self.busy = True
-        for button in (self.learn_button, self.undo_button, *self.good_buttons,
-                       *self.bad_buttons):
-            button.disabled = True
+        for control in self._controls():
+            control.disabled = True
         self.progress.value, self.progress.layout.visibility = 0, "visible"
         self.progress.description = "learning"
         self._say("learning: practice battles, fits, validation battles …")
@@ -237,14 +267,31 @@ class CritiqueWidget(widgets.VBox):
             self._say(f"stage {stage} learned in {shown - start:.1f} s: a new battle to critique")
         except Exception as exc:  # shown, and re-raised by wait()
             self.error = exc
-            self._say(f"Learn failed ({exc}); the session folder holds the state before this "
-                      "Learn: resume it", error=True)
+            self._blocked()
         finally:
             self.busy = False
             self.progress.layout.visibility = "hidden"
-            for button in (self.learn_button, self.undo_button, *self.good_buttons,
-                           *self.bad_buttons):
-                button.disabled = self.error is not None
+            for control in self._controls():  # after a failure, only scrubbing goes on
+                control.disabled = self.error is not None and control not in self._scrubbing()
+
+    def _controls(self) -> list[widgets.DOMWidget]:
+        """What a click could change during Learn: marks, undo, Learn and the scrubbing."""
+        return [self.learn_button, self.undo_button, *self.good_buttons, *self.bad_buttons,
+                self.click_mode, *self._scrubbing()]
+
+    def _scrubbing(self) -> list[widgets.DOMWidget]:
+        return [self.slider, self.play, self.back_button, self.forward_button, self.decision,
+                *self.map_buttons]
+
+    def _blocked(self) -> bool:
+        """Say why a click cannot act now (Learn running, or failed); whether it cannot."""
+        if self.error is not None:
+            self._say(f"Learn failed ({self.error}); this widget has stopped. The folder "
+                      "holds the session as it was before that Learn: continue with "
+                      f"<code>resume({str(self.folder.path)!r})</code>", error=True)
+        elif self.busy:
+            self._say("learning: wait for the next battle", error=True)
+        return self.error is not None or self.busy
 
     # --- state and saving ----------------------------------------------------------------
     def record(self) -> SessionRecord:
@@ -257,6 +304,13 @@ class CritiqueWidget(widgets.VBox):
     def save(self) -> Path:
         """Save the session to its folder (a new version; ``critique.sessions``)."""
         return self.folder.save(self.record())
+
+    def _save_or_say(self) -> None:
+        """``save``, and say in red when it fails (the change stays on screen, unsaved)."""
+        try:
+            self.save()
+        except (OSError, ValueError) as exc:
+            self._say(f"not saved ({exc}); the change is on screen only", error=True)
 
     def _recording(self) -> SimulationResult:
         recording = self.critic.recording
@@ -323,8 +377,9 @@ def new_session(path: str | Path, settings: TeachSettings | None = None, *,
     """Start a session in the new folder ``path`` and save it (the first battle on screen).
 
     Raises:
-        ValueError: if ``path`` already holds a session (``resume`` it), or the system
-            has no critique stage (``"rl"``).
+        ValueError: if ``path`` already holds a session (``resume`` it) or what is left
+            of one (``SessionFolder.check_writable``), the system has no critique stage
+            (``"rl"``), or ``settings.map`` is not a map's name; nothing is written.
     """
     settings = settings or TeachSettings()
     if settings.system == "rl":
@@ -332,6 +387,7 @@ def new_session(path: str | Path, settings: TeachSettings | None = None, *,
     folder = SessionFolder(path)
     if folder.exists():
         raise ValueError(f"{path}: already holds a session; resume(path) continues it")
+    folder.check_writable(settings)
     critic = HumanCritic()
     session = TeachingSession(settings, critic, rng=np.random.default_rng(seed))
     rng_state = dict(session.rng.bit_generator.state)
@@ -341,14 +397,27 @@ def new_session(path: str | Path, settings: TeachSettings | None = None, *,
     return widget
 
 
-def resume(path: str | Path) -> CritiqueWidget:
+def resume(path: str | Path, settings: TeachSettings | None = None) -> CritiqueWidget:
     """Continue the session saved in ``path``: the same battle on screen, with its labels.
 
+    Args:
+        path: the session folder.
+        settings: if given, the settings the caller expects; the session keeps its saved
+            ones, so a difference is an error rather than a silent choice.
+
     Raises:
-        ValueError: naming the file, if the folder is damaged (nothing is written).
+        ValueError: naming the file, if the folder is damaged; naming the fields, if
+            ``settings`` differs from the saved settings (nothing is written).
     """
     folder = SessionFolder(path)
     record = folder.load()
+    if settings is not None and settings != record.settings:
+        saved, given = dataclasses.asdict(record.settings), dataclasses.asdict(settings)
+        diff = "; ".join(f"{k}: saved {saved[k]!r}, given {given[k]!r}" for k in saved
+                         if saved[k] != given[k])
+        raise ValueError(f"{folder.path}: the session was saved with other settings ({diff}); "
+                         "resume(path) continues it with its own, new_session(another "
+                         "folder, settings) starts a new one")
     critic = HumanCritic()
     session = TeachingSession(record.settings, critic, rng=record.rng(),
                               theta=record.theta, critiques=record.critiques,

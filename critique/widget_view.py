@@ -35,8 +35,15 @@ if TYPE_CHECKING:
     from critique.human import Label
     from critique.teach import TeachingSession
 
-__all__ = ["CROP", "MAP_PX", "MapGrid", "draw_history", "label_table", "stage_result",
-           "status_line", "target_line"]
+__all__ = ["CROP", "LEGEND", "MAP_PX", "MapGrid", "draw_history", "label_table",
+           "stage_result", "status_line", "target_line"]
+
+LEGEND = ("<small>blue circles: your footmen · red squares: the enemy · grey cross: "
+          "dead · arrows: who attacks whom (solid: swinging) · gold ring: the picked "
+          "unit · black arrow: the agent's choice · green / red ring: marked good / "
+          "bad</small>")
+"""The map's key, shown under it (the conventions of ``critique.battle.render`` and of
+this module's rings and arrow)."""
 
 MAP_PX = 416  # the map's side in pixels
 CROP = 2  # tiles shown around the living units
@@ -151,7 +158,7 @@ def status_line(session: TeachingSession, path: Path) -> str:
     """The session at a glance: system, map, stage, the sizes of C and T, the best value
     and the folder it is saved in."""
     s = session
-    best = f"{s.best_value:.0f}" if np.isfinite(s.best_value) else "none yet"
+    best = f"{s.best_value:.1f}" if np.isfinite(s.best_value) else "none yet"
     return (f"<b>{s.settings.system} on {s.settings.map}</b>: stage "
             f"{len(s.history) + 1}; C holds {len(s.critiques)} states, "
             f"{s.critiques.n_labels} labels; T holds {len(s.trajectories)} "
@@ -160,7 +167,12 @@ def status_line(session: TeachingSession, path: Path) -> str:
 
 
 def stage_result(row: dict[str, Any]) -> str:
-    """A learned stage's history row as a line: its validated value, lambda, the best."""
+    """A learned stage's history row as a line: its validated value, lambda, the best (or
+    that no candidate was kept, when ``selection="stable"`` kept the policy)."""
+    if not np.isfinite(row["lambda"]):
+        return (f"<b>stage {row['stage']}</b>: no candidate kept the critiques "
+                "(selection \"stable\"): the policy is unchanged; "
+                f"best so far {row['best_value']:.1f}")
     return (f"<b>stage {row['stage']}</b>: validated value "
             f"<b class='critique-value'>{row['value']:.1f}</b>, chosen "
             f"lambda = {row['lambda']:.1f}, best so far "

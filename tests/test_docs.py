@@ -300,6 +300,28 @@ def test_make_reproduce_passes_workers_and_scheduler_to_the_notebooks_that_have_
     with pytest.raises(SystemExit):
         reproduce.main(["--workers", "0"])
     assert "--workers must be >= 1; got 0" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        reproduce.main(["--seed", "-1"])
+    assert "--seed must be >= 0; got -1" in capsys.readouterr().err
+
+
+def test_a_notebook_left_in_a_persons_mode_is_not_run(tmp_path):
+    """Notebook 00 saved with ``SCRIPTED = False`` (a person's session) is refused before
+    its kernel starts; the committed notebook itself is scripted."""
+    import nbformat
+
+    import critique.reproduce as reproduce
+
+    committed = nbformat.read(ROOT / "notebooks" / "00_teach_it_yourself.ipynb", as_version=4)
+    reproduce.check_committed(committed, Path("00.ipynb"))  # the committed one runs
+    cell = nbformat.v4.new_code_cell("QUICK = False\nSCRIPTED = False  # you critique",
+                                     metadata={"tags": ["parameters"]})
+    path = tmp_path / "00_x.ipynb"
+    nbformat.write(nbformat.v4.new_notebook(cells=[cell]), path)
+    with pytest.raises(ValueError, match=r"00_x\.ipynb: its parameters cell sets SCRIPTED = "
+                                         r"False; set it back to True"):
+        reproduce.execute_notebook(path, tmp_path / "out.ipynb", {"QUICK": True})
+    assert not (tmp_path / "out.ipynb").exists()
 
 
 def test_reproduce_check_compares_each_table_written_with_the_committed_one(tmp_path, monkeypatch,

@@ -86,9 +86,9 @@ def test_a_save_that_fails_midway_leaves_the_previous_version(tmp_path, trajecto
     def broken(self, path):
         raise OSError("disk full")
 
-    monkeypatch.setattr(type(changed.trajectories), "save", broken)
+    monkeypatch.setattr(type(changed.critiques), "save", broken)  # new C, so it is written
     with pytest.raises(OSError, match="disk full"):
-        SessionFolder(tmp_path / "s").save(changed)
+        folder.save(changed)
     back = load_session(tmp_path / "s")
     np.testing.assert_array_equal(back.theta, record.theta)
     monkeypatch.undo()
@@ -362,3 +362,51 @@ def test_a_chunk_saved_without_steps_is_not_taken_for_one_with_them(tmp_path, tr
     assert not record.trajectories.has_steps
     folder.save(record)
     assert load_session(tmp_path / "s").trajectories == record.trajectories
+
+
+def test_a_save_never_replaces_a_session_it_has_not_read(tmp_path, trajectories):
+    record = _record(trajectories)
+    first = SessionFolder(tmp_path / "s")
+    first.save(record)
+    before = _snapshot(tmp_path / "s")
+    with pytest.raises(ValueError, match=r"already holds a session \(CURRENT names "
+                                         r"'v000001'\); nothing was written: load it first"):
+        save_session(tmp_path / "s", record)
+    second = SessionFolder(tmp_path / "s")
+    second.load()
+    second.save(record)  # a writer that read the current version may write
+    after = _snapshot(tmp_path / "s")
+    with pytest.raises(ValueError, match=r"CURRENT names 'v000002', not 'v000001' .*another "
+                                         r"writer"):
+        first.save(record)  # the first writer has not seen v000002
+    assert _snapshot(tmp_path / "s") == after != before
+    assert load_session(tmp_path / "s").labels == record.labels
+
+
+def test_a_folder_without_its_pointer_is_not_replaced(tmp_path, trajectories):
+    version = save_session(tmp_path / "s", _record(trajectories))
+    (tmp_path / "s" / "CURRENT").unlink()
+    before = _snapshot(tmp_path / "s")
+    with pytest.raises(ValueError, match=rf"holds the version folder\(s\) \['{version.name}'\] "
+                                         r"but no CURRENT pointer"):
+        save_session(tmp_path / "s", _record(trajectories, seed=1))
+    assert _snapshot(tmp_path / "s") == before
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(ValueError, match="is a file, not a session folder"):
+        save_session(tmp_path / "file", _record(trajectories))
+
+
+def test_a_first_save_that_failed_midway_can_be_retried(tmp_path, trajectories, monkeypatch):
+    record = _record(trajectories)
+    folder = SessionFolder(tmp_path / "s")
+
+    def broken(self, path):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(type(record.trajectories), "save", broken)
+    with pytest.raises(OSError, match="disk full"):
+        folder.save(record)
+    monkeypatch.undo()
+    assert not (tmp_path / "s" / "CURRENT").exists()
+    SessionFolder(tmp_path / "s").save(record)  # an incomplete version is no session
+    assert load_session(tmp_path / "s").labels == record.labels

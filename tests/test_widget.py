@@ -268,3 +268,120 @@ def test_the_text_of_targets_and_labels():
     table = label_table([Label(0, 1, 7, True), Label(3, 2, 5, False)], 2)
     assert table.startswith("<b>2 label(s) on this battle</b>")
     assert "<tr><td>3</td><td>2</td><td>5</td><td>bad</td></tr>" in table
+
+
+def test_a_map_click_on_a_friendly_unit_picks_it_and_never_labels_friendly_fire(widget,
+                                                                                 tmp_path):
+    _pick(widget, 0, 0)
+    assert 2 in widget.critic.decisions(0) and widget.critic.legal(0, 0)[2]
+    widget.map_buttons[2].click()  # "mark good": on a friend, it picks
+    assert widget.decision.value == 2 and "picked unit 2" in widget.message.value
+    widget.map_buttons[2].click()
+    assert "unit 2 cannot attack itself: it is the picked unit" in widget.message.value
+    widget.click_mode.value = "bad"
+    widget.map_buttons[0].click()
+    assert widget.decision.value == 0
+    assert widget.critic.labels == [] and load_session(tmp_path / "s").labels == []
+    widget.good_buttons[2].click()  # a friendly target: by its button only
+    assert widget.critic.labels == [Label(0, 0, 2, True)]
+    assert "green / red ring" in widget.legend.value
+
+
+def test_after_a_failed_learn_every_click_repeats_the_error_and_scrubbing_goes_on(
+        widget, tmp_path, monkeypatch):
+    monkeypatch.setattr(widget.session, "select", lambda: 1 / 0)
+    widget.learn_button.click()
+    with pytest.raises(RuntimeError, match="Learn failed"):
+        widget.wait()
+    for click in (widget.good_buttons[7].click, widget.undo_button.click,
+                  widget.learn_button.click, lambda: widget.map_buttons[7].click()):
+        widget.message.value = ""
+        click()
+        assert "Learn failed (division by zero)" in widget.message.value
+        assert f"resume({str(tmp_path / 's')!r})" in widget.message.value
+    assert widget.good_buttons[7].disabled and widget.learn_button.disabled
+    assert not widget.slider.disabled and not widget.forward_button.disabled
+    widget.forward_button.click()
+    assert widget.slider.value == 1
+
+
+def test_the_controls_wait_while_learn_runs(widget, monkeypatch):
+    seen = {}
+
+    def select():
+        seen.update({name: getattr(widget, name).disabled for name in (
+            "slider", "play", "back_button", "forward_button", "decision", "click_mode",
+            "undo_button", "learn_button")})
+        seen.update({f"map {k}": b.disabled for k, b in enumerate(widget.map_buttons)})
+        seen.update({f"good {k}": b.disabled for k, b in enumerate(widget.good_buttons)})
+        raise ValueError("stop here")
+
+    monkeypatch.setattr(widget.session, "select", select)
+    widget.learn_button.click()
+    with pytest.raises(RuntimeError):
+        widget.wait()
+    assert seen and all(seen.values()), seen
+
+
+def test_a_save_that_fails_is_said_and_a_second_widget_cannot_overwrite(widget, tmp_path,
+                                                                        monkeypatch):
+    other = resume(tmp_path / "s")
+    _pick(other, 0, 0)
+    other.good_buttons[6].click()  # the other widget saves first
+    _pick(widget, 0, 0)
+    widget.good_buttons[7].click()
+    assert "not saved" in widget.message.value and "another writer" in widget.message.value
+    assert widget.critic.labels == [Label(0, 0, 7, True)]  # on screen only
+    assert load_session(tmp_path / "s").labels == [Label(0, 0, 6, True)]
+
+    def full(record):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(other.folder, "save", full)
+    other.good_buttons[8].click()
+    assert "not saved (disk full)" in other.message.value
+
+
+def test_undo_says_what_it_undid_and_shows_its_step(widget):
+    _pick(widget, 2, 1)
+    widget.good_buttons[7].click()
+    widget.bad_buttons[7].click()  # moved to bad
+    _pick(widget, 5, 0)
+    widget.undo_button.click()
+    assert (widget.slider.value, widget.decision.value) == (2, 1)
+    assert "undone: step 2, unit 1 → 7 back to good (was bad)" in widget.message.value
+    widget.undo_button.click()
+    assert "undone: step 2, unit 1 → 7 back to no mark (was good)" in widget.message.value
+
+
+def test_new_session_writes_nothing_where_it_may_not(tmp_path):
+    from critique.battle import MAP1
+
+    with pytest.raises(ValueError, match=r"settings\.map"):
+        new_session(tmp_path / "object", TeachSettings(map=MAP1))
+    assert not (tmp_path / "object").exists()
+    w = new_session(tmp_path / "s", SMALL)
+    (tmp_path / "s" / "CURRENT").unlink()  # what is left of a session
+    before = {p: p.read_bytes() for p in (tmp_path / "s").rglob("*") if p.is_file()}
+    with pytest.raises(ValueError, match="but no CURRENT pointer"):
+        new_session(tmp_path / "s", SMALL)
+    assert {p: p.read_bytes() for p in (tmp_path / "s").rglob("*") if p.is_file()} == before
+    assert w.folder.path == tmp_path / "s"
+
+
+def test_resume_with_other_settings_names_the_fields(widget, tmp_path):
+    from dataclasses import replace
+
+    assert resume(tmp_path / "s", SMALL).session.settings == SMALL
+    with pytest.raises(ValueError, match=r"saved with other settings \(map: saved 'map1', "
+                                         r"given 'map2'; n_eval: saved 2, given 5\)"):
+        resume(tmp_path / "s", replace(SMALL, map="map2", n_eval=5))
+
+
+def test_a_stage_that_kept_no_candidate_says_so():
+    from critique.widget_view import stage_result
+
+    line = stage_result({"stage": 3, "lambda": float("nan"), "value": float("nan"),
+                         "best_value": 12.34})
+    assert "no candidate kept the critiques" in line and "nan" not in line
+    assert "best so far 12.3" in line
