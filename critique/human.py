@@ -83,7 +83,7 @@ class HumanCritic:
         self._marks, self._changes = {}, []
         labels = list(labels)
         for label in labels:
-            self._legal(label.step, label.unit, label.target)
+            self._legal(label.step, label.unit, label.target, label.good)
         if undo_log is not None:
             bad: set[tuple[int, int]] = set()  # decisions with every target bad (old logs)
             keep = 0  # undo must not go back to a state with such a decision
@@ -121,7 +121,7 @@ class HumanCritic:
             ValueError: if ``unit`` does not decide at ``step``.
         """
         self._step(step)
-        if not (isinstance(unit, int | np.integer) and 0 <= unit < SIDE):
+        if not (_integer(unit) and 0 <= unit < SIDE):
             raise ValueError(f"unit must be a friendly slot 0..{SIDE - 1}; got {unit!r}")
         if (step, int(unit)) not in self._rows:
             raise ValueError(f"unit {unit} does not decide at step {step}: it is dead")
@@ -137,7 +137,7 @@ class HumanCritic:
 
     def why_illegal(self, step: int, unit: int, target: int) -> str | None:
         """Why ``target`` cannot be marked for ``unit`` at ``step`` (``None`` if it can)."""
-        if not (isinstance(target, int | np.integer) and 0 <= target < 2 * SIDE):
+        if not (_integer(target) and 0 <= target < 2 * SIDE):
             return f"target must be a unit 0..{2 * SIDE - 1}; got {target!r}"
         if self.legal(step, unit)[target]:
             return None
@@ -154,10 +154,11 @@ class HumanCritic:
 
         Raises:
             ValueError: on an illegal target (the message says why), a unit that does
-                not decide at ``step``, a step out of range, or a bad mark on the last
-                legal target not marked bad (module docstring).
+                not decide at ``step``, a step out of range, a ``good`` that is not a
+                bool, or a bad mark on the last legal target not marked bad (module
+                docstring).
         """
-        self._legal(step, unit, target)
+        self._legal(step, unit, target, good)
         if (not good and self._marks.get((int(step), int(unit), int(target))) is not False
                 and self._every_target_bad(step, unit, but=int(target))):
             raise ValueError(f"cannot mark target {target} of unit {unit} at step {step} bad: "
@@ -172,7 +173,7 @@ class HumanCritic:
                    for k in np.flatnonzero(self.legal(step, unit)) if k != but)
 
     def _mark(self, step: int, unit: int, target: int, good: bool) -> str:
-        self._legal(step, unit, target)
+        self._legal(step, unit, target, good)
         key = (int(step), int(unit), int(target))
         before = self._marks.get(key)
         if before is bool(good):
@@ -247,13 +248,21 @@ class HumanCritic:
         return T
 
     def _step(self, step: int) -> None:
-        if not (isinstance(step, int | np.integer) and 0 <= step < self.steps):
+        if not (_integer(step) and 0 <= step < self.steps):
             raise ValueError(f"step must be in 0..{self.steps - 1}; got {step!r}")
 
-    def _legal(self, step: int, unit: int, target: int) -> None:
+    def _legal(self, step: int, unit: int, target: int, good: bool = True) -> None:
+        if not isinstance(good, bool | np.bool_):
+            raise ValueError(f"a mark of target {target} of unit {unit} at step {step} must be "
+                             f"good=True or good=False; got {good!r}")
         why = self.why_illegal(step, unit, target)
         if why is not None:
             raise ValueError(f"cannot mark target {target} of unit {unit} at step {step}: {why}")
+
+
+def _integer(value: object) -> bool:
+    """Whether ``value`` is an integer (a numpy one included) and not a bool."""
+    return isinstance(value, int | np.integer) and not isinstance(value, bool | np.bool_)
 
 
 def decision_labels(critiques: CritiqueSet, recording: SimulationResult) -> list[Label]:

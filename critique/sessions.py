@@ -165,11 +165,53 @@ def _state_json(record: SessionRecord) -> str:
     return json.dumps(data, indent=1) + "\n"
 
 
+_FIELDS = {"schema_version", "settings", "theta", "best_value", "best_theta", "history",
+           "candidates", "rng_state", "labels", "label_log", "undo_log"}
+
+
+def _integer(name: str, value: Any, low: int, high: int | None = None) -> int:
+    """``value`` if it is an ``int`` (not a bool) in ``[low, high]``; else ``ValueError``."""
+    if type(value) is not int or value < low or (high is not None and value > high):
+        raise ValueError(f"{name} must be an integer in [{low}, {'' if high is None else high}]"
+                         f"; got {value!r}")
+    return value
+
+
+def _label(name: str, value: Any) -> Label:
+    """A ``[step, unit, target, good]`` list as a ``Label``, each field checked."""
+    if not (isinstance(value, list) and len(value) == 4):
+        raise ValueError(f"{name} must be [step, unit, target, good]; got {value!r}")
+    step, unit, target, good = value
+    if type(good) is not bool:
+        raise ValueError(f"{name}: good must be true or false; got {good!r}")
+    return Label(_integer(f"{name}: step", step, 0), _integer(f"{name}: unit", unit, 0, 4),
+                 _integer(f"{name}: target", target, 0, 9), good)
+
+
+def _vector(name: str, value: Any, d: int) -> np.ndarray:
+    """A list of ``d`` finite numbers as a float64 vector."""
+    if not (isinstance(value, list) and len(value) == d
+            and all(type(v) in (int, float) for v in value)):
+        raise ValueError(f"{name} must be a list of {d} numbers")
+    vector = np.asarray(value, dtype=np.float64)
+    if not np.isfinite(vector).all():
+        raise ValueError(f"{name} is not finite")
+    return vector
+
+
+def _rows(name: str, value: Any) -> list[dict[str, Any]]:
+    if not (isinstance(value, list) and all(isinstance(row, dict) for row in value)):
+        raise ValueError(f"{name} must be a list of objects (one per row)")
+    return list(value)
+
+
 def _record(data: Any, critiques: CritiqueSet, trajectories: TrajectorySet) -> SessionRecord:
+    """The ``SessionRecord`` that ``session.json``'s ``data`` describes, every field
+    checked (``ValueError`` naming the field: nothing is converted silently)."""
     if not isinstance(data, dict):
         raise ValueError(f"holds a {type(data).__name__}, not an object")
     version = data.get("schema_version")
-    if version not in READABLE:
+    if type(version) is not int or version not in READABLE:
         raise ValueError(f"schema version {version!r}; this version of critique reads "
                          f"versions {list(READABLE)}")
     missing = {"settings", "theta", "best_value", "best_theta", "history", "candidates",
@@ -177,19 +219,43 @@ def _record(data: Any, critiques: CritiqueSet, trajectories: TrajectorySet) -> S
                *(("undo_log",) if version >= 2 else ())} - set(data)
     if missing:
         raise ValueError(f"missing field(s) {sorted(missing)}")
-    theta = np.asarray(data["theta"], dtype=np.float64)
-    if theta.shape != (critiques.features.shape[2],):
-        raise ValueError(f"theta has shape {theta.shape}")
+    unknown = set(data) - _FIELDS
+    if unknown:
+        raise ValueError(f"unknown field(s) {sorted(unknown)}")
+    d = critiques.features.shape[2]
+    if trajectories.features.shape[1:] != critiques.features.shape[1:]:
+        raise ValueError(f"its trajectories have (A, d) = {trajectories.features.shape[1:]}, "
+                         f"its critiques {critiques.features.shape[1:]}")
+    theta = _vector("theta", data["theta"], d)
     best = data["best_theta"]
-    labels = [Label(int(s), int(u), int(t), bool(g)) for s, u, t, g in data["labels"]]
-    log = [(int(k), int(s), int(u), int(t), bool(g)) for k, s, u, t, g in data["label_log"]]
+    best_value = data["best_value"]
+    if type(best_value) not in (int, float) or np.isnan(best_value) or best_value == np.inf:
+        raise ValueError(f"best_value must be a number or -Infinity; got {best_value!r}")
+    for name in ("labels", "label_log", "undo_log"):
+        if not isinstance(data.get(name, []), list | type(None)) or (
+                name != "undo_log" and data[name] is None):
+            raise ValueError(f"{name} must be a list")
+    labels = [_label(f"labels[{i}]", v) for i, v in enumerate(data["labels"])]
+    log = []
+    for i, entry in enumerate(data["label_log"]):
+        if not (isinstance(entry, list) and len(entry) == 5):
+            raise ValueError(f"label_log[{i}] must be [stage, step, unit, target, good]; "
+                             f"got {entry!r}")
+        label = _label(f"label_log[{i}]", entry[1:])
+        log.append((_integer(f"label_log[{i}]: stage", entry[0], 1), label.step, label.unit,
+                    label.target, label.good))
     undo = data.get("undo_log")
-    undo_log = None if undo is None else [Label(int(s), int(u), int(t), bool(g))
-                                          for s, u, t, g in undo]
+    undo_log = None if undo is None else [_label(f"undo_log[{i}]", v)
+                                          for i, v in enumerate(undo)]
+    if not isinstance(data["rng_state"], dict):
+        raise ValueError("rng_state must be an object")
+    if not isinstance(data["settings"], dict):
+        raise ValueError("settings must be an object")
     return SessionRecord(
-        settings=_settings(data["settings"]), theta=theta, best_value=float(data["best_value"]),
-        best_theta=None if best is None else np.asarray(best, dtype=np.float64),
-        history=list(data["history"]), candidates=list(data["candidates"]),
+        settings=_settings(data["settings"]), theta=theta, best_value=float(best_value),
+        best_theta=None if best is None else _vector("best_theta", best, d),
+        history=_rows("history", data["history"]),
+        candidates=_rows("candidates", data["candidates"]),
         critiques=critiques, trajectories=trajectories,
         rng_state=dict(data["rng_state"]), labels=labels, label_log=log, undo_log=undo_log)
 
@@ -311,6 +377,11 @@ class SessionFolder:
         """
         self.check_writable()
         text = _state_json(record)  # before anything is written: it checks the settings
+        try:  # what load would refuse is refused here, before a good version is replaced
+            _record(json.loads(text), record.critiques, record.trajectories).rng()
+        except (ValueError, TypeError, KeyError) as exc:
+            raise ValueError(f"{self.path}: not saved, the record cannot be loaded back "
+                             f"({exc})") from exc
         self.path.mkdir(parents=True, exist_ok=True)
         versions = self._versions()
         last = VERSION.fullmatch(versions[-1].name) if versions else None  # _versions matched
@@ -380,12 +451,15 @@ class SessionFolder:
             manifest = json.loads(manifest_path.read_text(encoding="utf-8"))
             files = manifest["files"]
             schema = manifest.get("schema_version")
-            if schema not in READABLE:
+            if type(schema) is not int or schema not in READABLE:
                 raise ValueError(f"schema version {schema!r}")
             chunks = manifest["trajectories"] if schema >= 3 else [WHOLE_T]
             if schema >= 3 and not (isinstance(chunks, list) and chunks == [
                     _chunk(i) for i in range(1, len(chunks) + 1)]):
                 raise ValueError(f"lists the chunks of T as {chunks!r}")
+            if not (isinstance(files, dict)
+                    and all(isinstance(entry, dict) for entry in files.values())):
+                raise ValueError("its files must be an object of objects (size, SHA-256)")
             if set(files) != {STATE, CRITIQUES, *chunks}:
                 raise ValueError(f"lists {sorted(files)}")
         except FileNotFoundError as exc:

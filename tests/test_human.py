@@ -172,3 +172,24 @@ def test_undo_of_an_old_log_stops_short_of_a_decision_with_every_target_bad(reco
     assert critic.labels == sorted(labels)
     assert critic.undo() and critic.labels == sorted(labels[:-1])
     assert not critic.undo(), "one more undo would mark every target of (0, 0) bad"
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    ((0, 1, 7, "no"), "must be good=True or good=False; got 'no'"),
+    ((0, 1, 7, 2), "must be good=True or good=False; got 2"),
+    ((0, 1, 7, None), "must be good=True or good=False; got None"),
+    ((0, True, 7, True), "unit must be a friendly slot 0..4; got True"),
+    ((0, 1, np.True_, True), r"target must be a unit 0..9; got np.True_"),
+    ((False, 1, 7, True), "step must be in"),
+])
+def test_a_mark_takes_integers_and_a_bool_only(critic, args, message):
+    with pytest.raises(ValueError, match=message):
+        critic.mark(*args)
+    assert critic.labels == []
+    critic.mark(np.int64(0), np.int64(1), np.int64(7), np.True_)  # numpy's are fine
+    assert critic.labels == [Label(0, 1, 7, True)]
+
+
+def test_saved_labels_whose_mark_is_not_a_bool_are_refused(recording):
+    with pytest.raises(ValueError, match="must be good=True or good=False; got 'false'"):
+        HumanCritic().show(recording, [Label(0, 1, 7, "false")])

@@ -1,5 +1,6 @@
 """Session folders: round trip, atomic as a set, hard links, and damage named by file."""
 
+import dataclasses
 import hashlib
 import json
 import os
@@ -323,12 +324,73 @@ def test_a_missing_or_damaged_chunk_is_named(tmp_path, trajectories, more):
 
 def test_a_chunk_of_another_shape_than_c_is_named(tmp_path, trajectories):
     record = _record(trajectories)
-    record.critiques = random_critiques(np.random.default_rng(0), M=4, A=10, d=5)
-    record.theta = np.zeros(5)
-    save_session(tmp_path / "s", record)
+    version = save_session(tmp_path / "s", record)
+    other = random_critiques(np.random.default_rng(0), M=4, A=10, d=5)
+    other.save(version / "critiques.npz")  # a C of d = 5 beside the T of d = 27
+    manifest = json.loads((version / "manifest.json").read_text())
+    manifest["files"]["critiques.npz"] = _entry((version / "critiques.npz").read_bytes())
+    (version / "manifest.json").write_text(json.dumps(manifest))
     with pytest.raises(ValueError, match=r"trajectories-0001\.npz: damaged \(its trajectories "
                                          r"have \(A, d\) = \(10, 27\)"):
         load_session(tmp_path / "s")
+
+
+def test_a_record_that_could_not_be_loaded_back_is_not_saved(tmp_path, trajectories):
+    """A bad record is refused before anything is written, so it never replaces the good
+    version (a save of a theta of the wrong shape used to delete the session)."""
+    folder = SessionFolder(tmp_path / "s")
+    record = _record(trajectories)
+    folder.save(record)
+    before = _snapshot(tmp_path / "s")
+    bad_cases = {
+        "theta must be a list of 27 numbers": dict(theta=np.zeros(5)),
+        "theta is not finite": dict(theta=np.full(27, np.nan)),
+        "best_theta must be a list of 27 numbers": dict(best_theta=np.zeros(2)),
+        "best_value must be a number": dict(best_value=float("nan")),
+        r"labels\[0\]: unit must be an integer in \[0, 4\]": dict(labels=[Label(1, 7, 2, True)]),
+        r"its trajectories have \(A, d\) = \(10, 27\), its critiques \(10, 5\)": dict(
+            critiques=random_critiques(np.random.default_rng(0), M=4, A=10, d=5),
+            theta=np.zeros(5)),
+    }
+    for message, change in bad_cases.items():
+        with pytest.raises(ValueError, match=r"not saved, the record cannot be loaded back "
+                                             rf"\(.*{message}"):
+            folder.save(dataclasses.replace(record, **change))
+        assert _snapshot(tmp_path / "s") == before, message
+    np.testing.assert_array_equal(load_session(tmp_path / "s").theta, record.theta)
+
+
+@pytest.mark.parametrize(("field", "value", "message"), [
+    ("labels", [[3, 1, 7, "false"]], r"labels\[0\]: good must be true or false; got 'false'"),
+    ("labels", [[2.7, 1, 7, True]], r"labels\[0\]: step must be an integer"),
+    ("labels", [[3, 1, -3, True]], r"labels\[0\]: target must be an integer in \[0, 9\]"),
+    ("label_log", [[0, 2, 1, 7, True]], r"label_log\[0\]: stage must be an integer in \[1, \]"),
+    ("undo_log", [[3, 1]], r"undo_log\[0\] must be \[step, unit, target, good\]"),
+    ("history", "abc", "history must be a list of objects"),
+    ("candidates", {"a": 1}, "candidates must be a list of objects"),
+    ("theta", [float("nan")] * 27, "theta is not finite"),
+    ("best_theta", [1, 2], "best_theta must be a list of 27 numbers"),
+    ("schema_version", True, "schema version True"),
+    ("schema_version", 3.0, "schema version 3.0"),
+    ("extra", 1, r"unknown field\(s\) \['extra'\]"),
+])
+def test_every_field_of_session_json_is_checked_on_load(tmp_path, trajectories, field, value,
+                                                        message):
+    version = save_session(tmp_path / "s", _record(trajectories))
+    edit_saved_state(version, lambda state: state.__setitem__(field, value))
+    with pytest.raises(ValueError, match=rf"session\.json: damaged \({message}"):
+        load_session(tmp_path / "s")
+
+
+def test_a_manifest_whose_entries_are_not_objects_is_named(tmp_path, trajectories):
+    version = save_session(tmp_path / "s", _record(trajectories))
+    for files in (["session.json"], {"session.json": "x", "critiques.npz": "y",
+                                     "trajectories-0001.npz": "z"}):
+        manifest = json.loads((version / "manifest.json").read_text())
+        manifest["files"] = files
+        (version / "manifest.json").write_text(json.dumps(manifest))
+        with pytest.raises(ValueError, match=r"manifest\.json: damaged"):
+            load_session(tmp_path / "s")
 
 
 def test_a_session_saved_before_the_selection_fields_still_loads(tmp_path, trajectories):
