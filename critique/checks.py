@@ -12,7 +12,7 @@ import math
 import numbers
 from typing import Any, TypeVar, cast
 
-__all__ = ["instance", "kind", "nonnegative", "positive_int", "real"]
+__all__ = ["finite", "instance", "kind", "nonnegative", "positive_int", "real"]
 
 T = TypeVar("T")
 
@@ -29,6 +29,14 @@ def nonnegative(name: str, value: Any) -> float:
     x = real(name, value)
     if not (math.isfinite(x) and x >= 0):
         raise ValueError(f"{name} must be a finite number >= 0; got {value}")
+    return x
+
+
+def finite(name: str, value: Any, low: float = -math.inf, high: float = math.inf) -> float:
+    """``value`` as a float if it is a finite real number in ``[low, high]``."""
+    x = real(name, value)
+    if not (math.isfinite(x) and low <= x <= high):
+        raise ValueError(f"{name} must be a finite number in [{low}, {high}]; got {value!r}")
     return x
 
 

@@ -10,6 +10,7 @@ the rules built on it are in ``docs/protocol.md``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 __all__ = ["PRACTICE_SECONDS", "UPDATE_SECONDS", "SessionClock"]
@@ -33,8 +34,8 @@ class SessionClock:
     used: float = 0.0
 
     def __post_init__(self) -> None:
-        if not self.limit > 0:
-            raise ValueError(f"clock: limit must be > 0 seconds; got {self.limit!r}")
+        if not (math.isfinite(self.limit) and self.limit > 0):
+            raise ValueError(f"clock: limit must be finite and > 0 seconds; got {self.limit!r}")
         if not 0 <= self.used <= self.limit:
             raise ValueError(f"clock: used must be in [0, limit]; got {self.used!r}")
 

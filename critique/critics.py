@@ -31,13 +31,14 @@ label with probability ``eps_plus_true`` (exactly, while ``out`` has room).
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
 
 from critique.battle import SimulationResult
 from critique.battle.state import BattleState
-from critique.checks import kind
+from critique.checks import finite, kind, nonnegative
 from critique.data import CritiqueSet, TrajectorySet
 from critique.oracles import (  # the users' oracles, re-exported: users are built from them
     EXPERT_THETA_PATH,
@@ -142,13 +143,13 @@ class SimulatedUser:
                             f"rng) method (critique.critics.Oracle); got {kind(self.oracle)}")
         for name in ("look_rate", "p_bad", "p_good", "p_single", "eps_plus_true",
                      "eps_minus_true"):
-            value = getattr(self, name)
-            if not 0.0 <= value <= 1.0:
-                raise ValueError(f"SimulatedUser.{name} must be in [0, 1]; got {value}")
-        if self.mistake_bias < 0:
-            raise ValueError(f"SimulatedUser.mistake_bias must be >= 0; got {self.mistake_bias}")
-        if self.budget is not None and self.budget < 0:
-            raise ValueError(f"SimulatedUser.budget must be >= 0 or None; got {self.budget}")
+            finite(f"SimulatedUser.{name}", getattr(self, name), 0.0, 1.0)
+        nonnegative("SimulatedUser.mistake_bias", self.mistake_bias)
+        budget = self.budget
+        if budget is not None and (isinstance(budget, bool)
+                                   or not isinstance(budget, numbers.Integral) or budget < 0):
+            raise ValueError(f"SimulatedUser.budget must be an integer >= 0 or None; got "
+                             f"{budget!r}")
 
     def critique(self, recording: SimulationResult, *, rng: np.random.Generator,
                  labels_so_far: int = 0) -> CritiqueSet:

@@ -35,6 +35,7 @@ import numpy as np
 import pandas as pd
 
 from critique.battle import evaluate_policies
+from critique.checks import finite, nonnegative
 from critique.clock import PRACTICE_SECONDS, UPDATE_SECONDS, SessionClock
 from critique.critics import SimulatedUser
 from critique.data import CritiqueSet
@@ -96,11 +97,18 @@ class ExperimentSettings:
                 raise ValueError(f"ExperimentSettings.{name} must be an integer >= 1; "
                                  f"got {value!r}")
         for name in ("supervised_minutes", "combined_minutes"):
-            if not getattr(self, name) > 0:
+            if not finite(f"ExperimentSettings.{name}", getattr(self, name)) > 0:
                 raise ValueError(f"ExperimentSettings.{name} must be > 0; "
                                  f"got {getattr(self, name)!r}")
-        if not self.l2 >= 0:
-            raise ValueError(f"ExperimentSettings.l2 must be >= 0; got {self.l2!r}")
+        nonnegative("ExperimentSettings.l2", self.l2)
+        if not isinstance(self.captive, bool):
+            raise TypeError(f"ExperimentSettings.captive must be True or False; got "
+                            f"{self.captive!r}")
+        if not (isinstance(self.lambdas, tuple) and self.lambdas):
+            raise ValueError(f"ExperimentSettings.lambdas must be a non-empty tuple in [0, 1]; "
+                             f"got {self.lambdas!r}")
+        for lam in self.lambdas:
+            finite("ExperimentSettings.lambdas", lam, 0.0, 1.0)
         if self.selection not in SELECTIONS:
             raise ValueError(f"ExperimentSettings.selection must be one of {SELECTIONS}; got "
                              f"{self.selection!r}")

@@ -45,7 +45,7 @@ import numpy as np
 import pandas as pd
 
 from critique.battle import N_FEATURES, SimulationResult, evaluate_policies, get_map, simulate
-from critique.checks import kind, positive_int
+from critique.checks import finite, instance, kind, nonnegative, positive_int
 from critique.data import CritiqueSet, TrajectorySet
 from critique.fielddoc import documented
 from critique.importance import check_utility
@@ -153,18 +153,25 @@ class TeachSettings:
             except TypeError as e:
                 raise TypeError(f"TeachSettings.map: {e}") from e
         check_utility(self.utility, "utility")
-        if not 0.0 <= self.explore_prob <= 1.0:
-            raise ValueError(f"explore_prob must be in [0, 1]; got {self.explore_prob}")
-        low, high = self.explore_divisor
+        finite("TeachSettings.explore_prob", self.explore_prob, 0.0, 1.0)
+        if not (isinstance(self.explore_divisor, tuple) and len(self.explore_divisor) == 2):
+            raise ValueError(f"TeachSettings.explore_divisor must be a tuple (low, high); got "
+                             f"{self.explore_divisor!r}")
+        low, high = (finite("TeachSettings.explore_divisor", c) for c in self.explore_divisor)
         if not 1 <= low <= high:  # footnote 1: the constant increases the temperature
             raise ValueError(f"explore_divisor must be 1 <= low <= high (a hotter policy); got "
                              f"{self.explore_divisor}")
-        if not self.lambdas or any(not 0.0 <= lam <= 1.0 for lam in self.lambdas):
-            raise ValueError(f"lambdas must be a non-empty tuple in [0, 1]; got {self.lambdas}")
+        if not (isinstance(self.lambdas, tuple) and self.lambdas):
+            raise ValueError(f"lambdas must be a non-empty tuple in [0, 1]; got {self.lambdas!r}")
+        for lam in self.lambdas:
+            finite("TeachSettings.lambdas", lam, 0.0, 1.0)
         if len({round(float(lam), 10) for lam in self.lambdas}) != len(self.lambdas):
             raise ValueError(f"lambdas must be distinct; got {self.lambdas}")
         for name in ("practice_episodes", "n_eval", "fit_max_iter"):
             positive_int(f"TeachSettings.{name}", getattr(self, name))
+        nonnegative("TeachSettings.l2", self.l2)
+        finite("TeachSettings.fit_ftol", self.fit_ftol, 0.0)
+        instance("TeachSettings.user_model", self.user_model, UserModel)
         if self.selection not in SELECTIONS:
             raise ValueError(f"selection must be one of {SELECTIONS}; got {self.selection!r}")
         if not (isinstance(self.stable_tolerance, (int, float))

@@ -117,8 +117,18 @@ def test_budget_is_exact_and_counts_earlier_labels(recordings):
 def test_bad_knobs_and_missing_rng(recordings):
     with pytest.raises(ValueError, match="look_rate"):
         SimulatedUser(look_rate=1.5)
-    with pytest.raises(ValueError, match="budget"):
-        SimulatedUser(budget=-1)
+    for budget in (-1, 2.5, True, float("nan")):
+        with pytest.raises(ValueError, match=r"SimulatedUser\.budget must be an integer >= 0"):
+            SimulatedUser(budget=budget)
+    assert SimulatedUser(budget=np.int64(3)).budget == 3
+    for bias in (float("nan"), float("inf"), -1.0):
+        with pytest.raises(ValueError, match=r"SimulatedUser\.mistake_bias must be a finite"):
+            SimulatedUser(mistake_bias=bias)
+    with pytest.raises(ValueError, match=r"SimulatedUser\.p_bad must be a finite number"):
+        SimulatedUser(p_bad=float("nan"))
+    for rate in (True, "0.1"):
+        with pytest.raises(TypeError, match=r"SimulatedUser\.look_rate must be a real number"):
+            SimulatedUser(look_rate=rate)
     with pytest.raises(TypeError, match=r"SimulatedUser\.oracle must have a good_actions"):
         SimulatedUser(oracle="expert")
     with pytest.raises(ValueError, match="explicit rng"):

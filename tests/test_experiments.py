@@ -57,10 +57,21 @@ def test_table2_counts_participants_per_map_and_system(monkeypatch):
     assert table.loc[100, ("both maps", "Combined")] == "0/1"
 
 
-@pytest.mark.parametrize(("field", "value"), [("n_test", 0), ("runs", 2.5), ("stages", -1),
-                                              ("supervised_minutes", 0.0), ("l2", -1e-3)])
+@pytest.mark.parametrize(("field", "value"), [
+    ("n_test", 0), ("runs", 2.5), ("stages", -1), ("supervised_minutes", 0.0), ("l2", -1e-3),
+    ("supervised_minutes", float("inf")), ("combined_minutes", float("nan")),
+    ("l2", float("inf")), ("lambdas", ()), ("lambdas", (2.0,)), ("lambdas", [0.0, 1.0]),
+])
 def test_settings_are_validated(field, value):
     with pytest.raises(ValueError, match=f"ExperimentSettings.{field} must be"):
+        ExperimentSettings(**{field: value})
+
+
+@pytest.mark.parametrize(("field", "value"), [("combined_minutes", True), ("captive", "no"),
+                                              ("supervised_minutes", "30"),
+                                              ("lambdas", (True, 0.5))])
+def test_settings_of_the_wrong_type_are_named(field, value):
+    with pytest.raises(TypeError, match=f"ExperimentSettings.{field} must be"):
         ExperimentSettings(**{field: value})
 
 
@@ -162,8 +173,9 @@ def test_the_session_clock_never_passes_its_limit():
     assert clock.used == 100.0 and not clock.fits(1e-9)
     with pytest.raises(ValueError, match="clock: seconds must be >= 0"):
         SessionClock(100.0).spend(-1.0)
-    with pytest.raises(ValueError, match="clock: limit must be > 0"):
-        SessionClock(0.0)
+    for limit in (0.0, float("inf"), float("nan")):  # an infinite session would never end
+        with pytest.raises(ValueError, match="clock: limit must be finite and > 0"):
+            SessionClock(limit)
     with pytest.raises(ValueError, match=r"clock: used must be in \[0, limit\]"):
         SessionClock(10.0, used=11.0)
 

@@ -100,6 +100,27 @@ def test_settings_and_session_errors():
         TeachSettings(explore_divisor=(0.5, 1.0))
 
 
+@pytest.mark.parametrize(("field", "value", "error", "message"), [
+    ("l2", -1.0, ValueError, r"TeachSettings\.l2 must be a finite number >= 0"),
+    ("l2", float("nan"), ValueError, r"TeachSettings\.l2 must be a finite number >= 0"),
+    ("l2", "x", TypeError, r"TeachSettings\.l2 must be a real number; got str"),
+    ("fit_ftol", -1.0, ValueError, r"TeachSettings\.fit_ftol must be a finite number"),
+    ("user_model", None, TypeError, r"TeachSettings\.user_model must be a UserModel"),
+    ("user_model", (0, 0, 0.5), TypeError, r"TeachSettings\.user_model must be a UserModel"),
+    ("explore_divisor", (1, float("inf")), ValueError,
+     r"TeachSettings\.explore_divisor must be a finite number"),
+    ("explore_divisor", (1, 2, 3), ValueError, r"explore_divisor must be a tuple \(low, high\)"),
+    ("explore_prob", True, TypeError, r"TeachSettings\.explore_prob must be a real number"),
+    ("explore_prob", "0.2", TypeError, r"TeachSettings\.explore_prob must be a real number"),
+    ("lambdas", (True, 0.5), TypeError, r"TeachSettings\.lambdas must be a real number"),
+    ("lambdas", [0.0, 1.0], ValueError, r"lambdas must be a non-empty tuple"),
+    ("lambdas", "01", ValueError, r"lambdas must be a non-empty tuple"),
+])
+def test_settings_name_a_bad_field_before_anything_runs(field, value, error, message):
+    with pytest.raises(error, match=message):
+        TeachSettings(**{field: value})
+
+
 def test_a_critic_that_is_not_one_is_a_type_error():
     from critique.critics import SimulatedUser
     from critique.profiles import get_profile

@@ -110,7 +110,19 @@ class LogLinear:
         else:
             if len(scaled) != B:
                 raise ValueError(f"theta has {len(scaled)} rows for a batch of {B} battles")
+            if scaled.shape[1] != X.shape[-1]:
+                raise ValueError(f"theta has shape {scaled.shape}; expected ({B}, "
+                                 f"{X.shape[-1]}) to match X")
+            if not self._finite:
+                bad = np.argwhere(~np.isfinite(scaled))[0]
+                raise ValueError(f"theta (over temperature) is not finite at battle {bad[0]}, "
+                                 f"component {bad[1]}")
             z = np.einsum("nad,nd->na", X.reshape(B * S, A, -1)[rows], scaled[rows // S])
+            overflow = legal[rows] & ~np.isfinite(z)
+            if overflow.any():  # NaN features, or a logit beyond float64
+                n, a = np.argwhere(overflow)[0]
+                raise ValueError(f"battle {rows[n] // S}, unit {rows[n] % S}, action {a}: the "
+                                 f"logit theta . f is not finite ({z[n, a]})")
             lp = log_softmax(np.where(legal[rows], z, -np.inf))
         return self._sample(lp, legal[rows], uniforms, rows, B, S)
 

@@ -16,6 +16,7 @@ remaining HP. A timeout is not a win.
 
 from __future__ import annotations
 
+import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -207,6 +208,8 @@ def evaluate_policies(thetas: np.ndarray, map: MapSpec, battles: int, seed: int)
     battles run as one batch.
     """
     positive_int("battles", battles)
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
+        raise ValueError(f"seed must be an integer >= 0; got {seed!r}")
     thetas = np.atleast_2d(np.asarray(thetas, dtype=np.float64))
     children = np.random.SeedSequence(seed).spawn(battles)
     rngs = [np.random.default_rng(c) for _ in range(len(thetas)) for c in children]

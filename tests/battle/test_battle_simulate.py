@@ -86,6 +86,20 @@ def test_evaluate_policies_equals_the_reference():
                                       ref.evaluate_policies(thetas, map_name, 6, 17))
 
 
+def test_a_policy_per_battle_that_is_not_finite_is_an_error_not_a_score():
+    thetas = np.stack([some_theta(0), np.full(27, np.nan)])
+    with pytest.raises(ValueError, match="not finite at battle 6, component 0"):
+        cb.evaluate_policies(thetas, "map1", 6, 17)  # battle 6: the second policy's first
+    with pytest.raises(ValueError, match=r"battle 0, unit 0, action 1: the logit theta \. f "
+                                         r"is not finite \(inf\)"):
+        cb.evaluate_policies(np.full((1, 27), 1e308), "map1", 1, 0)
+    with pytest.raises(ValueError, match=r"theta has shape \(2, 26\); expected \(2, 27\)"):
+        cb.simulate(np.zeros((2, 26)), "map1", 2, np.random.default_rng(0), record=False)
+    for seed in (-1, 1.5, True):
+        with pytest.raises(ValueError, match="seed must be an integer >= 0"):
+            cb.evaluate_policies(some_theta(0), "map1", 1, seed)
+
+
 def _uniform_friend_policy(state, X, mask, uniforms):
     """A Python policy with int32 actions and float32 logp (cast like any policy's)."""
     legal = mask.sum(-1)
