@@ -60,13 +60,21 @@ def atomic_write(path: str | os.PathLike, mode: str = "wb", *, fsync: bool = Fal
     Yields:
         The open temporary file. If the block raises, the temporary file is removed
         and ``path`` is untouched.
+
+    Raises:
+        OSError: naming ``path``, if no file can be created in its folder (missing,
+            read-only).
     """
     if mode not in ("w", "wb"):
         raise ValueError(f"atomic_write: mode must be 'w' or 'wb'; got {mode!r}")
     path = Path(path)
     _remove_stale(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.{os.getpid()}.",
-                               suffix=".tmp")
+    try:
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.{os.getpid()}.",
+                                   suffix=".tmp")
+    except OSError as exc:  # its message would name the temporary file, not the target
+        raise type(exc)(exc.errno, f"cannot write {path}: {exc.strerror} (its folder "
+                                   f"{path.parent})") from exc
     try:
         kwargs: dict[str, Any] = ({} if mode == "wb"
                                   else {"encoding": encoding or "utf-8", "newline": ""})

@@ -50,6 +50,7 @@ with a schema version (the format: ``critique.datafile``).
 
 from __future__ import annotations
 
+import numbers
 import os
 from dataclasses import dataclass
 from functools import cached_property
@@ -165,6 +166,10 @@ class _Saveable:
         missing = set(cls._fields) - set(arrays)
         if missing:
             raise ValueError(f"{path}: missing field(s) {sorted(missing)}")
+        unknown = set(arrays) - {*cls._fields, *cls._optional}
+        if unknown:
+            raise ValueError(f"{path}: unknown field(s) {sorted(unknown)} (a {cls.__name__} "
+                             f"holds {sorted({*cls._fields, *cls._optional})})")
         try:
             return cls(**{name: arrays[name] for name in (*cls._fields, *cls._optional)
                           if name in arrays})
@@ -255,15 +260,15 @@ class CritiqueSet(_Saveable):
         return CritiqueSet(*(getattr(self, n)[idx] for n in self._fields))
 
     def prefix(self, k: int) -> CritiqueSet:
-        """The first ``k`` states."""
-        return self.subset(slice(0, k))
+        """The first ``k`` states (``0 <= k <= len``)."""
+        return self.subset(slice(0, _count("k", k, len(self))))
 
     @staticmethod
     def concat(sets: list[CritiqueSet]) -> CritiqueSet:
         """States of all ``sets`` back to back (at least one set, equal ``A`` and ``d``)."""
         if not sets:
             raise ValueError("concat needs at least one CritiqueSet")
-        _same_shape(sets)
+        _same_shape(sets, CritiqueSet)
         return CritiqueSet._trusted(**{n: np.concatenate([getattr(s, n) for s in sets])
                                        for n in CritiqueSet._fields})
 
@@ -462,14 +467,15 @@ class TrajectorySet(_Saveable):
         return TrajectorySet.concat([self._one(j) for j in np.atleast_1d(sel)], like=self)
 
     def prefix(self, k: int) -> TrajectorySet:
-        """The first ``k`` trajectories."""
-        k = min(max(int(k), 0), len(self))
+        """The first ``k`` trajectories (``0 <= k <= len``)."""
+        k = _count("k", k, len(self))
         return self._decisions(0, int(self.offsets[k]), self.offsets[: k + 1],
                                self.returns[:k])
 
     def suffix(self, k: int) -> TrajectorySet:
-        """The trajectories after the first ``k`` (the set itself for ``k = 0``)."""
-        k = min(max(int(k), 0), len(self))
+        """The trajectories after the first ``k`` (the set itself for ``k = 0``;
+        ``0 <= k <= len``)."""
+        k = _count("k", k, len(self))
         if k == 0:
             return self
         lo = int(self.offsets[k])
@@ -501,8 +507,8 @@ class TrajectorySet(_Saveable):
                 raise ValueError("concat needs at least one TrajectorySet (or like=)")
             return TrajectorySet.empty(like.features.shape[1], like.features.shape[2],
                                        like.has_steps)
+        _same_shape(sets, TrajectorySet)
         starts = np.cumsum([0] + [s.n_decisions for s in sets[:-1]])
-        _same_shape(sets)
         shifted = [s.offsets[1:] + st for s, st in zip(sets, starts, strict=True)]
         offsets = np.concatenate([np.zeros(1, np.int64), *shifted])
         names = ["features", "mask", "actions", "behaviour_logp", "returns"]
@@ -513,7 +519,17 @@ class TrajectorySet(_Saveable):
 
 
 
-def _same_shape(sets: list) -> None:
+def _count(name: str, value: Any, most: int) -> int:
+    """``value`` if it is an integer (not a bool) in ``[0, most]``; else ``ValueError``."""
+    if (isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Integral)
+            or not 0 <= value <= most):
+        raise ValueError(f"{name} must be an integer in [0, {most}]; got {value!r}")
+    return int(value)
+
+
+def _same_shape(sets: list, cls: type) -> None:
+    if not isinstance(sets[0], cls):
+        raise ValueError(f"concat: item 0 is a {type(sets[0]).__name__}, not a {cls.__name__}")
     kind = type(sets[0]).__name__
     for i, s in enumerate(sets):
         if not isinstance(s, type(sets[0])):

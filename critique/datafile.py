@@ -67,7 +67,7 @@ def read_arrays(path: str | os.PathLike, kind: str) -> dict[str, np.ndarray]:
             raise ValueError(f"{path}: not a readable {kind} file ({exc})") from exc
     if meta.get("kind") != kind:
         raise ValueError(f"{path}: holds a {meta.get('kind')!r}, not a {kind}")
-    if meta.get("schema_version") != SCHEMA_VERSION:
+    if type(meta.get("schema_version")) is not int or meta["schema_version"] != SCHEMA_VERSION:
         raise ValueError(f"{path}: schema version {meta.get('schema_version')!r}; this "
                          f"version of critique reads version {SCHEMA_VERSION}")
     return arrays

@@ -74,14 +74,18 @@ def expert_theta(path: str | Path = EXPERT_THETA_PATH) -> tuple[float, ...]:
     """The expert's ``theta`` (27 floats) saved by :func:`critique.expert.save_expert`.
 
     Raises:
-        ValueError: naming the path if the file lacks a 27-float ``theta``.
+        ValueError: naming the path if the file lacks a ``theta`` of 27 finite numbers.
     """
     try:
-        theta = json.loads(Path(path).read_text())["theta"]
-    except (OSError, KeyError, TypeError, json.JSONDecodeError) as exc:
+        theta = json.loads(Path(path).read_text(encoding="utf-8"))["theta"]
+    except (OSError, KeyError, TypeError, ValueError) as exc:  # JSON and UTF-8 errors too
         raise ValueError(f"{path}: no expert theta ({exc})") from None
-    if len(theta) != N_FEATURES:
-        raise ValueError(f"{path}: theta has {len(theta)} values, not {N_FEATURES}")
+    if not isinstance(theta, list) or len(theta) != N_FEATURES:
+        size = f"{len(theta)} values" if isinstance(theta, list) else type(theta).__name__
+        raise ValueError(f"{path}: theta must be a list of {N_FEATURES} numbers; got {size}")
+    for i, v in enumerate(theta):
+        if type(v) not in (int, float) or not math.isfinite(v):
+            raise ValueError(f"{path}: theta[{i}] must be a finite number; got {v!r}")
     return tuple(float(v) for v in theta)
 
 

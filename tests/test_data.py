@@ -342,3 +342,62 @@ def test_a_file_with_one_step_field_is_named(rng, tmp_path):
     with pytest.raises(ValueError, match=r"half\.npz: .*'decision_step' is given without "
                                          r"'decision_reward'"):
         TrajectorySet.load(path)
+
+
+def test_prefix_and_suffix_take_a_count_in_range_and_nothing_else(rng):
+    C = random_critiques(rng, M=5)
+    T = random_trajectories(rng, J=4)
+    for k in (-1, 6, 1.7, "1", True, None):
+        with pytest.raises(ValueError, match=r"k must be an integer in \[0, 5\]"):
+            C.prefix(k)
+    for method in (T.prefix, T.suffix):
+        for k in (-3, 5, 1.0, True):
+            with pytest.raises(ValueError, match=r"k must be an integer in \[0, 4\]"):
+                method(k)
+    assert len(T.prefix(np.int64(2))) == 2 and len(T.suffix(4)) == 0
+
+
+def test_concat_names_a_first_item_of_the_wrong_kind(rng):
+    C = random_critiques(rng, M=2)
+    for cls, other in ((CritiqueSet, 3), (TrajectorySet, C)):
+        with pytest.raises(ValueError, match=f"concat: item 0 is a {type(other).__name__}, "
+                                             f"not a {cls.__name__}"):
+            cls.concat([other])
+
+
+def test_a_file_with_a_member_the_set_does_not_hold_is_refused(tmp_path, rng):
+    from critique.datafile import write_arrays
+
+    T = random_trajectories(rng, J=2)
+    arrays = {name: getattr(T, name) for name in T._fields}
+    arrays["decision_steps"] = np.zeros(T.n_decisions, np.int64)  # misspelt: lost silently
+    write_arrays(tmp_path / "t.npz", "TrajectorySet", arrays)
+    with pytest.raises(ValueError, match=r"t\.npz: unknown field\(s\) \['decision_steps'\]"):
+        TrajectorySet.load(tmp_path / "t.npz")
+
+
+def test_a_schema_version_that_is_not_the_integer_is_refused(tmp_path, rng):
+    import json
+    import zipfile
+
+    C = random_critiques(rng, M=2)
+    C.save(tmp_path / "c.npz")
+    with zipfile.ZipFile(tmp_path / "c.npz") as z:
+        members = {n: z.read(n) for n in z.namelist()}
+    for version in (1.0, True):
+        meta = json.dumps({"kind": "CritiqueSet", "schema_version": version})
+        buffer = tmp_path / "meta.npy"
+        np.save(buffer, np.array(meta))
+        with zipfile.ZipFile(tmp_path / "d.npz", "w") as z:
+            for name, data in members.items():
+                z.writestr(name, buffer.read_bytes() if name == "__schema__.npy" else data)
+        with pytest.raises(ValueError, match=f"schema version {version!r}"):
+            CritiqueSet.load(tmp_path / "d.npz")
+
+
+def test_a_save_into_a_missing_folder_names_the_target_not_a_temporary_file(tmp_path, rng):
+    target = tmp_path / "no" / "such" / "c.npz"
+    with pytest.raises(FileNotFoundError, match=re.escape(f"cannot write {target}: No such "
+                                                          f"file or directory")) as info:
+        random_critiques(rng, M=2).save(target)
+    assert ".tmp" not in str(info.value)

@@ -162,6 +162,18 @@ def test_expert_oracle_rejects_a_bad_theta(tmp_path):
         expert_theta(path)
     with pytest.raises(ValueError, match=r"nothing\.json"):
         expert_theta(tmp_path / "nothing.json")
+    for theta, message in (([float("nan")] * 27, r"theta\[0\] must be a finite number; got nan"),
+                           (["a"] * 27, r"theta\[0\] must be a finite number; got 'a'"),
+                           ([None] * 27, r"theta\[0\] must be a finite number; got None"),
+                           ([[1]] * 27, r"theta\[0\] must be a finite number; got \[1\]"),
+                           (5, "theta must be a list of 27 numbers; got int"),
+                           ("a" * 27, "theta must be a list of 27 numbers; got str")):
+        path.write_text(json.dumps({"theta": theta}))
+        with pytest.raises(ValueError, match=rf"theta\.json: {message}"):
+            expert_theta(path)
+    path.write_bytes(b'{"theta": "\xff"}')
+    with pytest.raises(ValueError, match=r"theta\.json: no expert theta"):
+        expert_theta(path)
 
 
 def test_the_saved_expert_carries_the_search_that_gives_it():

@@ -55,6 +55,7 @@ itself, out of range) are ignored: the unit keeps its current behaviour.
 
 from __future__ import annotations
 
+import numbers
 from collections.abc import Sequence
 from types import ModuleType
 
@@ -103,7 +104,8 @@ def start(
     W, H = maps[0].width, maps[0].height
     if any((m.width, m.height) != (W, H) for m in maps):
         raise ValueError("maps: all maps of a batch must have the same width and height")
-    if cycle_limit <= 0 or cycle_limit % DECISION_CYCLES:
+    if (isinstance(cycle_limit, bool) or not isinstance(cycle_limit, numbers.Integral)
+            or cycle_limit <= 0 or cycle_limit % DECISION_CYCLES):
         raise ValueError(f"cycle_limit must be a positive multiple of 20; got {cycle_limit}")
     placed = [m.placement() for m in maps]
     pos = np.stack([p for p, _ in placed])
@@ -172,7 +174,12 @@ def advance(state: BattleState, cycles: int) -> None:
     Each battle handles its own event cycles (a unit ready or a hit due) one after
     the other; battles are independent, so they need not be in the same cycle,
     and nothing changes in a battle between its event cycles.
+
+    Raises:
+        ValueError: if ``cycles`` is not an integer ``>= 0``.
     """
+    if isinstance(cycles, bool) or not isinstance(cycles, numbers.Integral) or cycles < 0:
+        raise ValueError(f"cycles must be an integer >= 0; got {cycles!r}")
     s = _contiguous(state)
     B = s.batch
     _compiled().step_all(s.pos, s.hp, s.alive, s.target, s.mode, s.ready, s.hit_at, s.swing_target,

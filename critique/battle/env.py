@@ -28,8 +28,6 @@
 from __future__ import annotations
 
 import dataclasses
-import math
-import numbers
 from typing import Any
 
 import gymnasium as gym
@@ -39,10 +37,9 @@ from critique.battle import ENV_ID, engine
 from critique.battle.features import features
 from critique.battle.maps import get_map, random_map
 from critique.battle.render import rgb_frame
-from critique.battle.simulate import MapSpec
+from critique.battle.simulate import MapSpec, check_settings
 from critique.battle.state import (
     CYCLE_LIMIT,
-    DECISION_CYCLES,
     KILL_BONUS,
     MAX_HP,
     SIDE,
@@ -76,7 +73,7 @@ class BattleEnv(gym.Env):
                  cycle_limit: int = CYCLE_LIMIT, kill_bonus: float = KILL_BONUS) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array'; got {render_mode!r}")
-        _check_settings(cycle_limit, kill_bonus)
+        check_settings(cycle_limit, kill_bonus)
         random = isinstance(map, str) and map == "random"
         self._map = None if random else get_map(map)  # None: a new random map each reset
         self.render_mode = render_mode
@@ -158,18 +155,6 @@ def _score(hp: list[int], alive: list[bool]) -> dict[str, Any]:
     friends = sum(h for h, a in zip(hp[:SIDE], alive[:SIDE], strict=True) if a)
     enemies = sum(h for h, a in zip(hp[SIDE:], alive[SIDE:], strict=True) if a)
     return {"score": float(friends if win else -enemies), "win": bool(win)}
-
-
-def _check_settings(cycle_limit: Any, kill_bonus: Any) -> None:
-    if isinstance(cycle_limit, bool) or not isinstance(cycle_limit, numbers.Integral):
-        raise TypeError(f"cycle_limit must be an integer; got {type(cycle_limit).__name__}")
-    if int(cycle_limit) <= 0 or int(cycle_limit) % DECISION_CYCLES:
-        raise ValueError(f"cycle_limit must be a positive multiple of {DECISION_CYCLES}; "
-                         f"got {cycle_limit}")
-    if isinstance(kill_bonus, bool) or not isinstance(kill_bonus, numbers.Real):
-        raise TypeError(f"kill_bonus must be a real number; got {type(kill_bonus).__name__}")
-    if not (math.isfinite(float(kill_bonus)) and float(kill_bonus) >= 0):
-        raise ValueError(f"kill_bonus must be a finite number >= 0; got {kill_bonus}")
 
 
 def _orders(action: Any) -> np.ndarray:

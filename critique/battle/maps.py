@@ -21,7 +21,8 @@ Custom maps come from a dict or a JSON file with the same fields::
      "friends": [[0, 1]], "enemies": [[11, 1]]}
 
 Positions are ``[x, y]`` with ``0 <= x < width`` (column) and ``0 <= y < height``
-(row); every unit needs its own tile.
+(row); every unit needs its own tile. Width and height are integers from 2 to
+``MAX_SIDE`` (1,024 tiles), and a JSON file may give each field once.
 """
 
 from __future__ import annotations
@@ -36,7 +37,11 @@ import numpy as np
 
 from critique.battle.state import SIDE
 
-__all__ = ["MAP1", "MAP2", "BattleMap", "get_map", "load_map", "random_map"]
+__all__ = ["MAP1", "MAP2", "MAX_SIDE", "BattleMap", "get_map", "load_map", "random_map"]
+
+MAX_SIDE = 1024
+"""The largest width or height of a map, in tiles (the engine's distances are
+integers, and a map of a million tiles is already far beyond a battle of 10 units)."""
 
 
 @dataclass(frozen=True)
@@ -58,11 +63,15 @@ class BattleMap:
     enemies: tuple[tuple[int, int], ...]
 
     def __post_init__(self) -> None:
+        if not isinstance(self.name, str):
+            raise ValueError(f"map name must be a string; got {self.name!r}")
         for field in ("width", "height"):
             value = getattr(self, field)
-            if not isinstance(value, int | np.integer) or isinstance(value, bool) or value < 2:
-                raise ValueError(
-                    f"map {self.name!r}: {field} must be an integer >= 2; got {value!r}")
+            if (not isinstance(value, int | np.integer) or isinstance(value, bool)
+                    or not 2 <= value <= MAX_SIDE):
+                raise ValueError(f"map {self.name!r}: {field} must be an integer in [2, "
+                                 f"{MAX_SIDE}]; got {value!r}")
+            object.__setattr__(self, field, int(value))  # a numpy int8 would overflow
         seen: dict[tuple[int, int], str] = {}
         for side in ("friends", "enemies"):
             units = getattr(self, side)
@@ -168,13 +177,27 @@ def load_map(source: Mapping[str, Any] | str | Path) -> BattleMap:
         return _build_map(source)
     try:
         with open(source, encoding="utf-8") as fh:
-            spec = json.load(fh)
+            spec = json.load(fh, object_pairs_hook=_unique_fields)
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ValueError(f"map file {source}: not valid JSON ({exc})") from exc
+    except IsADirectoryError as exc:
+        raise ValueError(f"map file {source}: is a folder, not a JSON file") from exc
+    except ValueError as exc:  # a field given twice
+        raise ValueError(f"map file {source}: {exc}") from exc
     try:
         return _build_map(spec)
     except ValueError as exc:
         raise ValueError(f"map file {source}: {exc}") from exc
+
+
+def _unique_fields(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    """A JSON object as a dict; ``ValueError`` if it gives a field twice."""
+    fields: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in fields:
+            raise ValueError(f"field {key!r} is given twice")
+        fields[key] = value
+    return fields
 
 
 def _build_map(source: Any) -> BattleMap:
@@ -193,7 +216,7 @@ def _build_map(source: Any) -> BattleMap:
         if not isinstance(units, Sequence) or isinstance(units, str):
             raise ValueError(f"map field {side!r} must be a list of [x, y] pairs")
         sides[side] = tuple(tuple(p) if isinstance(p, Sequence) else (p,) for p in units)
-    return BattleMap(name=str(source.get("name", "custom")), width=source["width"],
+    return BattleMap(name=source.get("name", "custom"), width=source["width"],
                      height=source["height"], **sides)
 
 

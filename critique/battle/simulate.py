@@ -16,6 +16,7 @@ remaining HP. A timeout is not a win.
 
 from __future__ import annotations
 
+import math
 import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -40,8 +41,8 @@ from critique.checks import positive_int
 from critique.data import TrajectorySet
 from critique.jit import lazy_njit
 
-__all__ = ["SimulationResult", "episode_rngs", "evaluate_policies", "reference_scores", "run",
-           "score", "simulate"]
+__all__ = ["SimulationResult", "check_settings", "episode_rngs", "evaluate_policies",
+           "reference_scores", "run", "score", "simulate"]
 
 MapSpec = str | BattleMap | Mapping[str, Any] | Path
 
@@ -112,6 +113,21 @@ def episode_rngs(rng: np.random.Generator | None, episodes: int
     return [np.random.default_rng(s) for s in root.spawn(episodes)]
 
 
+def check_settings(cycle_limit: Any, kill_bonus: Any) -> None:
+    """Raise unless ``cycle_limit`` is a positive multiple of the decision cycles and
+    ``kill_bonus`` a finite number ``>= 0`` (``TypeError`` for the wrong type, naming it)."""
+    if isinstance(cycle_limit, bool) or not isinstance(cycle_limit, numbers.Integral):
+        raise TypeError(f"cycle_limit must be an integer; got {type(cycle_limit).__name__}")
+    if int(cycle_limit) <= 0 or int(cycle_limit) % DECISION_CYCLES:
+        raise ValueError(f"cycle_limit must be a positive multiple of {DECISION_CYCLES}; "
+                         f"got {cycle_limit}")
+    if isinstance(kill_bonus, bool) or not isinstance(kill_bonus, numbers.Real):
+        raise TypeError(f"kill_bonus must be a real number; got {type(kill_bonus).__name__}")
+    if not (math.isfinite(float(kill_bonus)) and float(kill_bonus) >= 0):
+        raise ValueError(f"kill_bonus must be a finite number >= 0; got {kill_bonus}")
+
+
+
 def run(
     policy: Policy,
     map: MapSpec,
@@ -145,11 +161,14 @@ def run(
         A :class:`SimulationResult`.
 
     Raises:
+        ValueError, TypeError: naming the argument, for a bad ``episodes``,
+            ``batch_size``, ``cycle_limit`` or ``kill_bonus`` (``check_settings``).
         RuntimeError: with ``record``, if a batch does not replay as it was played
             (a policy that changed the state, features or mask it was given).
     """
     positive_int("episodes", episodes)
     positive_int("batch_size", batch_size)
+    check_settings(cycle_limit, kill_bonus)
     gens = episode_rngs(rng, episodes) if rngs is None else list(rngs)
     if len(gens) != episodes:
         raise ValueError(f"rngs: need {episodes} generators; got {len(gens)}")

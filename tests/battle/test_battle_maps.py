@@ -46,7 +46,10 @@ def test_custom_map_from_dict_and_json(tmp_path):
 
 
 @pytest.mark.parametrize("change, message", [
-    ({"width": 1}, "width must be an integer >= 2"),
+    ({"width": 1}, r"width must be an integer in \[2, 1024\]"),
+    ({"width": 10**12}, r"width must be an integer in \[2, 1024\]; got 1000000000000"),
+    ({"name": None}, "map name must be a string; got None"),
+    ({"name": 5}, "map name must be a string; got 5"),
     ({"height": "9"}, "height must be an integer"),
     ({"friends": []}, "friends must list 1 to 5 units"),
     ({"enemies": [[9, 1]] * 6}, "enemies must list 1 to 5 units"),
@@ -60,6 +63,24 @@ def test_bad_maps_raise_naming_the_field(change, message):
     spec = {"width": 12, "height": 3, "friends": [[0, 1]], "enemies": [[11, 1]], **change}
     with pytest.raises(ValueError, match=message):
         cb.load_map(spec)
+
+
+def test_a_map_file_gives_each_field_once_and_is_a_file(tmp_path):
+    twice = tmp_path / "twice.json"
+    twice.write_text('{"width": 12, "width": 30, "height": 3, "friends": [[0, 1]], '
+                     '"enemies": [[11, 1]]}')
+    with pytest.raises(ValueError, match=r"twice\.json: field 'width' is given twice"):
+        cb.load_map(twice)
+    (tmp_path / "folder.json").mkdir()
+    with pytest.raises(ValueError, match=r"folder\.json: is a folder"):
+        cb.load_map(tmp_path / "folder.json")
+
+
+def test_a_numpy_width_is_kept_as_a_python_int():
+    m = cb.load_map({"width": np.int8(127), "height": np.int8(3), "friends": [[0, 1]],
+                     "enemies": [[126, 1]]})
+    assert type(m.width) is int and m.width == 127
+    assert cb.run(cb.focus_fire, m, 1, np.random.default_rng(0)).lengths[0] > 0
 
 
 def test_missing_field_and_unknown_name():

@@ -100,6 +100,29 @@ def test_a_policy_per_battle_that_is_not_finite_is_an_error_not_a_score():
             cb.evaluate_policies(some_theta(0), "map1", 1, seed)
 
 
+@pytest.mark.parametrize(("kwargs", "error", "message"), [
+    ({"kill_bonus": float("nan")}, ValueError, "kill_bonus must be a finite number >= 0"),
+    ({"kill_bonus": -50.0}, ValueError, "kill_bonus must be a finite number >= 0"),
+    ({"kill_bonus": "x"}, TypeError, "kill_bonus must be a real number; got str"),
+    ({"cycle_limit": 40.0}, TypeError, "cycle_limit must be an integer; got float"),
+    ({"cycle_limit": 30}, ValueError, "cycle_limit must be a positive multiple of 20"),
+])
+def test_run_and_simulate_check_the_battle_settings_like_the_env(kwargs, error, message):
+    with pytest.raises(error, match=message):
+        cb.simulate(np.zeros(27), "map1", 1, np.random.default_rng(0), record=False, **kwargs)
+    with pytest.raises(error, match=message):
+        cb.run(cb.focus_fire, "map1", 1, np.random.default_rng(0), **kwargs)
+
+
+def test_the_engine_refuses_a_negative_or_fractional_advance_and_cycle_limit():
+    state = cb.start(cb.MAP1, [np.random.default_rng(0)])
+    for cycles in (-5, 2.5, True):
+        with pytest.raises(ValueError, match="cycles must be an integer >= 0"):
+            engine.advance(state, cycles)
+    with pytest.raises(ValueError, match="cycle_limit must be a positive multiple of 20"):
+        cb.start(cb.MAP1, [np.random.default_rng(0)], cycle_limit=40.0)
+
+
 def _uniform_friend_policy(state, X, mask, uniforms):
     """A Python policy with int32 actions and float32 logp (cast like any policy's)."""
     legal = mask.sum(-1)
