@@ -28,6 +28,7 @@ the greedy expert against a policy picking uniformly inside ``O(s)``.
 from __future__ import annotations
 
 import json
+import numbers
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -36,10 +37,11 @@ import numpy as np
 import pandas as pd
 
 from critique.atomic import write_text
-from critique.battle import run
+from critique.battle import get_map, run
 from critique.battle.features import FEATURE_NAMES, N_FEATURES
 from critique.battle.policies import Policy, log_linear
 from critique.battle.state import SIDE, BattleState
+from critique.checks import finite, nonnegative, positive_int
 from critique.data import CritiqueSet
 from critique.oracles import EXPERT_THETA_PATH, ExpertOracle
 from critique.stats import summarize
@@ -81,17 +83,24 @@ class SearchSettings:
 
     def __post_init__(self) -> None:
         for name in ("population", "elite", "iterations", "battles"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"SearchSettings.{name} must be >= 1; got "
-                                 f"{getattr(self, name)}")
+            positive_int(f"SearchSettings.{name}", getattr(self, name))
+        if isinstance(self.seed, bool) or not isinstance(self.seed, numbers.Integral) \
+                or self.seed < 0:
+            raise ValueError(f"SearchSettings.seed must be an integer >= 0; got {self.seed!r}")
         if self.elite > self.population:
             raise ValueError(f"SearchSettings.elite must be <= population; got {self.elite}")
-        if not 0.0 < self.smoothing <= 1.0:
+        finite("SearchSettings.smoothing", self.smoothing, 0.0, 1.0)
+        if not self.smoothing > 0:
             raise ValueError(f"SearchSettings.smoothing must be in (0, 1]; got {self.smoothing}")
-        if not (self.init_std > 0 and self.min_std >= 0):
-            raise ValueError("SearchSettings.init_std must be > 0 and min_std >= 0")
-        if not self.maps:
-            raise ValueError("SearchSettings.maps must name at least one map")
+        finite("SearchSettings.init_std", self.init_std)
+        nonnegative("SearchSettings.min_std", self.min_std)
+        if not self.init_std > 0:
+            raise ValueError(f"SearchSettings.init_std must be > 0; got {self.init_std}")
+        if not (isinstance(self.maps, tuple) and self.maps):
+            raise ValueError(f"SearchSettings.maps must be a non-empty tuple of map names; got "
+                             f"{self.maps!r}")
+        for name in self.maps:
+            get_map(name)  # a ValueError naming an unknown map
         if self.tolerance is not None and not (np.isfinite(self.tolerance)
                                                and self.tolerance >= 0):
             raise ValueError(f"SearchSettings.tolerance must be >= 0 or None; got "

@@ -72,10 +72,14 @@ __all__ = [
 
 def _theta(theta: np.ndarray, d: int) -> np.ndarray:
     try:
-        theta = np.asarray(theta, dtype=np.float64)
+        given = np.asarray(theta)
     except (TypeError, ValueError) as exc:
         raise TypeError(f"theta must be an array of real numbers; got {type(theta).__name__}"
                         ) from exc
+    if given.dtype.kind not in "iuf":  # not bools, strings or objects turned into numbers
+        what = type(theta).__name__ if given.dtype.kind == "O" else f"dtype {given.dtype}"
+        raise TypeError(f"theta must be an array of real numbers; got {what}")
+    theta = given.astype(np.float64, copy=False)
     if theta.shape != (d,):
         raise ValueError(f"theta must have shape ({d},) to match the features; got {theta.shape}")
     if not np.isfinite(theta).all():

@@ -43,6 +43,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
+from critique.checks import finite
 from critique.experiments import (
     BATTLES,
     PERCENTS,
@@ -112,8 +113,7 @@ class RobustnessSettings:
         if not isinstance(self.experiment, ExperimentSettings):
             raise TypeError(f"RobustnessSettings.experiment must be an ExperimentSettings; "
                             f"got {type(self.experiment).__name__}")
-        if not np.isfinite(self.level):
-            raise ValueError(f"RobustnessSettings.level must be finite; got {self.level!r}")
+        finite("RobustnessSettings.level", self.level)
 
     @classmethod
     def quick(cls) -> RobustnessSettings:

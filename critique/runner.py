@@ -72,6 +72,7 @@ import functools
 import hashlib
 import json
 import multiprocessing
+import numbers
 import os
 import platform
 import signal
@@ -397,8 +398,8 @@ def make_executor(workers: int | None = None, scheduler: str | None = None, *,
     cores = os.cpu_count() or 1
     if workers is None:
         workers = cores
-    if workers < 1:
-        raise ValueError(f"workers must be >= 1; got {workers}")
+    if isinstance(workers, bool) or not isinstance(workers, numbers.Integral) or workers < 1:
+        raise ValueError(f"workers must be an integer >= 1; got {workers!r}")
     if workers == 1:
         yield None
         return

@@ -45,7 +45,8 @@ import numpy as np
 import pandas as pd
 
 from critique.battle import N_FEATURES, SimulationResult, evaluate_policies, get_map, simulate
-from critique.checks import finite, instance, kind, nonnegative, positive_int
+from critique.battle.state import SIDE
+from critique.checks import finite, instance, kind, nonnegative, positive_int, real
 from critique.data import CritiqueSet, TrajectorySet
 from critique.fielddoc import documented
 from critique.importance import check_utility
@@ -230,6 +231,29 @@ class TeachingSession:
     def __post_init__(self) -> None:
         if not isinstance(self.rng, np.random.Generator):
             raise ValueError("TeachingSession needs an explicit rng=np.random.Generator")
+        instance("TeachingSession.settings", self.settings, TeachSettings)
+        instance("TeachingSession.critiques", self.critiques, CritiqueSet)
+        instance("TeachingSession.trajectories", self.trajectories, TrajectorySet)
+        shape = (2 * SIDE, N_FEATURES)  # the battle's (A, d)
+        for name in ("critiques", "trajectories"):
+            if getattr(self, name).features.shape[1:] != shape:
+                raise ValueError(f"TeachingSession.{name}: (A, d) = "
+                                 f"{getattr(self, name).features.shape[1:]}; the battle's "
+                                 f"is {shape}")
+        for name in ("theta", "best_theta"):
+            value = getattr(self, name)
+            if value is None and name == "best_theta":
+                continue
+            vector = np.asarray(value)
+            if (vector.shape != (N_FEATURES,) or not np.issubdtype(vector.dtype, np.number)
+                    or np.issubdtype(vector.dtype, np.bool_)
+                    or not np.isfinite(vector).all()):
+                raise ValueError(f"TeachingSession.{name} must be {N_FEATURES} finite numbers; "
+                                 f"got shape {vector.shape}, dtype {vector.dtype}")
+        real("TeachingSession.best_value", self.best_value)
+        if np.isnan(self.best_value) or self.best_value == np.inf:
+            raise ValueError(f"TeachingSession.best_value must be a number or -inf; got "
+                             f"{self.best_value!r}")
         if self.critic is None and self.settings.system != "rl" and not len(self.critiques):
             raise ValueError(f"the {self.settings.system!r} system needs a critic or critiques")
         if self.critic is not None and (isinstance(self.critic, type)

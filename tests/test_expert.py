@@ -202,6 +202,18 @@ def test_search_is_seeded_and_writes_what_it_finds(tmp_path):
         SearchSettings(population=4, elite=5)
     with pytest.raises(ValueError, match=r"SearchSettings\.tolerance"):
         SearchSettings(tolerance=-1.0)
+    with pytest.raises(TypeError, match=r"SearchSettings\.population must be an integer"):
+        SearchSettings(population=2.5)
+    with pytest.raises(TypeError, match=r"SearchSettings\.iterations must be an integer"):
+        SearchSettings(iterations=True)
+    with pytest.raises(ValueError, match=r"SearchSettings\.seed must be an integer >= 0"):
+        SearchSettings(seed=-1)
+    with pytest.raises(ValueError, match=r"SearchSettings\.maps must be a non-empty tuple"):
+        SearchSettings(maps="map1")
+    with pytest.raises(ValueError, match="unknown map 'map3'"):
+        SearchSettings(maps=("map3",))
+    with pytest.raises(ValueError, match=r"SearchSettings\.init_std must be a finite number"):
+        SearchSettings(init_std=float("inf"))
 
 
 def test_the_command_line_explains_itself_without_searching(capsys):

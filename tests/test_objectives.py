@@ -225,6 +225,10 @@ def test_wrong_types_and_misplaced_arguments_name_the_argument(rng):
         (lambda: J(th, 0.5, T, T), "critiques must be a CritiqueSet or None; got TrajectorySet"),
         (lambda: J(th, 0.5, T, C, 0.1), "user_model must be a UserModel; got float"),
         (lambda: J(T, 0.5, T, C), "theta must be an array of real numbers; got TrajectorySet"),
+        (lambda: expected_all_loss(["1"] * 27, C), "theta must be an array of real numbers; "
+                                                   "got dtype <U1"),
+        (lambda: expected_all_loss(np.ones(27, bool), C), "theta must be an array of real "
+                                                          "numbers; got dtype bool"),
         (lambda: J(th, 0.5, T, C, l2="0.1"), "l2 must be a real number; got str"),
         (lambda: expected_all_loss(th, T), "critiques must be a CritiqueSet; got TrajectorySet"),
         (lambda: expected_all_loss(th, C, 0.5), "user_model must be a UserModel; got float"),

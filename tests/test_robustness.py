@@ -23,6 +23,9 @@ def test_settings_out_of_range_name_the_field(field, value):
         RobustnessSettings(**{field: value})
     with pytest.raises(TypeError, match=r"RobustnessSettings\.experiment"):
         RobustnessSettings(experiment={"runs": 1})
+    for level in ("50", True):
+        with pytest.raises(TypeError, match=r"RobustnessSettings\.level must be a real number"):
+            RobustnessSettings(level=level)
 
 
 def test_quick_settings_are_small_and_valid():

@@ -328,6 +328,13 @@ def test_workers_above_the_tasks_and_cores_start_one_process_per_task(capsys):
     assert f"{workers} workers" in capsys.readouterr().err
 
 
+def test_a_worker_count_that_is_not_a_positive_integer_is_refused():
+    for workers in (0, 2.5, "2", True):
+        with pytest.raises(ValueError, match=r"workers must be an integer >= 1; got"), \
+                make_executor(workers):
+            pass
+
+
 def test_a_huge_worker_count_is_capped():
     with make_executor(10**12) as ex:
         assert run_tasks([Task(_pid, (0,), (0,), 0)], ex, None, progress=False)

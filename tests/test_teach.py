@@ -121,6 +121,33 @@ def test_settings_name_a_bad_field_before_anything_runs(field, value, error, mes
         TeachSettings(**{field: value})
 
 
+@pytest.mark.parametrize(("kwargs", "error", "message"), [
+    ({"theta": np.zeros(5)}, ValueError, r"TeachingSession\.theta must be 27 finite numbers"),
+    ({"theta": np.full(27, np.nan)}, ValueError, r"TeachingSession\.theta must be 27 finite"),
+    ({"best_theta": np.zeros(3)}, ValueError, r"TeachingSession\.best_theta must be 27"),
+    ({"best_value": "x"}, TypeError, r"TeachingSession\.best_value must be a real number"),
+    ({"best_value": float("nan")}, ValueError, r"TeachingSession\.best_value must be a number"),
+    ({"critiques": [1]}, TypeError, r"TeachingSession\.critiques must be a CritiqueSet"),
+    ({"trajectories": None}, TypeError, r"TeachingSession\.trajectories must be a "
+                                        r"TrajectorySet"),
+])
+def test_a_session_checks_what_it_is_given(kwargs, error, message):
+    with pytest.raises(error, match=message):
+        TeachingSession(TeachSettings(system="rl"), None, rng=np.random.default_rng(0),
+                        **kwargs)
+
+
+def test_a_session_of_critiques_of_another_shape_or_settings_that_are_not_is_refused():
+    from tests.helpers import random_critiques
+
+    C = random_critiques(np.random.default_rng(0), M=2, A=4, d=27)
+    with pytest.raises(ValueError, match=r"TeachingSession\.critiques: \(A, d\) = \(4, 27\)"):
+        TeachingSession(TeachSettings(system="supervised"), None,
+                        rng=np.random.default_rng(0), critiques=C)
+    with pytest.raises(TypeError, match=r"TeachingSession\.settings must be a TeachSettings"):
+        TeachingSession({"system": "rl"}, None, rng=np.random.default_rng(0))
+
+
 def test_a_critic_that_is_not_one_is_a_type_error():
     from critique.critics import SimulatedUser
     from critique.profiles import get_profile
