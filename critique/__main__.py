@@ -119,10 +119,10 @@ def _dead_staging(folder: Path) -> None:
             shutil.rmtree(stage, ignore_errors=True)
 
 
-def write_tables(tables: Mapping[str, tuple[Any, Path, bool]], prov: dict[str, Any]
-                 ) -> list[Path]:
-    """Write a set of tables (CSV and provenance, ``critique.tables.write_table``)
-    whole or not at all.
+def write_tables(tables: Mapping[str, tuple[Any, Path, bool]], prov: dict[str, Any],
+                 texts: Mapping[Path, str] | None = None) -> list[Path]:
+    """Write a set of tables (CSV and provenance, ``critique.tables.write_table``), and
+    of ``texts``, whole or not at all.
 
     Every file is first written to a staging folder beside the targets; only when
     all are written are they renamed into place. If a rename fails, the files
@@ -131,6 +131,7 @@ def write_tables(tables: Mapping[str, tuple[Any, Path, bool]], prov: dict[str, A
     Args:
         tables: per table, ``(frame, path, index)``; all paths in one folder.
         prov: the provenance record written beside each table.
+        texts: more files of the set, ``{path: text}`` (UTF-8), in the same folder.
 
     Returns:
         The paths of the tables, in order.
@@ -139,9 +140,12 @@ def write_tables(tables: Mapping[str, tuple[Any, Path, bool]], prov: dict[str, A
         ValueError: if the paths are not all in one folder.
         OSError: if a file cannot be written; no target has changed.
     """
+    from critique.atomic import write_text
     from critique.tables import write_table
 
-    folders = {Path(path).parent for _, path, _ in tables.values()}
+    texts = dict(texts or {})
+    folders = {Path(path).parent for _, path, _ in tables.values()} | {
+        Path(path).parent for path in texts}
     if len(folders) != 1:
         raise ValueError(f"write_tables: the tables must share one folder; got {sorted(folders)}")
     folder = folders.pop()
@@ -154,6 +158,8 @@ def write_tables(tables: Mapping[str, tuple[Any, Path, bool]], prov: dict[str, A
     try:
         for frame, path, index in tables.values():
             write_table(frame, stage / Path(path).name, prov, index=index)
+        for path, text in texts.items():
+            write_text(stage / Path(path).name, text)
         names = sorted(p.name for p in stage.iterdir() if p != backup)
         try:
             for name in names:
@@ -235,21 +241,20 @@ def _teach(args: argparse.Namespace) -> int:
 
 def _save_teaching(session: Any, out: Path, prov: dict[str, Any]) -> None:
     """``teach --out``: the history (CSV with provenance; without the wall times, so that
-    the same seed gives the same files) and the policies (JSON), each atomically."""
+    the same seed gives the same files) and the policies (JSON) of the same stage, written
+    as one set (``write_tables``)."""
     import json
 
-    from critique.atomic import write_text
     from critique.battle import FEATURE_NAMES
-    from critique.tables import write_table
 
-    write_table(session.frame().drop(columns="wall_time_s"), out / "teach_history.csv", prov,
-                index=False)
     best = session.best_theta
-    policies = {"feature_names": list(FEATURE_NAMES), "theta": session.theta.tolist(),
+    policies = {"feature_names": list(FEATURE_NAMES), "stage": len(session.history),
+                "theta": session.theta.tolist(),
                 "best_theta": None if best is None else best.tolist(),
                 "best_value": float(session.best_value), **prov}
-    write_text(out / "teach_theta.json",
-               json.dumps(policies, indent=2, default=str) + "\n")
+    write_tables({"history": (session.frame().drop(columns="wall_time_s"),
+                              out / "teach_history.csv", False)}, prov,
+                 {out / "teach_theta.json": json.dumps(policies, indent=2, default=str) + "\n"})
 
 
 class _Terminated(BaseException):

@@ -12,9 +12,10 @@ files equal what these functions render from the committed CSVs.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import re
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
 import pandas as pd
@@ -60,12 +61,36 @@ def _read(results_dir: Path, name: str, **kw) -> pd.DataFrame:
     path = results_dir / f"{name}.csv"
     if not path.is_file():
         raise ValueError(f"results_dir: {path} is missing (run `make reproduce`)")
-    return pd.read_csv(path, **kw)
+    try:
+        return pd.read_csv(path, **kw)
+    except (ValueError, pd.errors.ParserError, UnicodeDecodeError) as exc:  # EmptyDataError too
+        raise ValueError(f"{path}: not a readable table ({exc})") from exc
+
+
+@contextlib.contextmanager
+def _rendering(what: str, results_dir: Path) -> Iterator[None]:
+    """Name the table and the folder when a CSV there lacks a column or holds text where
+    a number belongs (a file of another layout)."""
+    try:
+        yield
+    except (KeyError, TypeError, IndexError) as exc:
+        raise ValueError(f"{what}: a CSV in {results_dir} is not of the layout the notebooks "
+                         f"write ({type(exc).__name__}: {exc}); regenerate it") from exc
+    except ValueError as exc:
+        if str(exc).startswith(("results_dir: ", str(results_dir))):
+            raise
+        raise ValueError(f"{what}: a CSV in {results_dir} is not of the layout the notebooks "
+                         f"write ({exc}); regenerate it") from exc
 
 
 def reference_scores_markdown(results_dir: str | Path) -> str:
     """The reference-policy table of ``docs/battle.md`` from ``reference_scores.csv``."""
-    ref = _read(Path(results_dir), "reference_scores")
+    with _rendering("the reference scores of docs/battle.md", Path(results_dir)):
+        return _reference_scores(Path(results_dir))
+
+
+def _reference_scores(results_dir: Path) -> str:
+    ref = _read(results_dir, "reference_scores")
     rows = [(r["map"], _POLICY_NAMES.get(r["policy"], r["policy"]), _f(r["mean"], 1, True),
              _ci(r["ci_low"], r["ci_high"], 1, True), f"{r['wins']:.3f}", f"{r['timeouts']:g}",
              _f(r["steps"]), _f(r["return"], 1, True)) for _, r in ref.iterrows()]
@@ -426,7 +451,11 @@ _TABLES: dict[str, Callable[[Path], str]] = {
 def result_tables(results_dir: str | Path) -> dict[str, str]:
     """Every generated table, by placeholder name, rendered from ``results_dir``'s CSVs."""
     d = Path(results_dir)
-    return {name: render(d) for name, render in _TABLES.items()}
+    tables = {}
+    for name, render in _TABLES.items():
+        with _rendering(f"the table {name!r} of docs/results.md", d):
+            tables[name] = render(d)
+    return tables
 
 
 def fill_template(template: str, tables: dict[str, str]) -> str:

@@ -144,6 +144,7 @@ def test_teach_out_writes_the_history_and_the_policies(tmp_path, capsys):
     history = pd.read_csv(tmp_path / "teach_history.csv")
     saved = json.loads((tmp_path / "teach_theta.json").read_text())
     assert list(history["stage"]) == [1, 2] and len(saved["theta"]) == 27
+    assert saved["stage"] == 2  # the policies of the history's last stage, written as a set
     assert saved["best_value"] == pytest.approx(history["best_value"].iloc[-1], rel=1e-5)
     assert saved["settings"]["system"] == "rl" and saved["seed"] == 0
     assert (tmp_path / "teach_history.provenance.json").is_file()
@@ -152,6 +153,30 @@ def test_teach_out_writes_the_history_and_the_policies(tmp_path, capsys):
     assert cli.main(["teach", "--system", "rl", "--stages", "2", "--out", str(again)]) == 0
     for name in ("teach_history.csv", "teach_theta.json"):  # the same seed, the same files
         assert (again / name).read_bytes() == (tmp_path / name).read_bytes(), name
+
+
+def test_write_tables_writes_its_texts_in_the_set_or_nothing(tmp_path, monkeypatch):
+    frame = pd.DataFrame({"a": [1]})
+    (tmp_path / "t.json").write_text("old")
+    calls = []
+
+    def failing(path, text, **kw):
+        calls.append(path)
+        raise OSError("disk full")
+
+    monkeypatch.setattr("critique.atomic.write_text", failing)
+    with pytest.raises(OSError, match="disk full"):
+        cli.write_tables({"t": (frame, tmp_path / "t.csv", False)}, {"seed": 0},
+                         {tmp_path / "t.json": "new"})
+    assert calls and not (tmp_path / "t.csv").exists()  # the table waited for the text
+    assert (tmp_path / "t.json").read_text() == "old"
+    monkeypatch.undo()
+    cli.write_tables({"t": (frame, tmp_path / "t.csv", False)}, {"seed": 0},
+                     {tmp_path / "t.json": "new"})
+    assert (tmp_path / "t.json").read_text() == "new" and (tmp_path / "t.csv").is_file()
+    with pytest.raises(ValueError, match="must share one folder"):
+        cli.write_tables({"t": (frame, tmp_path / "t.csv", False)}, {},
+                         {tmp_path / "sub" / "t.json": "x"})
 
 
 def test_teach_out_that_is_a_file_fails_before_the_session(tmp_path, capsys):

@@ -145,6 +145,15 @@ def test_report_rejects_bad_input(tmp_path):
         report.reference_scores_markdown(tmp_path)
     with pytest.raises(ValueError, match=r"folder: .*results.json is missing"):
         bench_report.write_readme(tmp_path)
+    header = "map,policy,mean,ci_low,ci_high,wins,timeouts,steps,return\n"
+    for text, message in (("", r"reference_scores\.csv: not a readable table"),
+                          ("map,policy\nmap1,random\n", r"not of the layout the notebooks "
+                                                        r"write \(KeyError: 'mean'\)"),
+                          (header + "map1,random,x,1,2,0.5,0,40,3\n",
+                           r"not of the layout the notebooks write \(Unknown format code")):
+        (tmp_path / "reference_scores.csv").write_text(text)
+        with pytest.raises(ValueError, match=message):
+            report.reference_scores_markdown(tmp_path)
 
 
 def test_the_pooled_captive_table_needs_one_protocol_in_both_provenances(tmp_path):
