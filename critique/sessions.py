@@ -6,7 +6,8 @@ A session folder holds numbered versions and a pointer to the current one::
       CURRENT              "v000007": the name of the current version
       v000007/
         session.json       settings, theta, best value, history, rng state, labels,
-                           the undo log of the labels
+                           the undo log of the labels, the SHA-256 of the battle
+                           on screen
         critiques.npz      C  (CritiqueSet.save; loads with CritiqueSet.load)
         trajectories-0001.npz   T in chunks (TrajectorySet.save), in order: T is
         trajectories-0002.npz   their concatenation (no chunk while T is empty)
@@ -34,8 +35,12 @@ session it has not seen).
 The random state saved is the session generator's state *before* the battle on
 screen was recorded: resuming records the same battle again (``simulate`` is
 deterministic), with the labels already given to it and their undo log (the
-``HumanCritic.undo_log`` marks), so that undo still goes back through them. Folders
-of older schema versions still load: version 2 holds ``T`` in one
+``HumanCritic.undo_log`` marks), so that undo still goes back through them. The
+battle's SHA-256 (``battle_sha256``: its decisions' features, masks and actions)
+lets ``resume`` check that it is the same battle: after a change of the simulator,
+the features or the policy code, the labels on screen would otherwise attach to
+other states. Folders of older schema versions still load: version 3 has no
+battle digest (nothing to check), version 2 holds ``T`` in one
 ``trajectories.npz`` (the next save links it in as the first chunk), and version 1
 has, besides, no undo log (its labels cannot be undone).
 """
@@ -60,10 +65,11 @@ from critique.human import Label
 from critique.teach import TeachSettings
 from critique.usermodel import UserModel
 
-__all__ = ["SESSION_SCHEMA", "SessionFolder", "SessionRecord", "load_session", "save_session"]
+__all__ = ["SESSION_SCHEMA", "SessionFolder", "SessionRecord", "battle_sha256", "load_session",
+           "save_session"]
 
-SESSION_SCHEMA = 3
-READABLE = (1, 2, SESSION_SCHEMA)  # 1 has no undo log; 1 and 2 hold T in one file
+SESSION_SCHEMA = 4
+READABLE = (1, 2, 3, SESSION_SCHEMA)  # 1 has no undo log; 1, 2 hold T in one file; 1-3 no digest
 POINTER = "CURRENT"
 MANIFEST = "manifest.json"
 STATE = "session.json"
@@ -90,6 +96,8 @@ class SessionRecord:
         label_log: every label that went into ``C``: ``(stage, step, unit, target, good)``.
         undo_log: the marks that undo can still revert (``HumanCritic.undo_log``);
             ``None`` when the labels cannot be undone (a folder of schema version 1).
+        battle: ``battle_sha256`` of the battle on screen; ``None`` when unknown (a
+            folder of schema version 1-3, or a record made without one).
     """
 
     settings: TeachSettings
@@ -104,6 +112,7 @@ class SessionRecord:
     labels: list[Label] = field(default_factory=list)
     label_log: list[tuple[int, int, int, int, bool]] = field(default_factory=list)
     undo_log: list[Label] | None = field(default_factory=list)
+    battle: str | None = None
 
     def rng(self) -> np.random.Generator:
         """A generator in ``rng_state``."""
@@ -115,6 +124,23 @@ class SessionRecord:
         gen = np.random.Generator(bit_generator())
         gen.bit_generator.state = self.rng_state
         return gen
+
+
+def battle_sha256(recording: Any) -> str:
+    """The SHA-256 of a recorded battle's decisions: every array of its trajectories
+    (features, masks, actions, offsets, ...), dtype, shape and bytes, in a fixed order."""
+    T = recording.trajectories
+    if T is None:
+        raise ValueError("battle_sha256: the recording holds no trajectories (record=True)")
+    digest = hashlib.sha256()
+    for name in (*T._fields, *T._optional):
+        array = getattr(T, name)
+        if array is None:
+            continue
+        array = np.ascontiguousarray(array)
+        digest.update(f"{name}:{array.dtype.str}:{array.shape};".encode())
+        digest.update(array.tobytes())
+    return digest.hexdigest()
 
 
 def _plain(value: Any) -> Any:
@@ -161,12 +187,13 @@ def _state_json(record: SessionRecord) -> str:
         "labels": [[lb.step, lb.unit, lb.target, lb.good] for lb in record.labels],
         "label_log": _plain(record.label_log),
         "undo_log": None if record.undo_log is None else [
-            [lb.step, lb.unit, lb.target, lb.good] for lb in record.undo_log]}
+            [lb.step, lb.unit, lb.target, lb.good] for lb in record.undo_log],
+        "battle_sha256": record.battle}
     return json.dumps(data, indent=1) + "\n"
 
 
 _FIELDS = {"schema_version", "settings", "theta", "best_value", "best_theta", "history",
-           "candidates", "rng_state", "labels", "label_log", "undo_log"}
+           "candidates", "rng_state", "labels", "label_log", "undo_log", "battle_sha256"}
 
 
 def _integer(name: str, value: Any, low: int, high: int | None = None) -> int:
@@ -216,7 +243,8 @@ def _record(data: Any, critiques: CritiqueSet, trajectories: TrajectorySet) -> S
                          f"versions {list(READABLE)}")
     missing = {"settings", "theta", "best_value", "best_theta", "history", "candidates",
                "rng_state", "labels", "label_log",
-               *(("undo_log",) if version >= 2 else ())} - set(data)
+               *(("undo_log",) if version >= 2 else ()),
+               *(("battle_sha256",) if version >= 4 else ())} - set(data)
     if missing:
         raise ValueError(f"missing field(s) {sorted(missing)}")
     unknown = set(data) - _FIELDS
@@ -251,13 +279,18 @@ def _record(data: Any, critiques: CritiqueSet, trajectories: TrajectorySet) -> S
         raise ValueError("rng_state must be an object")
     if not isinstance(data["settings"], dict):
         raise ValueError("settings must be an object")
+    battle = data.get("battle_sha256")
+    if battle is not None and not (isinstance(battle, str) and re.fullmatch(r"[0-9a-f]{64}",
+                                                                            battle)):
+        raise ValueError(f"battle_sha256 must be 64 hexadecimal digits or null; got {battle!r}")
     return SessionRecord(
         settings=_settings(data["settings"]), theta=theta, best_value=float(best_value),
         best_theta=None if best is None else _vector("best_theta", best, d),
         history=_rows("history", data["history"]),
         candidates=_rows("candidates", data["candidates"]),
         critiques=critiques, trajectories=trajectories,
-        rng_state=dict(data["rng_state"]), labels=labels, label_log=log, undo_log=undo_log)
+        rng_state=dict(data["rng_state"]), labels=labels, label_log=log, undo_log=undo_log,
+        battle=battle)
 
 
 def _sha256(path: Path) -> str:

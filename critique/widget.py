@@ -49,7 +49,7 @@ import numpy as np
 from critique.battle import SimulationResult
 from critique.battle.state import SIDE
 from critique.human import HumanCritic, Label, decision_labels
-from critique.sessions import SessionFolder, SessionRecord
+from critique.sessions import SessionFolder, SessionRecord, battle_sha256
 from critique.teach import TeachingSession, TeachSettings
 from critique.widget_view import CROP as CROP  # importable from here, as before the split
 from critique.widget_view import (
@@ -299,7 +299,8 @@ class CritiqueWidget(widgets.VBox):
         s = self.session
         return SessionRecord(s.settings, s.theta, s.best_value, s.best_theta, s.history,
                              s.candidates, s.critiques, s.trajectories, self.rng_state,
-                             self.critic.labels, self.label_log, self.critic.undo_log)
+                             self.critic.labels, self.label_log, self.critic.undo_log,
+                             self._battle)
 
     def save(self) -> Path:
         """Save the session to its folder (a new version; ``critique.sessions``)."""
@@ -326,6 +327,7 @@ class CritiqueWidget(widgets.VBox):
         self.slider.value = int(np.clip(self.slider.value + delta, 0, self.slider.max))
 
     def _new_battle(self) -> None:
+        self._battle = battle_sha256(self._recording())  # saved with it, checked by resume
         steps = self.critic.steps
         self._updating = True
         self.slider.value = 0
@@ -397,17 +399,26 @@ def new_session(path: str | Path, settings: TeachSettings | None = None, *,
     return widget
 
 
-def resume(path: str | Path, settings: TeachSettings | None = None) -> CritiqueWidget:
+def resume(path: str | Path, settings: TeachSettings | None = None, *,
+           drop_labels: bool = False) -> CritiqueWidget:
     """Continue the session saved in ``path``: the same battle on screen, with its labels.
+
+    The battle is recorded again from the saved random state and checked against the
+    saved SHA-256 (``critique.sessions``): after a change of the simulator, features or
+    policy code it is another battle, and its labels would mean other decisions.
 
     Args:
         path: the session folder.
         settings: if given, the settings the caller expects; the session keeps its saved
             ones, so a difference is an error rather than a silent choice.
+        drop_labels: continue without the labels of the battle on screen (``C`` keeps
+            every label of the stages learned), when that battle is no longer the same.
 
     Raises:
         ValueError: naming the file, if the folder is damaged; naming the fields, if
-            ``settings`` differs from the saved settings (nothing is written).
+            ``settings`` differs from the saved settings; if the battle recorded again
+            is not the saved one and it has labels, unless ``drop_labels`` (nothing is
+            written).
     """
     folder = SessionFolder(path)
     record = folder.load()
@@ -424,11 +435,18 @@ def resume(path: str | Path, settings: TeachSettings | None = None) -> CritiqueW
                               trajectories=record.trajectories, history=record.history,
                               candidates=record.candidates,
                               best_value=record.best_value, best_theta=record.best_theta)
+    recording = session.record_battle()
+    labels, undo_log = ([], []) if drop_labels else (record.labels, record.undo_log)
+    if (labels and record.battle is not None and battle_sha256(recording) != record.battle):
+        raise ValueError(f"{folder.path}: the battle on screen, recorded again, is not the "
+                         "one its labels were given to (the simulator, the features or the "
+                         "policy code changed since it was saved?); resume(path, "
+                         f"drop_labels=True) continues without its {len(labels)} label(s)")
     try:
-        critic.show(session.record_battle(), record.labels, record.undo_log)
+        critic.show(recording, labels, undo_log)
     except ValueError as exc:
-        raise ValueError(f"{folder.path}: the saved labels do not fit the battle ({exc})"
-                         ) from exc
+        raise ValueError(f"{folder.path}: the saved labels do not fit the battle ({exc}); "
+                         "resume(path, drop_labels=True) continues without them") from exc
     return CritiqueWidget(session, folder, record.rng_state, record.label_log)
 
 

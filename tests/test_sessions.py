@@ -12,7 +12,14 @@ import pytest
 from critique.battle import simulate
 from critique.data import TrajectorySet
 from critique.human import Label
-from critique.sessions import SessionFolder, SessionRecord, load_session, save_session
+from critique.sessions import (
+    SESSION_SCHEMA,
+    SessionFolder,
+    SessionRecord,
+    battle_sha256,
+    load_session,
+    save_session,
+)
 from critique.teach import TeachSettings
 from critique.usermodel import UserModel
 from tests.helpers import edit_saved_state, random_critiques
@@ -255,8 +262,9 @@ def test_an_empty_t_has_no_chunk(tmp_path, trajectories):
 
 
 @pytest.mark.parametrize("empty", [False, True])
-def test_a_folder_of_schema_version_2_loads_and_saves_as_version_3(tmp_path, trajectories,
-                                                                  more, empty):
+def test_a_folder_of_schema_version_2_loads_and_saves_as_the_current_one(tmp_path,
+                                                                         trajectories, more,
+                                                                         empty):
     record = _record(trajectories)
     if empty:
         record.trajectories = TrajectorySet.empty(10, 27)
@@ -268,8 +276,8 @@ def test_a_folder_of_schema_version_2_loads_and_saves_as_version_3(tmp_path, tra
     inode = os.stat(version / "trajectories.npz").st_ino
     back.trajectories = TrajectorySet.concat([back.trajectories, more])
     new = folder.save(back)
-    assert json.loads((new / "manifest.json").read_text())["schema_version"] == 3
-    assert json.loads((new / "session.json").read_text())["schema_version"] == 3
+    assert json.loads((new / "manifest.json").read_text())["schema_version"] == SESSION_SCHEMA
+    assert json.loads((new / "session.json").read_text())["schema_version"] == SESSION_SCHEMA
     assert _chunks(new) == ["trajectories-0001.npz"] + ([] if empty else ["trajectories-0002.npz"])
     if not empty:  # the old file is the first chunk, linked
         assert os.stat(new / "trajectories-0001.npz").st_ino == inode
@@ -472,3 +480,29 @@ def test_a_first_save_that_failed_midway_can_be_retried(tmp_path, trajectories, 
     assert not (tmp_path / "s" / "CURRENT").exists()
     SessionFolder(tmp_path / "s").save(record)  # an incomplete version is no session
     assert load_session(tmp_path / "s").labels == record.labels
+
+
+def test_the_battle_digest_is_saved_checked_and_optional_before_schema_4(tmp_path,
+                                                                        trajectories):
+    recording = simulate(np.zeros(27), "map1", 1, np.random.default_rng(0), record=True)
+    digest = battle_sha256(recording)
+    assert digest == battle_sha256(simulate(np.zeros(27), "map1", 1, np.random.default_rng(0),
+                                            record=True))  # the same battle, recorded again
+    assert digest != battle_sha256(simulate(np.zeros(27), "map1", 1,
+                                            np.random.default_rng(1), record=True))
+    record = dataclasses.replace(_record(trajectories), battle=digest)
+    version = save_session(tmp_path / "s", record)
+    assert load_session(tmp_path / "s").battle == digest
+    edit_saved_state(version, lambda state: state.__setitem__("battle_sha256", "x"))
+    with pytest.raises(ValueError, match="battle_sha256 must be 64 hexadecimal digits"):
+        load_session(tmp_path / "s")
+
+    def as_schema_3(state):
+        state["schema_version"] = 3
+        del state["battle_sha256"]
+
+    edit_saved_state(version, as_schema_3)
+    assert load_session(tmp_path / "s").battle is None
+    edit_saved_state(version, lambda state: state.__setitem__("schema_version", 4))
+    with pytest.raises(ValueError, match=r"missing field\(s\) \['battle_sha256'\]"):
+        load_session(tmp_path / "s")

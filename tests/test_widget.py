@@ -385,3 +385,18 @@ def test_a_stage_that_kept_no_candidate_says_so():
                          "best_value": 12.34})
     assert "no candidate kept the critiques" in line and "nan" not in line
     assert "best so far 12.3" in line
+
+
+def test_resume_refuses_labels_on_a_battle_that_is_no_longer_the_saved_one(widget, tmp_path):
+    from tests.helpers import edit_saved_state
+
+    _pick(widget, 0, 1)
+    widget.good_buttons[9].click()
+    version = tmp_path / "s" / (tmp_path / "s" / "CURRENT").read_text().strip()
+    assert load_session(tmp_path / "s").battle == widget._battle
+    edit_saved_state(version, lambda state: state.__setitem__("battle_sha256", "0" * 64))
+    with pytest.raises(ValueError, match=r"is not the one its labels were given to .* "
+                                         r"drop_labels=True\) continues without its 1 label"):
+        resume(tmp_path / "s")
+    again = resume(tmp_path / "s", drop_labels=True)
+    assert again.critic.labels == [] and again.session.critiques == widget.session.critiques
