@@ -46,11 +46,11 @@ CELL_TIMEOUT = 6 * 3600
 """Seconds one cell may run (the longest, notebook 07's Table 1 with every practice option,
 takes about 2 hours on 2 cores)."""
 SEPARATE = ("07_paper_conjectures", "08_robustness")
+"""Notebooks too long for ``make reproduce``: run by ``--only`` (``make conjectures``,
+``make robustness``)."""
 COMMITTED = {"SCRIPTED": True}
 """Parameters that a notebook's own parameters cell must keep at these values to be run
 here (notebook 00 with ``SCRIPTED = False`` is a person's session, not a result)."""
-"""Notebooks too long for ``make reproduce``: run by ``--only`` (``make conjectures``,
-``make robustness``)."""
 
 
 def inject_parameters(nb, parameters: dict) -> None:

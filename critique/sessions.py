@@ -126,14 +126,20 @@ class SessionRecord:
         return gen
 
 
+_BATTLE_ARRAYS = ("offsets", "actions", "mask", "features", "decision_step")
+"""What ``battle_sha256`` covers: the decisions and their states. Not the floats made by
+``exp`` and ``log`` (behaviour log-probabilities, returns), which libm and numpy's SIMD
+paths may round otherwise on another CPU for the same battle."""
+
+
 def battle_sha256(recording: Any) -> str:
-    """The SHA-256 of a recorded battle's decisions: every array of its trajectories
-    (features, masks, actions, offsets, ...), dtype, shape and bytes, in a fixed order."""
+    """The SHA-256 of a recorded battle's decisions: its trajectories' offsets, actions,
+    masks, features and decision steps (``_BATTLE_ARRAYS``), dtype, shape and bytes."""
     T = recording.trajectories
     if T is None:
         raise ValueError("battle_sha256: the recording holds no trajectories (record=True)")
     digest = hashlib.sha256()
-    for name in (*T._fields, *T._optional):
+    for name in _BATTLE_ARRAYS:
         array = getattr(T, name)
         if array is None:
             continue
@@ -421,6 +427,16 @@ class SessionFolder:
         number = int(last.group(1)) + 1 if last else 1
         new = self.path / f"v{number:06d}"
         new.mkdir()
+        try:
+            return self._write_version(record, text, new, versions)
+        except BaseException:
+            if self._current != new.name:  # not made current: no trace of it is left
+                shutil.rmtree(new, ignore_errors=True)
+            raise
+
+    def _write_version(self, record: SessionRecord, text: str, new: Path,
+                       versions: list[Path]) -> Path:
+        """The files of ``new``, then ``CURRENT`` naming it, then the old versions gone."""
         write_text(new / STATE, text, fsync=True)
         files = {STATE: {"bytes": len(text.encode()),
                          "sha256": hashlib.sha256(text.encode()).hexdigest()}}
@@ -437,8 +453,8 @@ class SessionFolder:
         write_text(new / MANIFEST, json.dumps(manifest, indent=1) + "\n", fsync=True)
         _fsync_dir(new)
         write_text(self.path / POINTER, new.name + "\n", fsync=True)
+        self._current = new.name  # from here on it is the current version, whatever follows
         _fsync_dir(self.path)
-        self._current = new.name
         self._critiques = (record.critiques, (new / CRITIQUES, files[CRITIQUES]))
         self._chunks = (record.trajectories, chunks)
         for old_version in versions:

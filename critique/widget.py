@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import html
 import threading
 import time
 from collections.abc import Iterator
@@ -88,6 +89,7 @@ class CritiqueWidget(widgets.VBox):
         self.timings: list[dict[str, float]] = []
         self.busy = False
         self.error: Exception | None = None  # what the last Learn raised
+        self.save_error: Exception | None = None  # what the last failed save raised
         self._thread: threading.Thread | None = None
         self._updating, self._held = False, False
         self.status, self.message = widgets.HTML(), widgets.HTML()
@@ -213,6 +215,7 @@ class CritiqueWidget(widgets.VBox):
         if self._blocked():
             return None
         self.busy = True
+        self.play.playing = False  # a running Play ignores disabled
         for control in self._controls():
             control.disabled = True
         self.progress.value, self.progress.layout.visibility = 0, "visible"
@@ -287,8 +290,8 @@ class CritiqueWidget(widgets.VBox):
         """Say why a click cannot act now (Learn running, or failed); whether it cannot."""
         if self.error is not None:
             self._say(f"Learn failed ({self.error}); this widget has stopped. The folder "
-                      "holds the session as it was before that Learn: continue with "
-                      f"<code>resume({str(self.folder.path)!r})</code>", error=True)
+                      "holds the session as it was before that Learn: continue with ",
+                      error=True, code=f"resume({str(self.folder.path)!r})")
         elif self.busy:
             self._say("learning: wait for the next battle", error=True)
         return self.error is not None or self.busy
@@ -307,11 +310,15 @@ class CritiqueWidget(widgets.VBox):
         return self.folder.save(self.record())
 
     def _save_or_say(self) -> None:
-        """``save``, and say in red when it fails (the change stays on screen, unsaved)."""
+        """``save``, and say in red when it fails (the change stays on screen, unsaved;
+        ``save_error`` holds the error until a save succeeds)."""
         try:
             self.save()
         except (OSError, ValueError) as exc:
+            self.save_error = exc
             self._say(f"not saved ({exc}); the change is on screen only", error=True)
+        else:
+            self.save_error = None
 
     def _recording(self) -> SimulationResult:
         recording = self.critic.recording
@@ -319,9 +326,12 @@ class CritiqueWidget(widgets.VBox):
         return recording
 
     # --- drawing -------------------------------------------------------------------------
-    def _say(self, text: str, error: bool = False) -> None:
+    def _say(self, text: str, error: bool = False, code: str = "") -> None:
+        """Show ``text`` (escaped: it may quote an error) and then ``code`` as code."""
         colour = "#b00020" if error else "#1b5e20"
-        self.message.value = f"<span style='color:{colour}'>{text}</span>"
+        shown = html.escape(text, quote=False) + (f"<code>{html.escape(code, quote=False)}</code>"
+                                                  if code else "")
+        self.message.value = f"<span style='color:{colour}'>{shown}</span>"
 
     def _nudge(self, delta: int) -> None:
         self.slider.value = int(np.clip(self.slider.value + delta, 0, self.slider.max))
@@ -437,11 +447,13 @@ def resume(path: str | Path, settings: TeachSettings | None = None, *,
                               best_value=record.best_value, best_theta=record.best_theta)
     recording = session.record_battle()
     labels, undo_log = ([], []) if drop_labels else (record.labels, record.undo_log)
-    if (labels and record.battle is not None and battle_sha256(recording) != record.battle):
+    if ((labels or undo_log) and record.battle is not None
+            and battle_sha256(recording) != record.battle):  # an undo log replays marks too
         raise ValueError(f"{folder.path}: the battle on screen, recorded again, is not the "
                          "one its labels were given to (the simulator, the features or the "
                          "policy code changed since it was saved?); resume(path, "
-                         f"drop_labels=True) continues without its {len(labels)} label(s)")
+                         f"drop_labels=True) continues without its {len(labels)} label(s) "
+                         "and their undo")
     try:
         critic.show(recording, labels, undo_log)
     except ValueError as exc:
@@ -472,6 +484,9 @@ def teach_scripted(widget: CritiqueWidget, user: Any, rng: np.random.Generator,
                 widget.decision.value = label.unit
                 buttons = widget.good_buttons if label.good else widget.bad_buttons
                 buttons[label.target].click()
+        if widget.save_error is not None:
+            raise RuntimeError(f"teach_scripted: a label was not saved ({widget.save_error})"
+                               ) from widget.save_error
         widget.learn_button.click()
         widget.wait()
         given.append(labels)

@@ -38,10 +38,10 @@ if TYPE_CHECKING:
 __all__ = ["CROP", "LEGEND", "MAP_PX", "MapGrid", "draw_history", "label_table",
            "stage_result", "status_line", "target_line"]
 
-LEGEND = ("<small>blue circles: your footmen · red squares: the enemy · grey cross: "
-          "dead · arrows: who attacks whom (solid: swinging) · gold ring: the picked "
-          "unit · black arrow: the agent's choice · green / red ring: marked good / "
-          "bad</small>")
+LEGEND = ("<div style='line-height: 1.3; font-size: 85%'>blue circles: your footmen · red "
+          "squares: the enemy · grey cross: dead · arrows: who attacks whom (solid: "
+          "swinging) · gold ring: the picked unit · black arrow: the agent's choice · "
+          "green / red ring: marked good / bad</div>")
 """The map's key, shown under it (the conventions of ``critique.battle.render`` and of
 this module's rings and arrow)."""
 

@@ -99,9 +99,10 @@ def test_a_save_that_fails_midway_leaves_the_previous_version(tmp_path, trajecto
         folder.save(changed)
     back = load_session(tmp_path / "s")
     np.testing.assert_array_equal(back.theta, record.theta)
-    monkeypatch.undo()
-    folder.save(changed)  # the next save clears the incomplete version
-    assert sorted(p.name for p in (tmp_path / "s").iterdir() if p.is_dir()) == ["v000003"]
+    assert sorted(p.name for p in (tmp_path / "s").iterdir()) == ["CURRENT", "v000001"]
+    monkeypatch.undo()  # the failed version left no trace: the next one is v000002
+    folder.save(changed)
+    assert sorted(p.name for p in (tmp_path / "s").iterdir() if p.is_dir()) == ["v000002"]
 
 
 def _damage_cases(version):
@@ -506,3 +507,67 @@ def test_the_battle_digest_is_saved_checked_and_optional_before_schema_4(tmp_pat
     edit_saved_state(version, lambda state: state.__setitem__("schema_version", 4))
     with pytest.raises(ValueError, match=r"missing field\(s\) \['battle_sha256'\]"):
         load_session(tmp_path / "s")
+
+
+def test_a_first_save_that_fails_after_its_manifest_leaves_nothing(tmp_path, trajectories,
+                                                                    monkeypatch):
+    """A complete version that never became current is removed, so neither the same
+    writer nor a new one takes the folder for a damaged session."""
+    import critique.sessions as sessions
+
+    record = _record(trajectories)
+    folder = SessionFolder(tmp_path / "s")
+    real = sessions.write_text
+
+    def no_pointer(path, text, **kw):
+        if path.name == "CURRENT":
+            raise OSError("disk full")
+        return real(path, text, **kw)
+
+    monkeypatch.setattr(sessions, "write_text", no_pointer)
+    with pytest.raises(OSError, match="disk full"):
+        folder.save(record)
+    assert list((tmp_path / "s").iterdir()) == []
+    monkeypatch.undo()
+    folder.save(record)
+    assert load_session(tmp_path / "s").labels == record.labels
+
+
+def test_a_save_that_fails_after_its_pointer_still_counts_as_this_writers(tmp_path,
+                                                                         trajectories,
+                                                                         monkeypatch):
+    import critique.sessions as sessions
+
+    record = _record(trajectories)
+    folder = SessionFolder(tmp_path / "s")
+    folder.save(record)
+    real = sessions._fsync_dir
+
+    def failing(path):
+        if path == tmp_path / "s":
+            raise OSError("fsync failed")
+        return real(path)
+
+    monkeypatch.setattr(sessions, "_fsync_dir", failing)
+    with pytest.raises(OSError, match="fsync failed"):
+        folder.save(record)
+    assert (tmp_path / "s" / "CURRENT").read_text() == "v000002\n"
+    monkeypatch.undo()
+    assert folder.save(record).name == "v000003"  # not locked out as "another writer"
+
+
+def test_the_battle_digest_leaves_out_the_floats_of_exp_and_log(trajectories):
+    from critique.battle import SimulationResult
+
+    recording = simulate(np.zeros(27), "map1", 1, np.random.default_rng(0), record=True)
+    T = recording.trajectories
+    moved = dataclasses.replace(T, behaviour_logp=np.nextafter(T.behaviour_logp, 0),
+                                returns=T.returns + 1e-12)
+    assert battle_sha256(recording) == battle_sha256(
+        dataclasses.replace(recording, trajectories=moved))
+    features = T.features.copy()
+    features[0, 1, 13] = np.nextafter(features[0, 1, 13], 1)  # another state, by one ulp
+    other = dataclasses.replace(T, features=features)
+    assert battle_sha256(recording) != battle_sha256(
+        dataclasses.replace(recording, trajectories=other))
+    assert isinstance(recording, SimulationResult)

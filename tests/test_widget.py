@@ -94,6 +94,7 @@ def test_learn_runs_one_loop_and_shows_the_next_battle(widget, tmp_path):
     assert len(record.trajectories) == SMALL.practice_episodes
     assert "validated value" in widget.result.value and widget.history_plot.value
     assert len(widget.timings) == 1 and not widget.learn_button.disabled
+    assert not any(c.disabled for c in widget._controls()), "every control works again"
 
 
 def test_supervised_learn_has_no_practice(tmp_path):
@@ -300,13 +301,15 @@ def test_after_a_failed_learn_every_click_repeats_the_error_and_scrubbing_goes_o
         assert "Learn failed (division by zero)" in widget.message.value
         assert f"resume({str(tmp_path / 's')!r})" in widget.message.value
     assert widget.good_buttons[7].disabled and widget.learn_button.disabled
-    assert not widget.slider.disabled and not widget.forward_button.disabled
+    assert not any(c.disabled for c in widget._scrubbing()), "scrubbing goes on"
+    assert widget.undo_button.disabled and widget.click_mode.disabled
     widget.forward_button.click()
     assert widget.slider.value == 1
 
 
 def test_the_controls_wait_while_learn_runs(widget, monkeypatch):
     seen = {}
+    widget.play.playing = True  # a running Play would scrub on through the Learn
 
     def select():
         seen.update({name: getattr(widget, name).disabled for name in (
@@ -314,6 +317,7 @@ def test_the_controls_wait_while_learn_runs(widget, monkeypatch):
             "undo_button", "learn_button")})
         seen.update({f"map {k}": b.disabled for k, b in enumerate(widget.map_buttons)})
         seen.update({f"good {k}": b.disabled for k, b in enumerate(widget.good_buttons)})
+        seen["play stopped"] = not widget.play.playing
         raise ValueError("stop here")
 
     monkeypatch.setattr(widget.session, "select", select)
@@ -400,3 +404,34 @@ def test_resume_refuses_labels_on_a_battle_that_is_no_longer_the_saved_one(widge
         resume(tmp_path / "s")
     again = resume(tmp_path / "s", drop_labels=True)
     assert again.critic.labels == [] and again.session.critiques == widget.session.critiques
+
+
+def test_resume_refuses_an_undo_log_on_another_battle_even_without_labels(widget, tmp_path):
+    from tests.helpers import edit_saved_state
+
+    _pick(widget, 0, 1)
+    widget.good_buttons[9].click()
+    widget.good_buttons[9].click()  # removed again: no label, but undo would bring it back
+    assert widget.critic.labels == [] and widget.critic.undo_log
+    version = tmp_path / "s" / (tmp_path / "s" / "CURRENT").read_text().strip()
+
+    def another_battle(state):  # the state a changed simulator would draw another battle from
+        state["rng_state"]["state"]["state"] += 1
+
+    edit_saved_state(version, another_battle)
+    with pytest.raises(ValueError, match="is not the one its labels were given to"):
+        resume(tmp_path / "s")
+    again = resume(tmp_path / "s", drop_labels=True)
+    assert again.critic.undo_log == [] and not again.critic.undo()
+
+
+def test_messages_are_escaped_and_a_failed_save_stops_a_scripted_user(widget, monkeypatch):
+    widget._say("a <b>bold</b> claim & more")
+    assert "&lt;b&gt;bold&lt;/b&gt; claim &amp; more" in widget.message.value
+
+    def full(record):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(widget.folder, "save", full)
+    with pytest.raises(RuntimeError, match=r"teach_scripted: a label was not saved \(disk full"):
+        teach_scripted(widget, SimulatedUser(look_rate=0.5), np.random.default_rng(7))
