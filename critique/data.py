@@ -52,6 +52,7 @@ from __future__ import annotations
 
 import numbers
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -522,18 +523,18 @@ class TrajectorySet(_Saveable):
 def _count(name: str, value: Any, most: int) -> int:
     """``value`` if it is an integer (not a bool) in ``[0, most]``; else ``ValueError``."""
     if (isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Integral)
-            or not 0 <= value <= most):
+            or not 0 <= int(value) <= most):
         raise ValueError(f"{name} must be an integer in [0, {most}]; got {value!r}")
     return int(value)
 
 
-def _same_shape(sets: list, cls: type) -> None:
-    if not isinstance(sets[0], cls):
-        raise ValueError(f"concat: item 0 is a {type(sets[0]).__name__}, not a {cls.__name__}")
-    kind = type(sets[0]).__name__
+def _same_shape(sets: Sequence[Any], cls: type[CritiqueSet] | type[TrajectorySet]) -> None:
+    """Raise unless every item of ``sets`` is a ``cls`` with the first one's ``(A, d)``."""
+    shape = None
     for i, s in enumerate(sets):
-        if not isinstance(s, type(sets[0])):
-            raise ValueError(f"concat: item {i} is a {type(s).__name__}, not a {kind}")
-        if s.features.shape[1:] != sets[0].features.shape[1:]:
-            raise ValueError(f"concat: {kind} {i} has (A, d) = {s.features.shape[1:]}; "
-                             f"the first has {sets[0].features.shape[1:]}")
+        if not isinstance(s, cls):
+            raise ValueError(f"concat: item {i} is a {type(s).__name__}, not a {cls.__name__}")
+        shape = s.features.shape[1:] if shape is None else shape
+        if s.features.shape[1:] != shape:
+            raise ValueError(f"concat: {cls.__name__} {i} has (A, d) = {s.features.shape[1:]}; "
+                             f"the first has {shape}")
