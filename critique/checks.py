@@ -12,7 +12,9 @@ import math
 import numbers
 from typing import Any, TypeVar, cast
 
-__all__ = ["finite", "instance", "kind", "nonnegative", "positive_int", "real"]
+import numpy as np
+
+__all__ = ["finite", "instance", "integer", "kind", "nonnegative", "positive_int", "real"]
 
 T = TypeVar("T")
 
@@ -38,6 +40,16 @@ def finite(name: str, value: Any, low: float = -math.inf, high: float = math.inf
     if not (math.isfinite(x) and low <= x <= high):
         raise ValueError(f"{name} must be a finite number in [{low}, {high}]; got {value!r}")
     return x
+
+
+def integer(name: str, value: Any, low: int = 0, high: int | None = None) -> int:
+    """``value`` as an int if it is an integer (numpy's too; not a bool) in ``[low, high]``
+    (no upper bound for ``None``); else ``ValueError`` naming ``name`` and the range."""
+    if (isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Integral)
+            or int(value) < low or (high is not None and int(value) > high)):
+        bound = f">= {low}" if high is None else f"in [{low}, {high}]"
+        raise ValueError(f"{name} must be an integer {bound}; got {value!r}")
+    return int(value)
 
 
 def positive_int(name: str, value: Any) -> int:

@@ -31,14 +31,13 @@ label with probability ``eps_plus_true`` (exactly, while ``out`` has room).
 from __future__ import annotations
 
 import math
-import numbers
 from dataclasses import dataclass
 
 import numpy as np
 
 from critique.battle import SimulationResult
 from critique.battle.state import BattleState
-from critique.checks import finite, kind, nonnegative
+from critique.checks import finite, integer, kind, nonnegative
 from critique.data import CritiqueSet, TrajectorySet
 from critique.oracles import (  # the users' oracles, re-exported: users are built from them
     EXPERT_THETA_PATH,
@@ -145,11 +144,8 @@ class SimulatedUser:
                      "eps_minus_true"):
             finite(f"SimulatedUser.{name}", getattr(self, name), 0.0, 1.0)
         nonnegative("SimulatedUser.mistake_bias", self.mistake_bias)
-        budget = self.budget
-        if budget is not None and (isinstance(budget, bool)
-                                   or not isinstance(budget, numbers.Integral) or budget < 0):
-            raise ValueError(f"SimulatedUser.budget must be an integer >= 0 or None; got "
-                             f"{budget!r}")
+        if self.budget is not None:
+            integer("SimulatedUser.budget", self.budget)
 
     def critique(self, recording: SimulationResult, *, rng: np.random.Generator,
                  labels_so_far: int = 0) -> CritiqueSet:

@@ -50,7 +50,6 @@ with a schema version (the format: ``critique.datafile``).
 
 from __future__ import annotations
 
-import numbers
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -60,6 +59,7 @@ from typing import Any, ClassVar, NamedTuple, Self
 
 import numpy as np
 
+from critique.checks import integer
 from critique.datafile import SCHEMA_VERSION, read_arrays, write_arrays
 
 __all__ = ["SCHEMA_VERSION", "CritiqueSet", "StepSegments", "TrajectorySet"]
@@ -262,7 +262,7 @@ class CritiqueSet(_Saveable):
 
     def prefix(self, k: int) -> CritiqueSet:
         """The first ``k`` states (``0 <= k <= len``)."""
-        return self.subset(slice(0, _count("k", k, len(self))))
+        return self.subset(slice(0, integer("k", k, 0, len(self))))
 
     @staticmethod
     def concat(sets: list[CritiqueSet]) -> CritiqueSet:
@@ -469,14 +469,14 @@ class TrajectorySet(_Saveable):
 
     def prefix(self, k: int) -> TrajectorySet:
         """The first ``k`` trajectories (``0 <= k <= len``)."""
-        k = _count("k", k, len(self))
+        k = integer("k", k, 0, len(self))
         return self._decisions(0, int(self.offsets[k]), self.offsets[: k + 1],
                                self.returns[:k])
 
     def suffix(self, k: int) -> TrajectorySet:
         """The trajectories after the first ``k`` (the set itself for ``k = 0``;
         ``0 <= k <= len``)."""
-        k = _count("k", k, len(self))
+        k = integer("k", k, 0, len(self))
         if k == 0:
             return self
         lo = int(self.offsets[k])
@@ -518,14 +518,6 @@ class TrajectorySet(_Saveable):
         cat = {n: np.concatenate([getattr(s, n) for s in sets]) for n in names}
         return TrajectorySet._trusted(offsets=offsets, **cat)
 
-
-
-def _count(name: str, value: Any, most: int) -> int:
-    """``value`` if it is an integer (not a bool) in ``[0, most]``; else ``ValueError``."""
-    if (isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Integral)
-            or not 0 <= int(value) <= most):
-        raise ValueError(f"{name} must be an integer in [0, {most}]; got {value!r}")
-    return int(value)
 
 
 def _same_shape(sets: Sequence[Any], cls: type[CritiqueSet] | type[TrajectorySet]) -> None:

@@ -28,7 +28,6 @@ the greedy expert against a policy picking uniformly inside ``O(s)``.
 from __future__ import annotations
 
 import json
-import numbers
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -41,7 +40,7 @@ from critique.battle import get_map, run
 from critique.battle.features import FEATURE_NAMES, N_FEATURES
 from critique.battle.policies import Policy, log_linear
 from critique.battle.state import SIDE, BattleState
-from critique.checks import finite, nonnegative, positive_int
+from critique.checks import finite, integer, nonnegative, positive_int
 from critique.data import CritiqueSet
 from critique.oracles import EXPERT_THETA_PATH, ExpertOracle
 from critique.stats import summarize
@@ -84,9 +83,7 @@ class SearchSettings:
     def __post_init__(self) -> None:
         for name in ("population", "elite", "iterations", "battles"):
             positive_int(f"SearchSettings.{name}", getattr(self, name))
-        if isinstance(self.seed, bool) or not isinstance(self.seed, numbers.Integral) \
-                or self.seed < 0:
-            raise ValueError(f"SearchSettings.seed must be an integer >= 0; got {self.seed!r}")
+        integer("SearchSettings.seed", self.seed)
         if self.elite > self.population:
             raise ValueError(f"SearchSettings.elite must be <= population; got {self.elite}")
         finite("SearchSettings.smoothing", self.smoothing, 0.0, 1.0)

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -35,7 +36,7 @@ from critique.battle.state import SIDE
 from critique.critics import recorded_battle
 from critique.data import CritiqueSet, TrajectorySet
 
-__all__ = ["HumanCritic", "Label", "decision_labels"]
+__all__ = ["HumanCritic", "Label", "Undone", "decision_labels"]
 
 
 @dataclass(frozen=True, order=True)
@@ -46,6 +47,18 @@ class Label:
     unit: int
     target: int
     good: bool
+
+
+class Undone(NamedTuple):
+    """A change that ``HumanCritic.undo`` reverted: the mark of ``target`` for ``unit`` at
+    ``step`` went from ``was`` back to ``now`` (``True`` good, ``False`` bad, ``None``
+    no mark)."""
+
+    step: int
+    unit: int
+    target: int
+    was: bool | None
+    now: bool | None
 
 
 class HumanCritic:
@@ -185,16 +198,18 @@ class HumanCritic:
         self._changes.append((key, bool(good), before))
         return outcome
 
-    def undo(self) -> bool:
-        """Undo the last change; ``False`` when there is nothing to undo."""
+    def undo(self) -> Undone | None:
+        """Undo the last change: what it changed back, or ``None`` when there is nothing
+        to undo."""
         if not self._changes:
-            return False
+            return None
         key, _good, before = self._changes.pop()
+        undone = Undone(*key, was=self._marks.get(key), now=before)
         if before is None:
             self._marks.pop(key, None)
         else:
             self._marks[key] = before
-        return True
+        return undone
 
     @property
     def undo_log(self) -> list[Label]:

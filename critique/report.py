@@ -57,14 +57,18 @@ def _ci(low: float, high: float, digits: int = 1, sign: bool = False) -> str:
     return f"[{_f(low, digits, sign)}, {_f(high, digits, sign)}]"
 
 
+class _TableFileError(ValueError):
+    """A table file that is missing or unreadable (the message names it)."""
+
+
 def _read(results_dir: Path, name: str, **kw) -> pd.DataFrame:
     path = results_dir / f"{name}.csv"
     if not path.is_file():
-        raise ValueError(f"results_dir: {path} is missing (run `make reproduce`)")
+        raise _TableFileError(f"results_dir: {path} is missing (run `make reproduce`)")
     try:
         return pd.read_csv(path, **kw)
     except (ValueError, pd.errors.ParserError, UnicodeDecodeError) as exc:  # EmptyDataError too
-        raise ValueError(f"{path}: not a readable table ({exc})") from exc
+        raise _TableFileError(f"{path}: not a readable table ({exc})") from exc
 
 
 @contextlib.contextmanager
@@ -73,14 +77,11 @@ def _rendering(what: str, results_dir: Path) -> Iterator[None]:
     a number belongs (a file of another layout)."""
     try:
         yield
-    except (KeyError, TypeError, IndexError) as exc:
+    except _TableFileError:
+        raise  # it names the file already
+    except (KeyError, TypeError, IndexError, ValueError) as exc:
         raise ValueError(f"{what}: a CSV in {results_dir} is not of the layout the notebooks "
                          f"write ({type(exc).__name__}: {exc}); regenerate it") from exc
-    except ValueError as exc:
-        if str(exc).startswith(("results_dir: ", str(results_dir))):
-            raise
-        raise ValueError(f"{what}: a CSV in {results_dir} is not of the layout the notebooks "
-                         f"write ({exc}); regenerate it") from exc
 
 
 def reference_scores_markdown(results_dir: str | Path) -> str:

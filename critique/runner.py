@@ -72,7 +72,6 @@ import functools
 import hashlib
 import json
 import multiprocessing
-import numbers
 import os
 import platform
 import signal
@@ -93,6 +92,7 @@ import pandas as pd
 from tqdm import tqdm
 
 from critique.cache import EntryError, fingerprint, read_entry, write_entry
+from critique.checks import integer
 from critique.sources import PACKAGE_ROOT, import_closure
 
 __all__ = ["MAX_WORKERS", "SEED_STREAMS", "Task", "make_executor", "repeated_study", "run_tasks",
@@ -398,8 +398,7 @@ def make_executor(workers: int | None = None, scheduler: str | None = None, *,
     cores = os.cpu_count() or 1
     if workers is None:
         workers = cores
-    if isinstance(workers, bool) or not isinstance(workers, numbers.Integral) or workers < 1:
-        raise ValueError(f"workers must be an integer >= 1; got {workers!r}")
+    integer("workers", workers, 1)
     if workers == 1:
         yield None
         return

@@ -60,6 +60,7 @@ from typing import Any
 import numpy as np
 
 from critique.atomic import write_text
+from critique.checks import integer
 from critique.data import CritiqueSet, TrajectorySet
 from critique.human import Label
 from critique.teach import TeachSettings
@@ -202,14 +203,6 @@ _FIELDS = {"schema_version", "settings", "theta", "best_value", "best_theta", "h
            "candidates", "rng_state", "labels", "label_log", "undo_log", "battle_sha256"}
 
 
-def _integer(name: str, value: Any, low: int, high: int | None = None) -> int:
-    """``value`` if it is an ``int`` (not a bool) in ``[low, high]``; else ``ValueError``."""
-    if type(value) is not int or value < low or (high is not None and value > high):
-        raise ValueError(f"{name} must be an integer in [{low}, {'' if high is None else high}]"
-                         f"; got {value!r}")
-    return value
-
-
 def _label(name: str, value: Any) -> Label:
     """A ``[step, unit, target, good]`` list as a ``Label``, each field checked."""
     if not (isinstance(value, list) and len(value) == 4):
@@ -217,8 +210,8 @@ def _label(name: str, value: Any) -> Label:
     step, unit, target, good = value
     if type(good) is not bool:
         raise ValueError(f"{name}: good must be true or false; got {good!r}")
-    return Label(_integer(f"{name}: step", step, 0), _integer(f"{name}: unit", unit, 0, 4),
-                 _integer(f"{name}: target", target, 0, 9), good)
+    return Label(integer(f"{name}: step", step, 0), integer(f"{name}: unit", unit, 0, 4),
+                 integer(f"{name}: target", target, 0, 9), good)
 
 
 def _vector(name: str, value: Any, d: int) -> np.ndarray:
@@ -276,7 +269,7 @@ def _record(data: Any, critiques: CritiqueSet, trajectories: TrajectorySet) -> S
             raise ValueError(f"label_log[{i}] must be [stage, step, unit, target, good]; "
                              f"got {entry!r}")
         label = _label(f"label_log[{i}]", entry[1:])
-        log.append((_integer(f"label_log[{i}]: stage", entry[0], 1), label.step, label.unit,
+        log.append((integer(f"label_log[{i}]: stage", entry[0], 1), label.step, label.unit,
                     label.target, label.good))
     undo = data.get("undo_log")
     undo_log = None if undo is None else [_label(f"undo_log[{i}]", v)

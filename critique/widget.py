@@ -191,22 +191,15 @@ class CritiqueWidget(widgets.VBox):
         """Undo the last mark (the undo button), and show the decision it changed."""
         if self._blocked():
             return None
-        before = {(lb.step, lb.unit, lb.target): lb.good for lb in self.critic.labels}
-        if not self.critic.undo():
+        undone = self.critic.undo()
+        if undone is None:
             return self._say("nothing to undo", error=True)
-        after = {(lb.step, lb.unit, lb.target): lb.good for lb in self.critic.labels}
-        changed = [key for key in before.keys() | after.keys()
-                   if before.get(key) != after.get(key)]
-        if changed:  # one label, added, removed or moved
-            step, unit, target = changed[0]
-            self.slider.value = step  # the frame and the decisions of that step
-            if unit in self.critic.decisions(step):
-                self.decision.value = unit
-            name = {True: "good", False: "bad", None: "no mark"}
-            self._say(f"undone: step {step}, unit {unit} → {target} back to "
-                      f"{name[after.get(changed[0])]} (was {name[before.get(changed[0])]})")
-        else:
-            self._say("undone")
+        self.slider.value = undone.step  # the frame and the decisions of that step
+        if undone.unit in self.critic.decisions(undone.step):
+            self.decision.value = undone.unit
+        name = {True: "good", False: "bad", None: "no mark"}
+        self._say(f"undone: step {undone.step}, unit {undone.unit} → {undone.target} back to "
+                  f"{name[undone.now]} (was {name[undone.was]})")
         self._refresh()
         self._save_or_say()
 
@@ -274,8 +267,9 @@ class CritiqueWidget(widgets.VBox):
         finally:
             self.busy = False
             self.progress.layout.visibility = "hidden"
+            scrubbing = self._scrubbing()
             for control in self._controls():  # after a failure, only scrubbing goes on
-                control.disabled = self.error is not None and control not in self._scrubbing()
+                control.disabled = self.error is not None and control not in scrubbing
 
     def _controls(self) -> list[widgets.DOMWidget]:
         """What a click could change during Learn: marks, undo, Learn and the scrubbing."""

@@ -150,7 +150,8 @@ def test_report_rejects_bad_input(tmp_path):
                           ("map,policy\nmap1,random\n", r"not of the layout the notebooks "
                                                         r"write \(KeyError: 'mean'\)"),
                           (header + "map1,random,x,1,2,0.5,0,40,3\n",
-                           r"not of the layout the notebooks write \(Unknown format code")):
+                           r"not of the layout the notebooks write \(ValueError: Unknown "
+                           r"format code")):
         (tmp_path / "reference_scores.csv").write_text(text)
         with pytest.raises(ValueError, match=message):
             report.reference_scores_markdown(tmp_path)

@@ -373,7 +373,7 @@ def test_a_record_that_could_not_be_loaded_back_is_not_saved(tmp_path, trajector
     ("labels", [[3, 1, 7, "false"]], r"labels\[0\]: good must be true or false; got 'false'"),
     ("labels", [[2.7, 1, 7, True]], r"labels\[0\]: step must be an integer"),
     ("labels", [[3, 1, -3, True]], r"labels\[0\]: target must be an integer in \[0, 9\]"),
-    ("label_log", [[0, 2, 1, 7, True]], r"label_log\[0\]: stage must be an integer in \[1, \]"),
+    ("label_log", [[0, 2, 1, 7, True]], r"label_log\[0\]: stage must be an integer >= 1"),
     ("undo_log", [[3, 1]], r"undo_log\[0\] must be \[step, unit, target, good\]"),
     ("history", "abc", "history must be a list of objects"),
     ("candidates", {"a": 1}, "candidates must be a list of objects"),

@@ -74,6 +74,7 @@ from critique.battle.state import (
     StepOutcome,
     damage_streams,
 )
+from critique.checks import integer
 
 __all__ = ["BattleState", "StepOutcome", "advance", "legal_targets", "order", "start", "step"]
 
@@ -178,8 +179,7 @@ def advance(state: BattleState, cycles: int) -> None:
     Raises:
         ValueError: if ``cycles`` is not an integer ``>= 0``.
     """
-    if isinstance(cycles, bool) or not isinstance(cycles, numbers.Integral) or cycles < 0:
-        raise ValueError(f"cycles must be an integer >= 0; got {cycles!r}")
+    integer("cycles", cycles)
     s = _contiguous(state)
     B = s.batch
     _compiled().step_all(s.pos, s.hp, s.alive, s.target, s.mode, s.ready, s.hit_at, s.swing_target,

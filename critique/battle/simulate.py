@@ -37,7 +37,7 @@ from critique.battle.policies import (
     log_linear,
 )
 from critique.battle.state import CYCLE_LIMIT, DECISION_CYCLES, KILL_BONUS, SIDE, BattleState
-from critique.checks import positive_int
+from critique.checks import integer, positive_int
 from critique.data import TrajectorySet
 from critique.jit import lazy_njit
 
@@ -227,8 +227,7 @@ def evaluate_policies(thetas: np.ndarray, map: MapSpec, battles: int, seed: int)
     battles run as one batch.
     """
     positive_int("battles", battles)
-    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
-        raise ValueError(f"seed must be an integer >= 0; got {seed!r}")
+    integer("seed", seed)
     thetas = np.atleast_2d(np.asarray(thetas, dtype=np.float64))
     children = np.random.SeedSequence(seed).spawn(battles)
     rngs = [np.random.default_rng(c) for _ in range(len(thetas)) for c in children]
